@@ -1,0 +1,51 @@
+"""tfenv: terrain-following flight as a Gymnasium environment, on one physics model.
+
+``import tfenv`` registers ``TerrainFollow-v0`` (the paper-1 case) and ``TerrainFollowRandom-v0``
+(a procedural terrain per reset); ``gym.make("tfenv:TerrainFollow-v0")`` works without the import.
+"""
+
+from __future__ import annotations
+
+from tfenv.aircraft import Aircraft
+from tfenv.cost import CostModel
+from tfenv.scenarios import PAPER_CASES, Scenario, get_scenario, paper_aircraft, paper_terrain
+from tfenv.terrain import Terrain, TerrainGenerator
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Aircraft",
+    "CostModel",
+    "PAPER_CASES",
+    "Scenario",
+    "Terrain",
+    "TerrainGenerator",
+    "get_scenario",
+    "paper_aircraft",
+    "paper_terrain",
+    "register_envs",
+]
+
+
+def register_envs() -> None:
+    """Register the tfenv environments with Gymnasium (idempotent)."""
+    from gymnasium.envs.registration import register, registry
+
+    # Long enough for the slowest admissible flight (Mach 0.2 over 80,000 ft) at dt = 0.1 s.
+    max_steps = 4000
+    specs = {
+        "TerrainFollow-v0": {"scenario": "paper-1"},
+        "TerrainFollowRandom-v0": {"random_terrain": True},
+    }
+    for env_id, kwargs in specs.items():
+        if env_id not in registry:
+            register(
+                id=env_id,
+                entry_point="tfenv.env:TerrainFollowEnv",
+                vector_entry_point="tfenv.vector:TerrainFollowVectorEnv",
+                max_episode_steps=max_steps,
+                kwargs=kwargs,
+            )
+
+
+register_envs()

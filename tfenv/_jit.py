@@ -1,0 +1,28 @@
+"""Just-in-time compilation of the physics kernels.
+
+The kernels of :mod:`tfenv.aircraft`, :mod:`tfenv.terrain`, :mod:`tfenv.dynamics` and
+:mod:`tfenv.cost` are plain Python on floats and small numpy arrays, written so that Numba can
+compile them. Compiled, one environment step costs a few microseconds instead of a hundred; the
+same source serves the single environment, the batched vector environment and the optimizer.
+
+Set ``NUMBA_DISABLE_JIT=1`` to run the very same source as plain Python (slow, but steppable in
+a debugger).
+"""
+
+from __future__ import annotations
+
+from numba import njit as _numba_njit
+
+__all__ = ["njit"]
+
+
+def njit(*args, **kwargs):
+    """``numba.njit`` with the project's defaults (cached to disk, fastmath off, no GIL needed).
+
+    ``fastmath`` stays off so that results are bit-for-bit reproducible and IEEE-conformant.
+    """
+    kwargs.setdefault("cache", True)
+    kwargs.setdefault("nogil", True)
+    if args and callable(args[0]) and len(args) == 1:
+        return _numba_njit(**kwargs)(args[0])
+    return _numba_njit(*args, **kwargs)

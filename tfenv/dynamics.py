@@ -1,0 +1,173 @@
+"""Equations of motion (SPEC section 3), the RK4 integrator and the flight events.
+
+State of a flight, a float64 vector indexed by the ``S_*`` slots: time t [s], downrange x [ft],
+altitude y [ft], speed v [ft/s], flight-path angle gamma [rad] and the integrated deviation cost
+of Eq. (16) (:func:`tfenv.cost.deviation_rate`) [s]. Controls: angle of attack alpha [rad] and
+throttle eta [-].
+
+Everything here is a compiled scalar kernel; the single environment calls :func:`advance` once
+per step, the vector environment calls it in a loop over aircraft, and the optimizer and the tests
+call :func:`derivatives` directly.
+"""
+
+from __future__ import annotations
+
+import math
+
+from tfenv._jit import njit
+from tfenv.aircraft import P_A0, P_GRAVITY, P_MACH_MAX, P_MASS, aero_forces, max_thrust
+from tfenv.cost import deviation_rate
+from tfenv.terrain import terrain_eval
+
+__all__ = [
+    "derivatives",
+    "rk4_step",
+    "advance",
+    "EVENT_NAMES",
+    "EVENT_NONE",
+    "EVENT_ARRIVED",
+    "EVENT_GROUND_STRIKE",
+    "EVENT_STALL",
+    "EVENT_ENVELOPE",
+    "EVENT_CORRIDOR",
+]
+
+S_T, S_X, S_Y, S_V, S_GAMMA, S_DEV = range(6)
+N_STATE = 6
+
+EVENT_NONE = 0
+EVENT_ARRIVED = 1
+EVENT_GROUND_STRIKE = 2
+EVENT_STALL = 3
+EVENT_ENVELOPE = 4
+EVENT_CORRIDOR = 5
+#: ``info["event"]`` strings, indexed by event code.
+EVENT_NAMES = ("", "arrived", "ground_strike", "stall", "envelope", "corridor")
+
+# Tolerance on x(tf) = Xf for the shortened final step [ft].
+_ARRIVAL_TOLERANCE_FT = 1e-9
+_ARRIVAL_ITERATIONS = 12
+
+
+@njit
+def derivatives(ac, y, v, gamma, alpha, eta):
+    """Time derivatives of (y, x, v, gamma), Eqs. (1)-(4).
+
+    Parameters
+    ----------
+    ac : AircraftArrays
+    y, v, gamma : float
+        Altitude [ft], speed [ft/s], flight-path angle [rad].
+    alpha, eta : float
+        Angle of attack [rad], throttle [-].
+
+    Returns
+    -------
+    (dy/dt [ft/s], dx/dt [ft/s], dv/dt [ft/s^2], dgamma/dt [rad/s])
+    """
+    p = ac[0]
+    m = p[P_MASS]
+    g = p[P_GRAVITY]
+    thrust = eta * max_thrust(ac, v / p[P_A0], y)  # Eq. (6)
+    lift, drag = aero_forces(ac, y, v, alpha)  # Eqs. (5), (40)-(41)
+    sg = math.sin(gamma)
+    cg = math.cos(gamma)
+    return (
+        v * sg,  # (1) dy/dt = v sin(gamma)
+        v * cg,  # (2) dx/dt = v cos(gamma)
+        (thrust * math.cos(alpha) - drag) / m - g * sg,  # (3) dv/dt
+        (thrust * math.sin(alpha) + lift) / (m * v) - g * cg / v,  # (4) dgamma/dt
+    )
+
+
+@njit
+def _rates(ac, ta, phi, ell, y, x, v, gamma, alpha, eta):
+    dy, dx, dv, dgamma = derivatives(ac, y, v, gamma, alpha, eta)
+    ground = terrain_eval(ta, x)[0]
+    return dy, dx, dv, dgamma, deviation_rate(y - (ground + ta[2]), phi, ell)
+
+
+@njit
+def rk4_step(ac, ta, phi, ell, y, x, v, gamma, dev, alpha, eta, h):
+    """One classical fourth-order Runge-Kutta step of length h [s] with the controls held.
+
+    Integrates (1)-(4) and, alongside, the deviation cost of Eq. (16) for the reference
+    F = G + clearance of the terrain ``ta``. Returns the new (y, x, v, gamma, dev).
+    """
+    k1 = _rates(ac, ta, phi, ell, y, x, v, gamma, alpha, eta)
+    hh = 0.5 * h
+    k2 = _rates(ac, ta, phi, ell, y + hh * k1[0], x + hh * k1[1], v + hh * k1[2],
+                gamma + hh * k1[3], alpha, eta)
+    k3 = _rates(ac, ta, phi, ell, y + hh * k2[0], x + hh * k2[1], v + hh * k2[2],
+                gamma + hh * k2[3], alpha, eta)
+    k4 = _rates(ac, ta, phi, ell, y + h * k3[0], x + h * k3[1], v + h * k3[2],
+                gamma + h * k3[3], alpha, eta)
+    w = h / 6.0
+    return (
+        y + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+        x + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+        v + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+        gamma + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+        dev + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+    )
+
+
+@njit
+def flight_event(ac, ta, x, y, v, gamma, x_final, stall_mach, gamma_max, ceiling_ft,
+                 max_deviation_ft):
+    """The event code of a state: a crash first, then arrival, else EVENT_NONE."""
+    ground = terrain_eval(ta, x)[0]
+    mach = v / ac[0][P_A0]
+    if y < ground:
+        return EVENT_GROUND_STRIKE
+    if mach < stall_mach:
+        return EVENT_STALL
+    if abs(gamma) > gamma_max or y > ceiling_ft or mach > ac[0][P_MACH_MAX]:
+        return EVENT_ENVELOPE
+    if max_deviation_ft > 0.0 and abs(y - ground - ta[2]) > max_deviation_ft:
+        return EVENT_CORRIDOR
+    if x >= x_final:
+        return EVENT_ARRIVED
+    return EVENT_NONE
+
+
+@njit
+def advance(ac, ta, phi, ell, s, alpha, eta, dt, substeps, x_final, stall_mach, gamma_max,
+            ceiling_ft, max_deviation_ft):
+    """Fly the state vector ``s`` (in place) for dt [s] in ``substeps`` RK4 steps.
+
+    The controls are held over the step. After every sub-step the events are checked; the
+    flight stops at the first one. The sub-step that would pass x = Xf is shortened, by Newton's
+    method on its length, so that it ends at x = Xf to within 1e-9 ft and the time of flight is
+    exact. Returns the event code (EVENT_NONE while the flight goes on).
+    """
+    h = dt / substeps
+    for _ in range(substeps):
+        y0 = s[S_Y]
+        x0 = s[S_X]
+        v0 = s[S_V]
+        g0 = s[S_GAMMA]
+        d0 = s[S_DEV]
+        y, x, v, gamma, dev = rk4_step(ac, ta, phi, ell, y0, x0, v0, g0, d0, alpha, eta, h)
+        step = h
+        if x >= x_final and x > x0:
+            step = h * (x_final - x0) / (x - x0)
+            for _ in range(_ARRIVAL_ITERATIONS):
+                y, x, v, gamma, dev = rk4_step(ac, ta, phi, ell, y0, x0, v0, g0, d0, alpha, eta,
+                                               step)
+                miss = x_final - x
+                if abs(miss) <= _ARRIVAL_TOLERANCE_FT:
+                    break
+                step += miss / (v * math.cos(gamma))
+            x = x_final
+        s[S_T] += step
+        s[S_X] = x
+        s[S_Y] = y
+        s[S_V] = v
+        s[S_GAMMA] = gamma
+        s[S_DEV] = dev
+        event = flight_event(ac, ta, x, y, v, gamma, x_final, stall_mach, gamma_max, ceiling_ft,
+                             max_deviation_ft)
+        if event != EVENT_NONE:
+            return event
+    return EVENT_NONE

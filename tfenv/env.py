@@ -1,0 +1,373 @@
+"""``TerrainFollowEnv``: the Gymnasium environment of the terrain-following problem."""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from tfenv import stepper
+from tfenv.aircraft import Aircraft, alpha_limits
+from tfenv.cost import CostModel
+from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, S_DEV, S_GAMMA, S_T, S_V, S_X, S_Y
+from tfenv.observation import observation_bounds, observation_names
+from tfenv.scenarios import PAPER_CASES, Scenario, get_scenario
+from tfenv.terrain import Terrain, TerrainGenerator, terrain_eval
+
+__all__ = ["TerrainFollowEnv"]
+
+_DEG = 180.0 / math.pi
+
+
+class TerrainFollowEnv(gym.Env):
+    """Fly a supersonic fighter low over terrain, fast and close to a clearance profile.
+
+    ## Description
+    A point-mass aircraft in the vertical plane (Lu & Pierson 1995, Eqs. (1)-(4); SPEC
+    section 3) starts at x = 0 and must reach the final downrange Xf with y = F(Xf),
+    gamma = 0 and v = vf (Mach 1.0), minimizing the cost of Eq. (16),
+
+    .. math:: J = \\phi t_f + (1-\\phi) \\int_0^{t_f} ((y - F(x)) / \\ell)^2 dt,
+
+    where F = G + clearance is the terrain G plus the set clearance (SPEC sections 4-5). The
+    benchmark's yardstick is the exact optimum J* of the same problem (package ``optimal``).
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``, mapped linearly and clipped to [-1, 1] first:
+
+    | Num | Action   | Control         | -1      | +1     | Unit |
+    |-----|----------|-----------------|---------|--------|------|
+    | 0   | alpha    | angle of attack | -10     | 20     | deg  |
+    | 1   | throttle | throttle eta    | 0       | 1      | -    |
+
+    A g-limiter then narrows alpha, using the state at the start of the step, so that the load
+    factor L/W stays in [-3, +9] g (SPEC section 2); ``info["alpha_deg"]`` is the alpha flown.
+    Both controls are held over the step. A NaN or infinite action raises ``ValueError``.
+
+    ## Observation Space
+    ``Box(low, high, (13 + preview_points,), float32)``; heights on a signed log scale
+    ``asinh(d / scale)`` (see :mod:`tfenv.observation`):
+
+    | Num  | Observation                       | Definition                      | Unit |
+    |------|-----------------------------------|---------------------------------|------|
+    | 0    | deviation from F                  | asinh((y - F) / 50 ft)          | -    |
+    | 1    | height above ground               | asinh((y - G) / 500 ft)         | -    |
+    | 2    | Mach number                       | v / a0                          | -    |
+    | 3    | flight-path angle                 | gamma / 60 deg                  | -    |
+    | 4    | gamma minus the slope angle of F  | (gamma - atan F') / 60 deg      | -    |
+    | 5    | load to follow F's curvature      | asinh(v^2 F'' / g)              | g    |
+    | 6    | progress                          | x / Xf                          | -    |
+    | 7    | distance to go                    | asinh((Xf - x) / 5000 ft)       | -    |
+    | 8    | speed error to vf                 | (v - vf) / a0                   | Mach |
+    | 9    | altitude error to F(Xf)           | asinh((y - F(Xf)) / 50 ft)      | -    |
+    | 10   | previous action a[0]              |                                 | -    |
+    | 11   | previous action a[1]              |                                 | -    |
+    | 12   | altitude (air density, thrust)    | asinh(y / 5000 ft)              | -    |
+    | 13+k | preview of F, k+1 spacings ahead  | asinh((F(x+(k+1)s) - y) / 50 ft)| -    |
+
+    ## Rewards
+    Minus the increment of J over the step (RK4 on the same equations, with the deviation
+    integrand riding along), so the undiscounted return of an arrival is
+    ``-(J + terminal penalty)``. On the last step a penalty is subtracted (``info`` reports it as
+    ``terminal_penalty``):
+
+    - arrival: ``w * sum_i max(0, |e_i| / tol_i - 1)^2`` over the misses of Mach (tol 0.01),
+      gamma (tol 1 deg) and altitude (tol 10 ft), w = ``terminal_weight`` = 10
+      (:func:`tfenv.cost.terminal_penalty`); zero when the terminal conditions are met;
+    - any other end: ``crash_penalty + crash_penalty_per_distance * (1 - x/Xf)`` plus what flying
+      the remaining distance at the crash's deviation and Mach 0.5 would cost, so crashing
+      never pays (:func:`tfenv.cost.crash_penalty`).
+
+    ## Starting State
+    x = 0, gamma = 0 and the scenario's altitude and speed (paper-1: y = F(0) = 200 ft,
+    Mach 0.5); ``reset(options={"initial_altitude_ft": ..., "initial_mach": ...})`` overrides
+    them. ``TerrainFollowRandom-v0`` draws a new procedural terrain of the ``split`` from the
+    environment's RNG at every reset and starts on F(0).
+
+    ## Episode End
+    Termination, with ``info["event"]``:
+
+    - ``arrived``: x reaches Xf; the final step is shortened so that x(tf) = Xf exactly;
+    - ``ground_strike``: y < G(x);
+    - ``stall``: Mach < ``stall_mach`` (0.2);
+    - ``envelope``: |gamma| > ``max_flight_path_deg`` (60), y > ``ceiling_ft`` or Mach above the
+      aerodynamic fits' validity (2.4);
+    - ``corridor``: |y - F| > ``max_deviation_ft`` (off by default; a training aid).
+
+    Truncation: only through ``max_episode_steps`` (4000 steps = 400 s at dt = 0.1 s).
+
+    ## Arguments
+
+    | Parameter                   | Type                | Default    | Description                                   |
+    |-----------------------------|---------------------|------------|-----------------------------------------------|
+    | scenario                    | str                 | "paper-1"  | initial and terminal conditions: paper-1..3   |
+    | terrain                     | Terrain, path, None | None       | another terrain (object or CSV x_ft,ground_ft)|
+    | random_terrain              | bool                | False      | a procedural terrain at every reset           |
+    | split                       | str                 | "train"    | terrain split for random_terrain              |
+    | clearance_ft                | float, None         | None       | F - G [ft]; None: the terrain's (200 ft)      |
+    | phi                         | float               | 0.5        | time weight of J, in [0, 1]                   |
+    | length_scale_ft             | float               | 30.0       | deviation scale ell [ft] (1 ft: the paper)    |
+    | dt                          | float               | 0.1        | agent step [s]                                |
+    | substeps                    | int                 | 2          | RK4 sub-steps per agent step                  |
+    | preview_points              | int                 | 8          | number of preview samples of F                |
+    | preview_spacing_ft          | float               | 500.0      | spacing of the preview samples [ft]           |
+    | max_deviation_ft            | float, None         | None       | corridor half-width [ft]; None: no corridor   |
+    | ceiling_ft                  | float, None         | None       | ceiling [ft]; None: highest ground + 5000 ft  |
+    | stall_mach                  | float               | 0.2        | stall limit [Mach]                            |
+    | max_flight_path_deg         | float               | 60.0       | flight-path limit [deg]                       |
+    | terminal_weight             | float               | 10.0       | weight of the arrival penalty                 |
+    | crash_penalty               | float               | 1000.0     | fixed part of the crash penalty               |
+    | crash_penalty_per_distance  | float               | 3000.0     | distance-to-go part of the crash penalty      |
+    | aircraft                    | Aircraft, None      | None       | None: the paper aircraft (k = 0.815)          |
+    | render_mode                 | str, None           | None       | "rgb_array" or "human"                        |
+
+    ``info`` at every step: ``x_ft``, ``altitude_ft``, ``speed_fps``, ``mach``,
+    ``flight_path_deg``, ``alpha_deg``, ``throttle``, ``time_s``, ``reference_altitude_ft`` (F),
+    ``ground_ft`` (G), ``deviation_ft``, ``cost`` (J so far, in the optimizer's units),
+    ``cost_time``, ``cost_deviation``; on the last step also ``event`` and ``terminal_penalty``.
+
+    ## Version History
+    - v0: initial release.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        scenario: str = "paper-1",
+        terrain: Terrain | str | os.PathLike | None = None,
+        random_terrain: bool = False,
+        split: str = "train",
+        clearance_ft: float | None = None,
+        phi: float = 0.5,
+        length_scale_ft: float = 30.0,
+        dt: float = 0.1,
+        substeps: int = 2,
+        preview_points: int = 8,
+        preview_spacing_ft: float = 500.0,
+        max_deviation_ft: float | None = None,
+        ceiling_ft: float | None = None,
+        stall_mach: float = 0.2,
+        max_flight_path_deg: float = 60.0,
+        terminal_weight: float = 10.0,
+        crash_penalty: float = 1000.0,
+        crash_penalty_per_distance: float = 3000.0,
+        aircraft: Aircraft | None = None,
+        terrain_generator: TerrainGenerator | None = None,
+        render_mode: str | None = None,
+    ):
+        if scenario not in PAPER_CASES:
+            raise ValueError(f"unknown scenario {scenario!r}; choose one of {', '.join(PAPER_CASES)}")
+        if isinstance(terrain, (str, os.PathLike)):
+            terrain = Terrain.from_csv(terrain)
+        elif terrain is not None and not isinstance(terrain, Terrain):
+            raise ValueError(f"terrain must be a Terrain, a CSV path or None, got {type(terrain).__name__}")
+        if random_terrain and terrain is not None:
+            raise ValueError("give either terrain or random_terrain=True, not both")
+        self.cost_model = CostModel(
+            phi=phi, length_scale_ft=length_scale_ft, terminal_weight=terminal_weight,
+            crash_penalty=crash_penalty, crash_penalty_per_distance=crash_penalty_per_distance,
+        )
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        if int(preview_points) != preview_points or preview_points < 0:
+            raise ValueError(f"preview_points must be an integer >= 0, got {preview_points!r}")
+        if not (math.isfinite(preview_spacing_ft) and preview_spacing_ft > 0):
+            raise ValueError(f"preview_spacing_ft must be > 0, got {preview_spacing_ft!r}")
+        if max_deviation_ft is not None and not (max_deviation_ft > 0 and math.isfinite(max_deviation_ft)):
+            raise ValueError(f"max_deviation_ft must be > 0 or None, got {max_deviation_ft!r}")
+        if not (0 < stall_mach < 1):
+            raise ValueError(f"stall_mach must be in (0, 1), got {stall_mach!r}")
+        if not (0 < max_flight_path_deg < 90):
+            raise ValueError(f"max_flight_path_deg must be in (0, 90), got {max_flight_path_deg!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+
+        self.scenario_name = scenario
+        self.random_terrain = bool(random_terrain)
+        self.terrain_generator = terrain_generator or TerrainGenerator()
+        self.split = split
+        if self.random_terrain:
+            self.terrain_generator.split_size(split)  # validates the split name
+        self.clearance_ft = clearance_ft
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self.preview_points = int(preview_points)
+        self.preview_spacing_ft = float(preview_spacing_ft)
+        self.max_deviation_ft = max_deviation_ft
+        self._ceiling_ft = ceiling_ft
+        self.stall_mach = float(stall_mach)
+        self.max_flight_path_deg = float(max_flight_path_deg)
+        self.render_mode = render_mode
+
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        low, high = observation_bounds(self.preview_points)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.observation_names = observation_names(self.preview_points)
+        self._low, self._high = low, high
+
+        self._cp = self.cost_model.arrays()
+        self._ep = np.zeros(stepper.N_EPISODE)
+        self._ep[stepper.E_DT] = self.dt
+        self._ep[stepper.E_SUBSTEPS] = self.substeps
+        self._ep[stepper.E_STALL_MACH] = self.stall_mach
+        self._ep[stepper.E_GAMMA_MAX] = math.radians(self.max_flight_path_deg)
+        self._ep[stepper.E_MAX_DEVIATION] = max_deviation_ft or 0.0
+        self._ep[stepper.E_PREVIEW_SPACING] = self.preview_spacing_ft
+        self._s, self._prev, self._obs, self._out = stepper.empty_buffers(self.preview_points)
+        self._aircraft_override = aircraft
+        self._set_scenario(get_scenario(scenario, terrain=terrain, clearance_ft=clearance_ft))
+        self._done = True
+        self._history: list[tuple[float, float]] = []
+        self._figure = None
+
+    # ------------------------------------------------------------------ set-up
+    def _set_scenario(self, scenario: Scenario) -> None:
+        if self._aircraft_override is not None:
+            scenario = scenario.replace(aircraft=self._aircraft_override)
+        self.scenario = scenario
+        self.terrain = scenario.terrain
+        self.aircraft = scenario.aircraft
+        self._ac = scenario.aircraft.arrays()
+        self._ta = scenario.terrain.arrays()
+        ep = self._ep
+        ep[stepper.E_XF] = scenario.final_downrange_ft
+        ep[stepper.E_VF] = scenario.final_speed_fps
+        ep[stepper.E_GAMMA_F] = math.radians(scenario.final_flight_path_deg)
+        ep[stepper.E_YF] = scenario.final_altitude_ft
+        if self._ceiling_ft is None:
+            highest = float(np.max(self.terrain.ground(np.linspace(0, self.terrain.length_ft, 512))))
+            ep[stepper.E_CEILING] = highest + 5000.0
+        else:
+            ep[stepper.E_CEILING] = float(self._ceiling_ft)
+
+    @property
+    def ceiling_ft(self) -> float:
+        """Altitude ceiling of the current terrain [ft]."""
+        return float(self._ep[stepper.E_CEILING])
+
+    # ------------------------------------------------------------------ API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        if self.random_terrain:
+            index = int(self.np_random.integers(self.terrain_generator.split_size(self.split)))
+            terrain = self.terrain_generator.sample(self.split, index)
+            self._set_scenario(get_scenario(self.scenario_name, terrain=terrain,
+                                            clearance_ft=self.clearance_ft))
+        sc = self.scenario
+        y0 = options.pop("initial_altitude_ft", sc.initial_altitude_ft)
+        mach0 = options.pop("initial_mach", sc.initial_mach)
+        if options:
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; "
+                             "known: initial_altitude_ft, initial_mach")
+        y0 = float(y0)
+        mach0 = float(mach0)
+        ground0 = float(self.terrain.ground(0.0))
+        if not (math.isfinite(y0) and ground0 <= y0 < self.ceiling_ft):
+            raise ValueError(
+                f"initial_altitude_ft must be between the ground ({ground0:g} ft) and the ceiling "
+                f"({self.ceiling_ft:g} ft), got {y0!r}"
+            )
+        if not (math.isfinite(mach0) and self.stall_mach < mach0 < self.aircraft.mach_max):
+            raise ValueError(
+                f"initial_mach must be in ({self.stall_mach:g}, {self.aircraft.mach_max:g}), got {mach0!r}"
+            )
+        stepper.reset_state(self._s, self._prev, y0, mach0 * self.aircraft.speed_of_sound_fps,
+                            math.radians(sc.initial_flight_path_deg))
+        stepper.write_observation(self._ac, self._ta, self._ep, self._s, self._prev, self._low,
+                                  self._high, self._obs)
+        alpha0, eta0 = stepper.action_to_controls(self._ac, 0.0, 0.0)
+        self._out[stepper.O_ALPHA] = alpha0
+        self._out[stepper.O_ETA] = eta0
+        self._out[stepper.O_GROUND] = ground0
+        self._done = False
+        if self.render_mode is not None:
+            self._history = [(0.0, y0)]
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), self._info()
+
+    def step(self, action):
+        if self._done:
+            raise RuntimeError("step() called after the episode ended; call reset() first")
+        event = stepper.env_step(self._ac, self._ta, self._cp, self._ep, self._s, self._prev,
+                                 action, self._low, self._high, self._obs, self._out)
+        if event == stepper.INVALID_ACTION:
+            raise ValueError(f"action must be finite, got {np.asarray(action).tolist()}")
+        info = self._info()
+        terminated = event != EVENT_NONE
+        if terminated:
+            self._done = True
+            info["event"] = EVENT_NAMES[event]
+            info["terminal_penalty"] = float(self._out[stepper.O_PENALTY])
+        if self.render_mode is not None:
+            self._history.append((float(self._s[S_X]), float(self._s[S_Y])))
+            if self.render_mode == "human":
+                self.render()
+        return self._obs.copy(), float(self._out[stepper.O_REWARD]), terminated, False, info
+
+    def _info(self) -> dict[str, float]:
+        s = self._s
+        out = self._out
+        phi = float(self._cp[0])
+        y = float(s[S_Y])
+        v = float(s[S_V])
+        ground = float(out[stepper.O_GROUND])
+        reference = ground + self.terrain.clearance_ft
+        cost_time = phi * float(s[S_T])
+        cost_deviation = float(s[S_DEV])
+        return {
+            "x_ft": float(s[S_X]),
+            "altitude_ft": y,
+            "speed_fps": v,
+            "mach": v / self.aircraft.speed_of_sound_fps,
+            "flight_path_deg": float(s[S_GAMMA]) * _DEG,
+            "alpha_deg": float(out[stepper.O_ALPHA]) * _DEG,
+            "throttle": float(out[stepper.O_ETA]),
+            "time_s": float(s[S_T]),
+            "reference_altitude_ft": reference,
+            "ground_ft": ground,
+            "deviation_ft": y - reference,
+            "cost": cost_time + cost_deviation,
+            "cost_time": cost_time,
+            "cost_deviation": cost_deviation,
+        }
+
+    # ------------------------------------------------------------------ helpers
+    def alpha_limits_deg(self) -> tuple[float, float]:
+        """The g-limited alpha interval [deg] at the current state."""
+        lo, hi = alpha_limits(self._ac, float(self._s[S_Y]), float(self._s[S_V]))
+        return lo * _DEG, hi * _DEG
+
+    def controls_to_action(self, alpha_deg: float, throttle: float) -> np.ndarray:
+        """The action that commands alpha [deg] and throttle [-] (inverse of the mapping)."""
+        a0, a1 = stepper.controls_to_action(self._ac, math.radians(alpha_deg), float(throttle))
+        return np.array([a0, a1], dtype=np.float32)
+
+    def reference_altitude_ft(self, x_ft: float) -> float:
+        """F(x) [ft] of the current terrain."""
+        return float(terrain_eval(self._ta, float(x_ft))[0]) + self.terrain.clearance_ft
+
+    # ------------------------------------------------------------------ rendering
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        from tfenv.render import render_frame
+
+        frame, self._figure = render_frame(self, self._figure, human=self.render_mode == "human")
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self):
+        if self._figure is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._figure)
+            self._figure = None

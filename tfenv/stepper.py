@@ -1,0 +1,139 @@
+"""The compiled environment step, shared by the single and the vector environment.
+
+One call maps the action to the controls, applies the g-limiter, flies the step
+(:func:`tfenv.dynamics.advance`), prices it (:mod:`tfenv.cost`) and writes the next observation
+(:func:`tfenv.observation.observe`). The single environment calls :func:`env_step` once per
+``step``; the vector environment calls it for every aircraft of the batch.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tfenv._jit import njit
+from tfenv.aircraft import P_A0, P_ALPHA_MAX, P_ALPHA_MIN, alpha_limits
+from tfenv.cost import C_ELL, C_PHI, crash_penalty, terminal_penalty
+from tfenv.dynamics import (
+    EVENT_ARRIVED,
+    EVENT_NONE,
+    N_STATE,
+    S_DEV,
+    S_GAMMA,
+    S_T,
+    S_V,
+    S_X,
+    S_Y,
+    advance,
+)
+from tfenv.observation import N_FIXED, observe
+from tfenv.terrain import terrain_eval
+
+# Slots of the packed episode vector ``ep``.
+E_DT = 0  # agent step [s]
+E_SUBSTEPS = 1  # RK4 sub-steps per agent step [-]
+E_XF = 2  # final downrange [ft]
+E_STALL_MACH = 3  # stall limit [-]
+E_GAMMA_MAX = 4  # |gamma| limit [rad]
+E_CEILING = 5  # altitude ceiling [ft]
+E_MAX_DEVIATION = 6  # corridor half-width [ft], 0: off
+E_VF = 7  # required final speed [ft/s]
+E_GAMMA_F = 8  # required final flight-path angle [rad]
+E_YF = 9  # required final altitude F(Xf) [ft]
+E_PREVIEW_SPACING = 10  # preview spacing [ft]
+N_EPISODE = 11
+
+# Slots of the per-step output vector ``out``.
+O_REWARD = 0
+O_ALPHA = 1  # alpha flown [rad]
+O_ETA = 2  # throttle flown [-]
+O_PENALTY = 3  # terminal or crash penalty of this step [s of J]
+O_ALPHA_COMMANDED = 4  # alpha asked for by the action [rad]
+O_GROUND = 5  # G(x) at the end of the step [ft]
+N_OUT = 6
+
+#: Returned by env_step for a NaN or infinite action (the state is left untouched).
+INVALID_ACTION = -1
+
+
+@njit
+def action_to_controls(ac, a_alpha, a_throttle):
+    """Map clipped actions in [-1, 1] linearly to alpha in [alpha_min, alpha_max] [rad] and eta."""
+    p = ac[0]
+    lo = p[P_ALPHA_MIN]
+    hi = p[P_ALPHA_MAX]
+    return lo + 0.5 * (a_alpha + 1.0) * (hi - lo), 0.5 * (a_throttle + 1.0)
+
+
+@njit
+def controls_to_action(ac, alpha, eta):
+    """Inverse of :func:`action_to_controls`."""
+    p = ac[0]
+    lo = p[P_ALPHA_MIN]
+    hi = p[P_ALPHA_MAX]
+    return 2.0 * (alpha - lo) / (hi - lo) - 1.0, 2.0 * eta - 1.0
+
+
+@njit
+def reset_state(s, previous_action, y0, v0, gamma0):
+    """Start a flight at x = 0, t = 0 with zero cost; the 'previous action' is neutral."""
+    s[S_T] = 0.0
+    s[S_X] = 0.0
+    s[S_Y] = y0
+    s[S_V] = v0
+    s[S_GAMMA] = gamma0
+    s[S_DEV] = 0.0
+    previous_action[0] = 0.0
+    previous_action[1] = 0.0
+
+
+@njit
+def write_observation(ac, ta, ep, s, previous_action, low, high, obs):
+    observe(ac, ta, s, previous_action, ep[E_XF], ep[E_VF], ep[E_YF], ep[E_PREVIEW_SPACING],
+            low, high, obs)
+
+
+@njit
+def env_step(ac, ta, cp, ep, s, previous_action, action, low, high, obs, out):
+    """Advance one agent step. Returns the event code, or INVALID_ACTION.
+
+    ``out`` receives the reward (minus the increment of J and any penalty), the alpha and
+    throttle flown, the penalty, and the commanded alpha.
+    """
+    a_alpha = float(action[0])
+    a_throttle = float(action[1])
+    if not (math.isfinite(a_alpha) and math.isfinite(a_throttle)):
+        return INVALID_ACTION
+    a_alpha = min(max(a_alpha, -1.0), 1.0)
+    a_throttle = min(max(a_throttle, -1.0), 1.0)
+    alpha_cmd, eta = action_to_controls(ac, a_alpha, a_throttle)
+    lo, hi = alpha_limits(ac, s[S_Y], s[S_V])  # g-limiter, at the start of the step
+    alpha = min(max(alpha_cmd, lo), hi)
+    phi = cp[C_PHI]
+    cost_before = phi * s[S_T] + s[S_DEV]
+    event = advance(ac, ta, phi, cp[C_ELL], s, alpha, eta, ep[E_DT], int(ep[E_SUBSTEPS]), ep[E_XF],
+                    ep[E_STALL_MACH], ep[E_GAMMA_MAX], ep[E_CEILING], ep[E_MAX_DEVIATION])
+    penalty = 0.0
+    ground = terrain_eval(ta, s[S_X])[0]
+    if event == EVENT_ARRIVED:
+        penalty = terminal_penalty(cp, (s[S_V] - ep[E_VF]) / ac[0][P_A0],
+                                   s[S_GAMMA] - ep[E_GAMMA_F], s[S_Y] - ep[E_YF])
+    elif event != EVENT_NONE:
+        penalty = crash_penalty(cp, s[S_X], ep[E_XF], s[S_Y] - ground - ta[2])
+    out[O_REWARD] = -(phi * s[S_T] + s[S_DEV] - cost_before) - penalty
+    out[O_ALPHA] = alpha
+    out[O_ETA] = eta
+    out[O_PENALTY] = penalty
+    out[O_ALPHA_COMMANDED] = alpha_cmd
+    out[O_GROUND] = ground
+    previous_action[0] = a_alpha
+    previous_action[1] = a_throttle
+    write_observation(ac, ta, ep, s, previous_action, low, high, obs)
+    return event
+
+
+def empty_buffers(preview_points: int):
+    """Fresh state, previous-action, observation and output buffers for one aircraft."""
+    return (np.zeros(N_STATE), np.zeros(2), np.zeros(N_FIXED + preview_points, np.float32),
+            np.zeros(N_OUT))

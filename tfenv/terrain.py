@@ -1,0 +1,430 @@
+"""Terrain profiles: a clamped cubic spline through digitized ground points (SPEC section 4).
+
+A :class:`Terrain` holds the ground G(x) and the set clearance; the reference profile that the
+aircraft must follow is F(x) = G(x) + clearance. Terrains come from the shipped paper scenario
+(:func:`tfenv.scenarios.paper_terrain`), from a CSV of ``x_ft,ground_ft``
+(:meth:`Terrain.from_csv`), or from the seeded procedural :class:`TerrainGenerator`, whose frozen
+``train`` and ``test`` splits only hold terrains that the aircraft can follow.
+
+The spline is kept as breakpoints and local power-basis coefficients so that the compiled kernel
+:func:`terrain_eval` evaluates G, G' and G'' in a few floating-point operations.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import math
+import os
+from typing import NamedTuple
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from tfenv._jit import njit
+
+__all__ = [
+    "Terrain",
+    "TerrainArrays",
+    "TerrainGenerator",
+    "terrain_eval",
+    "flyability_bounds",
+    "SPLITS",
+]
+
+
+class TerrainArrays(NamedTuple):
+    """A terrain packed for the compiled kernels."""
+
+    knots_ft: np.ndarray  # (n,) breakpoints x_i [ft], strictly increasing
+    coeffs: np.ndarray  # (n - 1, 4): G = c0 + c1 s + c2 s^2 + c3 s^3, s = x - x_i [ft]
+    clearance_ft: float  # F - G [ft]
+
+
+@njit
+def terrain_eval(ta, x):
+    """Ground G(x) [ft], slope G'(x) [-] and curvature G''(x) [1/ft] at downrange x [ft].
+
+    Beyond the end points the ground continues along the end tangent (G'' = 0), so a preview that
+    looks past the final downrange stays defined.
+    """
+    knots = ta[0]
+    c = ta[1]
+    n = knots.shape[0]
+    if x <= knots[0]:
+        s = x - knots[0]
+        return c[0, 0] + c[0, 1] * s, c[0, 1], 0.0
+    if x >= knots[n - 1]:
+        i = n - 2
+        h = knots[n - 1] - knots[i]
+        g_end = c[i, 0] + h * (c[i, 1] + h * (c[i, 2] + h * c[i, 3]))
+        slope_end = c[i, 1] + h * (2.0 * c[i, 2] + 3.0 * h * c[i, 3])
+        return g_end + slope_end * (x - knots[n - 1]), slope_end, 0.0
+    lo = 0
+    hi = n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if knots[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    s = x - knots[lo]
+    c0 = c[lo, 0]
+    c1 = c[lo, 1]
+    c2 = c[lo, 2]
+    c3 = c[lo, 3]
+    return (
+        c0 + s * (c1 + s * (c2 + s * c3)),
+        c1 + s * (2.0 * c2 + 3.0 * s * c3),
+        2.0 * c2 + 6.0 * s * c3,
+    )
+
+
+def _as_points(x_ft, ground_ft) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        x = np.asarray(x_ft, dtype=float)
+        g = np.asarray(ground_ft, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"terrain points must be numbers: {exc}") from None
+    if x.ndim != 1 or g.ndim != 1:
+        raise ValueError(f"terrain x and ground must be 1-D, got shapes {x.shape} and {g.shape}")
+    if x.shape != g.shape:
+        raise ValueError(
+            f"terrain x and ground must have the same length, got {x.size} and {g.size}"
+        )
+    if x.size < 4:
+        raise ValueError(f"a terrain needs at least 4 points for a cubic spline, got {x.size}")
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(g))):
+        raise ValueError("terrain x and ground must be finite (no NaN or inf)")
+    steps = np.diff(x)
+    if not np.all(steps > 0):
+        bad = int(np.argmax(steps <= 0))
+        raise ValueError(
+            "terrain x must be strictly increasing, got "
+            f"x[{bad}] = {x[bad]:g} followed by x[{bad + 1}] = {x[bad + 1]:g}"
+        )
+    if x[0] != 0.0:
+        raise ValueError(f"terrain x must start at 0 ft (the initial downrange), got {x[0]:g}")
+    return x, g
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Terrain:
+    """Ground profile G(x) through digitized points, and the clearance that defines F = G + c.
+
+    Parameters
+    ----------
+    x_ft : array_like
+        Downrange of the points [ft], strictly increasing, starting at 0; the last point is the
+        final downrange Xf.
+    ground_ft : array_like
+        Ground elevation at the points [ft].
+    clearance_ft : float
+        Set clearance above the ground [ft], F(x) = G(x) + clearance_ft. Default 200 ft (the
+        paper's scenario).
+    end_slopes : tuple of float
+        Clamped slopes dG/dx at x = 0 and x = Xf [-]. Default zero (SPEC section 4).
+    name : str
+        A label for plots and reports.
+
+    Raises
+    ------
+    ValueError
+        Fewer than 4 points, x not strictly increasing or not starting at 0, non-finite values,
+        a negative clearance.
+    """
+
+    x_ft: np.ndarray
+    ground_ft: np.ndarray
+    clearance_ft: float = 200.0
+    end_slopes: tuple[float, float] = (0.0, 0.0)
+    name: str = "terrain"
+
+    def __post_init__(self):
+        x, g = _as_points(self.x_ft, self.ground_ft)
+        x.setflags(write=False)
+        g.setflags(write=False)
+        object.__setattr__(self, "x_ft", x)
+        object.__setattr__(self, "ground_ft", g)
+        clearance = float(self.clearance_ft)
+        if not (math.isfinite(clearance) and clearance >= 0):
+            raise ValueError(f"clearance_ft must be a finite number >= 0, got {self.clearance_ft!r}")
+        object.__setattr__(self, "clearance_ft", clearance)
+        s0, s1 = (float(s) for s in self.end_slopes)
+        if not (math.isfinite(s0) and math.isfinite(s1)):
+            raise ValueError(f"end_slopes must be finite, got {self.end_slopes!r}")
+        object.__setattr__(self, "end_slopes", (s0, s1))
+        spline = CubicSpline(x, g, bc_type=((1, s0), (1, s1)))
+        coeffs = np.ascontiguousarray(spline.c[::-1].T)  # scipy: highest power first
+        coeffs.setflags(write=False)
+        object.__setattr__(self, "_spline", spline)
+        object.__setattr__(self, "_arrays", TerrainArrays(x, coeffs, clearance))
+
+    # ---------------------------------------------------------------- construction
+    @classmethod
+    def from_csv(cls, path, clearance_ft: float = 200.0, **kwargs) -> "Terrain":
+        """Read a terrain from a CSV file with a header and the columns ``x_ft`` and ``ground_ft``.
+
+        Raises
+        ------
+        ValueError
+            A missing column, a non-numeric or empty cell, or points that fail :class:`Terrain`'s
+            checks; the message names the file and the line.
+        FileNotFoundError
+            The file does not exist.
+        """
+        path = os.fspath(path)
+        with open(path, newline="", encoding="utf-8") as handle:
+            reader = csv.DictReader(handle)
+            header = [name.strip() for name in (reader.fieldnames or [])]
+            missing = [col for col in ("x_ft", "ground_ft") if col not in header]
+            if missing:
+                raise ValueError(
+                    f"{path}: terrain CSV needs the columns x_ft and ground_ft, "
+                    f"missing {', '.join(missing)} (header: {header})"
+                )
+            reader.fieldnames = header
+            xs, gs = [], []
+            for row in reader:
+                line = reader.line_num
+                for column, target in (("x_ft", xs), ("ground_ft", gs)):
+                    cell = row.get(column)
+                    try:
+                        target.append(float(cell))
+                    except (TypeError, ValueError):
+                        raise ValueError(
+                            f"{path}, line {line}: column {column} must be a number, got {cell!r}"
+                        ) from None
+        kwargs.setdefault("name", os.path.splitext(os.path.basename(path))[0])
+        return cls(np.array(xs), np.array(gs), clearance_ft=clearance_ft, **kwargs)
+
+    def to_csv(self, path) -> None:
+        """Write the points as a CSV that :meth:`from_csv` reads back."""
+        with open(path, "w", newline="", encoding="utf-8") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(["x_ft", "ground_ft"])
+            for x, g in zip(self.x_ft, self.ground_ft):
+                writer.writerow([repr(float(x)), repr(float(g))])
+
+    def with_clearance(self, clearance_ft: float) -> "Terrain":
+        """The same ground with another clearance."""
+        return dataclasses.replace(self, clearance_ft=clearance_ft)
+
+    # ---------------------------------------------------------------- evaluation
+    @property
+    def length_ft(self) -> float:
+        """Final downrange Xf [ft]."""
+        return float(self.x_ft[-1])
+
+    def arrays(self) -> TerrainArrays:
+        """The packed form for the compiled kernels."""
+        return self._arrays
+
+    def ground(self, x_ft, derivative: int = 0) -> np.ndarray:
+        """G(x) [ft] or its derivative (1: slope [-], 2: curvature [1/ft]) at x [ft].
+
+        Inside [0, Xf] this is the spline; beyond, the end tangent (as :func:`terrain_eval`).
+        """
+        x = np.asarray(x_ft, dtype=float)
+        x0, x1 = 0.0, self.length_ft
+        inside = np.clip(x, x0, x1)
+        value = self._spline(inside, derivative)
+        if derivative == 0:
+            value = value + np.where(x < x0, (x - x0) * self.end_slopes[0], 0.0)
+            value = value + np.where(x > x1, (x - x1) * self.end_slopes[1], 0.0)
+        elif derivative == 2:
+            value = np.where((x < x0) | (x > x1), 0.0, value)
+        elif derivative != 1:
+            raise ValueError(f"derivative must be 0, 1 or 2, got {derivative}")
+        return value
+
+    def reference(self, x_ft, derivative: int = 0) -> np.ndarray:
+        """F(x) = G(x) + clearance [ft], or its derivatives (SPEC section 4)."""
+        value = self.ground(x_ft, derivative)
+        return value + self.clearance_ft if derivative == 0 else value
+
+    def max_slope(self) -> float:
+        """max |G'| over [0, Xf] [-], exact (G' is piecewise quadratic)."""
+        c = self._arrays.coeffs
+        h = np.diff(self.x_ft)
+        candidates = [np.abs(c[:, 1]), np.abs(c[:, 1] + h * (2 * c[:, 2] + 3 * h * c[:, 3]))]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_star = np.where(c[:, 3] != 0, -c[:, 2] / (3 * c[:, 3]), -1.0)
+        inside = (s_star > 0) & (s_star < h)
+        vertex = np.abs(c[:, 1] + s_star * (2 * c[:, 2] + 3 * s_star * c[:, 3]))
+        candidates.append(np.where(inside, vertex, 0.0))
+        return float(np.max(candidates))
+
+    def max_curvature(self) -> float:
+        """max |G''| over [0, Xf] [1/ft], exact (G'' is piecewise linear)."""
+        c = self._arrays.coeffs
+        h = np.diff(self.x_ft)
+        return float(max(np.abs(2 * c[:, 2]).max(), np.abs(2 * c[:, 2] + 6 * h * c[:, 3]).max()))
+
+    def fingerprint(self) -> str:
+        """A content hash (SHA-256 hex) of the points, clearance and end slopes."""
+        digest = hashlib.sha256()
+        digest.update(self.x_ft.tobytes())
+        digest.update(self.ground_ft.tobytes())
+        digest.update(np.array([self.clearance_ft, *self.end_slopes]).tobytes())
+        return digest.hexdigest()
+
+    def __eq__(self, other):
+        if not isinstance(other, Terrain):
+            return NotImplemented
+        return self.fingerprint() == other.fingerprint()
+
+    def __hash__(self):
+        return hash(self.fingerprint())
+
+    def __reduce__(self):
+        return (
+            Terrain,
+            (np.array(self.x_ft), np.array(self.ground_ft), self.clearance_ft, self.end_slopes,
+             self.name),
+        )
+
+    def __repr__(self):
+        return (
+            f"Terrain(name={self.name!r}, points={self.x_ft.size}, length_ft={self.length_ft:g}, "
+            f"clearance_ft={self.clearance_ft:g})"
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# Procedural terrains
+# --------------------------------------------------------------------------------------------
+
+#: The frozen splits: name -> (seed key, number of terrains). Changing either changes every
+#: terrain of the split; bump GENERATOR_VERSION with any change to :meth:`TerrainGenerator.sample`.
+SPLITS = {"train": (0x7472, 10_000), "test": (0x7465, 100)}
+GENERATOR_VERSION = 1
+
+
+def flyability_bounds(
+    aircraft=None,
+    mach_range: tuple[float, float] = (0.5, 1.3),
+    max_altitude_ft: float = 3000.0,
+    max_slope: float = 0.10,
+    margin_g: float = 1.0,
+) -> tuple[float, float]:
+    """Slope and curvature bounds under which the aircraft can fly F exactly.
+
+    Following F at speed v needs the load factor (from Eq. (37) with the thrust term dropped)
+
+    .. math:: n = \\cos\\gamma + \\frac{v^2}{g} \\cos^3\\gamma \\, F''(x),
+              \\qquad \\gamma = \\arctan F'(x).
+
+    With :math:`|F'| \\le s` and :math:`|F''| \\le \\kappa`, n lies in
+    :math:`[\\cos(\\arctan s) - v^2\\kappa/g,\\ 1 + v^2\\kappa/g]`. This function returns the
+    largest :math:`\\kappa` for which that interval keeps ``margin_g`` inside the available load
+    factor at every speed in ``mach_range`` and every altitude up to ``max_altitude_ft``; the
+    available load factor is the g-limit [n_min, n_max] narrowed by the lift at the alpha bounds.
+
+    Returns
+    -------
+    (max_slope, max_curvature_per_ft)
+    """
+    from tfenv.aircraft import Aircraft  # local: terrain does not depend on the aircraft module
+
+    ac = aircraft if aircraft is not None else Aircraft()
+    if not (0 < mach_range[0] <= mach_range[1]):
+        raise ValueError(f"mach_range must satisfy 0 < low <= high, got {mach_range}")
+    cos_gamma = math.cos(math.atan(max_slope))
+    kappa = math.inf
+    for mach in np.linspace(mach_range[0], mach_range[1], 41):
+        v = mach * ac.speed_of_sound_fps
+        cla = float(np.polyval(ac.lift_slope_coeffs[::-1], mach))
+        for y in (0.0, max_altitude_ft):
+            rho = ac.sea_level_density_slug_ft3 * math.exp(-y / ac.density_scale_height_ft)
+            lift_per_rad = 0.5 * rho * v * v * ac.wing_area_ft2 * cla / ac.weight_lb
+            n_hi = min(ac.load_factor_max_g, lift_per_rad * math.radians(ac.alpha_max_deg))
+            n_lo = max(ac.load_factor_min_g, lift_per_rad * math.radians(ac.alpha_min_deg))
+            v2_over_g = v * v / ac.gravity_fps2
+            kappa = min(kappa, (n_hi - margin_g - 1.0) / v2_over_g,
+                        (cos_gamma - n_lo - margin_g) / v2_over_g)
+    if kappa <= 0:
+        raise ValueError(
+            f"no curvature is flyable with margin {margin_g} g over Mach {mach_range}: "
+            "the aircraft's load-factor range is too narrow"
+        )
+    return max_slope, kappa
+
+
+@dataclasses.dataclass(frozen=True)
+class TerrainGenerator:
+    """Seeded procedural ground profiles: hills and valleys with zero end slopes.
+
+    Knots are laid at jittered spacings drawn from ``knot_spacing_ft``; their heights follow a
+    mean-reverting random walk of standard deviation ``relief_ft``; a clamped cubic spline joins
+    them. The relief is then scaled down, if needed, until the exact maximum slope and curvature
+    stay within ``max_slope`` and ``max_curvature_per_ft`` (by default
+    :func:`flyability_bounds`: the paper aircraft follows such a terrain exactly at any speed in
+    Mach 0.5-1.3 with 1 g to spare), and the profile is shifted so that its lowest ground is 0 ft.
+
+    Every terrain is a pure function of (split, index): :meth:`sample` seeds a fresh
+    ``numpy.random.Generator`` with the split's key and the index, so the splits are frozen and
+    disjoint by construction.
+    """
+
+    length_ft: tuple[float, float] = (50_000.0, 80_000.0)  # range of Xf [ft]
+    knot_spacing_ft: tuple[float, float] = (3_000.0, 7_000.0)  # range of knot spacings [ft]
+    relief_ft: tuple[float, float] = (150.0, 500.0)  # range of the height std [ft]
+    clearance_ft: float = 200.0  # F - G [ft]
+    max_slope: float | None = None  # [-]; None: flyability_bounds()
+    max_curvature_per_ft: float | None = None  # [1/ft]; None: flyability_bounds()
+
+    def __post_init__(self):
+        for name in ("length_ft", "knot_spacing_ft", "relief_ft"):
+            lo, hi = getattr(self, name)
+            if not (0 < lo <= hi and math.isfinite(hi)):
+                raise ValueError(f"TerrainGenerator.{name} must satisfy 0 < low <= high, got {(lo, hi)}")
+        if self.knot_spacing_ft[1] * 3 > self.length_ft[0]:
+            raise ValueError("TerrainGenerator.knot_spacing_ft is too long for length_ft: need >= 4 knots")
+        slope, kappa = flyability_bounds()
+        if self.max_slope is None:
+            object.__setattr__(self, "max_slope", slope)
+        if self.max_curvature_per_ft is None:
+            object.__setattr__(self, "max_curvature_per_ft", kappa)
+
+    def sample(self, split: str = "train", index: int = 0) -> Terrain:
+        """Terrain number ``index`` of the frozen ``split`` ('train' or 'test')."""
+        if split not in SPLITS:
+            raise ValueError(f"unknown terrain split {split!r}; choose one of {sorted(SPLITS)}")
+        key, size = SPLITS[split]
+        index = int(index)
+        if not 0 <= index < size:
+            raise ValueError(f"terrain index must be in [0, {size}) for split {split!r}, got {index}")
+        rng = np.random.default_rng([GENERATOR_VERSION, key, index])
+        length = rng.uniform(*self.length_ft)
+        xs = [0.0]
+        while True:
+            step = rng.uniform(*self.knot_spacing_ft)
+            if xs[-1] + step >= length - 0.5 * self.knot_spacing_ft[0]:
+                break
+            xs.append(xs[-1] + step)
+        xs.append(length)
+        x = np.array(xs)
+        relief = rng.uniform(*self.relief_ft)
+        heights = np.empty(x.size)
+        level = rng.normal()
+        for i in range(x.size):
+            level = 0.5 * level + math.sqrt(1 - 0.25) * rng.normal()  # AR(1), unit variance
+            heights[i] = relief * level
+        raw = Terrain(x, heights, clearance_ft=self.clearance_ft)
+        scale = min(
+            1.0,
+            0.98 * self.max_slope / max(raw.max_slope(), 1e-12),
+            0.98 * self.max_curvature_per_ft / max(raw.max_curvature(), 1e-12),
+        )
+        ground = heights * scale
+        shaped = Terrain(x, ground, clearance_ft=self.clearance_ft)
+        lowest = float(shaped.ground(np.linspace(0, length, 2001)).min())
+        return Terrain(x, ground - lowest, clearance_ft=self.clearance_ft,
+                       name=f"{split}-{index:05d}")
+
+    def split_size(self, split: str) -> int:
+        if split not in SPLITS:
+            raise ValueError(f"unknown terrain split {split!r}; choose one of {sorted(SPLITS)}")
+        return SPLITS[split][1]
