@@ -1,0 +1,131 @@
+"""A classical terrain-following controller: inverse dynamics with PD feedback and an energy cut.
+
+No learning. From the observation alone (decoded with the scales of :mod:`tfenv.observation`) it
+
+1. commands the curvature of the path along x that tracks F with critically damped feedback,
+
+   .. math:: z''_c = F'' + k_1 (F' - \\tan\\gamma) + k_0 (F - y),
+             \\qquad k_0 = (\\omega / v)^2,\\ k_1 = 2 \\zeta \\omega / v,
+
+2. turns it into the load factor of the flight-path equation along x (Lu & Pierson 1995,
+   Eq. (35)/(37) with gamma = atan z'):
+   :math:`n = \\cos\\gamma + (v^2/g) \\cos^3\\gamma \\, z''_c`, and solves
+   :math:`T \\sin\\alpha + L(\\alpha) = W n` for alpha by Newton's method;
+
+3. flies full throttle until the energy left after a coast to Xf, estimated with the drag of
+   level flight at the mean of the present and final speeds, just meets the terminal energy
+   :math:`v_f^2/2 + g F(X_f)`, then cuts to zero (bang-bang, with hysteresis). This is the
+   full-then-zero structure of the paper's optima.
+
+It is the bar a learned policy must clear and a source of demonstrations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from tfenv.aircraft import Aircraft, aero_forces, lift_slope, max_thrust
+from tfenv.observation import (
+    ALTITUDE_SCALE_FT,
+    ANGLE_SCALE_RAD,
+    DEVIATION_SCALE_FT,
+    DISTANCE_SCALE_FT,
+)
+from tfenv.scenarios import paper_aircraft
+
+__all__ = ["ClassicalController"]
+
+
+@dataclasses.dataclass
+class ClassicalController:
+    """Inverse-dynamics tracking of F with a timed throttle cut.
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+        The model the controller inverts; the paper aircraft by default.
+    bandwidth_rad_s : float
+        Natural frequency omega of the altitude tracking loop [rad/s].
+    damping : float
+        Damping ratio zeta of the tracking loop [-].
+    coast_drag_factor : float
+        Multiplier on the estimated coast drag (1: level-flight drag) [-].
+    final_speed_fps : float
+        vf [ft/s] the throttle cut aims for. Default Mach 1.0 (SPEC section 5).
+    relight_margin : float
+        Hysteresis: after a cut, full throttle again only if the predicted arrival energy falls
+        short by more than this fraction of the terminal kinetic energy [-].
+    """
+
+    aircraft: Aircraft = dataclasses.field(default_factory=paper_aircraft)
+    bandwidth_rad_s: float = 0.8
+    damping: float = 1.0
+    coast_drag_factor: float = 1.0
+    final_speed_fps: float = 1114.9
+    relight_margin: float = 0.02
+
+    def __post_init__(self):
+        self._ac = self.aircraft.arrays()
+        a = self.aircraft
+        self._alpha_lo = math.radians(a.alpha_min_deg)
+        self._alpha_hi = math.radians(a.alpha_max_deg)
+        span = self._alpha_hi - self._alpha_lo
+        self._to_action = lambda alpha: 2.0 * (alpha - self._alpha_lo) / span - 1.0
+
+    def controls(self, obs: np.ndarray) -> tuple[float, float]:
+        """(alpha [rad], throttle [-]) for one observation."""
+        a = self.aircraft
+        g = a.gravity_fps2
+        deviation = DEVIATION_SCALE_FT * math.sinh(float(obs[0]))
+        v = float(obs[2]) * a.speed_of_sound_fps
+        gamma = float(obs[3]) * ANGLE_SCALE_RAD
+        slope = math.tan(gamma - float(obs[4]) * ANGLE_SCALE_RAD)
+        curvature = math.sinh(float(obs[5])) * g / (v * v)
+        to_go = DISTANCE_SCALE_FT * math.sinh(float(obs[7]))
+        final_altitude_error = DEVIATION_SCALE_FT * math.sinh(float(obs[9]))
+        previous_throttle = 0.5 * (float(obs[11]) + 1.0)
+        y = ALTITUDE_SCALE_FT * math.sinh(float(obs[12]))
+
+        # Throttle: coast when the energy left after a coast meets the terminal energy.
+        vf = self.final_speed_fps
+        y_final = y - final_altitude_error
+        v_mean = 0.5 * (v + vf)
+        y_mean = 0.5 * (y + y_final)
+        qs_cla = 0.5 * a.sea_level_density_slug_ft3 * math.exp(-y_mean / a.density_scale_height_ft) \
+            * v_mean * v_mean * a.wing_area_ft2 * lift_slope(self._ac, v_mean / a.speed_of_sound_fps)
+        alpha_level = a.weight_lb / qs_cla
+        drag = aero_forces(self._ac, y_mean, v_mean, alpha_level)[1]
+        energy_left = 0.5 * v * v + g * y - self.coast_drag_factor * drag / a.mass_slug * to_go
+        energy_needed = 0.5 * vf * vf + g * y_final
+        margin = self.relight_margin * 0.5 * vf * vf if previous_throttle < 0.5 else 0.0
+        eta = 1.0 if energy_left < energy_needed - margin else 0.0
+
+        # Angle of attack: inverse dynamics on the commanded path curvature.
+        omega = self.bandwidth_rad_s / v
+        z2 = curvature + 2.0 * self.damping * omega * (slope - math.tan(gamma)) \
+            - omega * omega * deviation
+        cg = math.cos(gamma)
+        n_required = cg + v * v / g * cg ** 3 * z2
+        thrust = eta * max_thrust(self._ac, v / a.speed_of_sound_fps, y)
+        lift_per_rad = aero_forces(self._ac, y, v, 1.0)[0]  # L is linear in alpha, Eq. (40)
+        alpha = a.weight_lb * n_required / (thrust + lift_per_rad)
+        for _ in range(3):  # Newton on T sin(alpha) + L(alpha) - W n = 0
+            residual = thrust * math.sin(alpha) + lift_per_rad * alpha - a.weight_lb * n_required
+            alpha -= residual / (thrust * math.cos(alpha) + lift_per_rad)
+        alpha = min(max(alpha, self._alpha_lo), self._alpha_hi)
+        return alpha, eta
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """The action for one observation."""
+        alpha, eta = self.controls(obs)
+        return np.array([self._to_action(alpha), 2.0 * eta - 1.0], dtype=np.float32)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """Stable-Baselines3's ``predict`` signature; accepts one observation or a batch."""
+        obs = np.asarray(observation, dtype=np.float64)
+        if obs.ndim == 1:
+            return self.act(obs), state
+        return np.stack([self.act(row) for row in obs]), state
