@@ -1,0 +1,127 @@
+"""Learning aids: wrappers used only in training, and the policies they imply at evaluation.
+
+Every learned policy is evaluated in the plain environment (default arguments, the env's own
+reward). An aid that changes what the agent outputs (the residual action) therefore comes with
+a policy class that reproduces the same mapping from observation to action outside the wrapper.
+
+- :class:`RandomStarts`: a curriculum of start states, drawn at every reset from a box that
+  contains the initial states of all three paper cases (height above F(0), Mach), so that one
+  policy learns to fly paper-1, paper-2 and paper-3. The optimum of each start is unchanged.
+- :class:`ResidualClassical`: the agent's action is a bounded correction added to the classical
+  controller's action, ``clip(a_classical(obs) + scale * a, -1, 1)``; a zero action flies the
+  classical controller exactly. :class:`ResidualPolicy` is the same mapping at evaluation.
+
+Both wrappers can be named in the zoo's ``env_wrapper`` key of a hyperparameter file.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from baselines.classical import ClassicalController
+
+__all__ = ["RandomStarts", "ResidualClassical", "ResidualPolicy", "AIDS"]
+
+# Aid name -> env_wrapper entries appended to the hyperparameter file's (zoo format).
+AIDS = {
+    "none": [],
+    "residual": [{"baselines.aids.ResidualClassical": {"scale": 0.3}}],
+}
+
+
+class RandomStarts(gym.Wrapper):
+    """Start each episode at a random height above F(0) and a random Mach number.
+
+    Parameters
+    ----------
+    env : gym.Env
+        A ``TerrainFollow`` environment.
+    height_above_reference_ft : (float, float)
+        Range of y0 - F(0) [ft]; the paper cases start at 0 ft (paper-1, paper-3) and 300 ft
+        (paper-2).
+    mach : (float, float)
+        Range of the initial Mach number [-]; the paper cases start at 0.5 and 1.45.
+    seed : int, None
+        Seed of the wrapper's own generator (also re-seeded by ``reset(seed=...)``).
+    """
+
+    def __init__(self, env, height_above_reference_ft=(0.0, 300.0), mach=(0.5, 1.45),
+                 seed: int | None = None):
+        super().__init__(env)
+        self.height_above_reference_ft = tuple(float(v) for v in height_above_reference_ft)
+        self.mach = tuple(float(v) for v in mach)
+        self._rng = np.random.default_rng(seed)
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        options = dict(options or {})
+        if not options:
+            base = self.env.unwrapped
+            reference0 = base.reference_altitude_ft(0.0)
+            options = {
+                "initial_altitude_ft": reference0 + float(self._rng.uniform(*self.height_above_reference_ft)),
+                "initial_mach": float(self._rng.uniform(*self.mach)),
+            }
+        return self.env.reset(seed=seed, options=options)
+
+
+def classical_for(env) -> ClassicalController:
+    """The classical controller matched to ``env``'s aircraft and terminal speed."""
+    base = env.unwrapped
+    return ClassicalController(aircraft=base.aircraft,
+                               final_speed_fps=base.scenario.final_speed_fps)
+
+
+class ResidualClassical(gym.Wrapper):
+    """The agent's action corrects the classical controller's: ``clip(a_c + scale * a, -1, 1)``.
+
+    Parameters
+    ----------
+    env : gym.Env
+        A ``TerrainFollow`` environment.
+    scale : float
+        Authority of the correction, in units of the action range [-].
+    """
+
+    def __init__(self, env, scale: float = 0.3):
+        super().__init__(env)
+        if not scale > 0:
+            raise ValueError(f"scale must be > 0, got {scale!r}")
+        self.scale = float(scale)
+        self.controller = classical_for(env)
+        self._obs = None
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._obs = obs
+        return obs, info
+
+    def step(self, action):
+        full = residual_action(self.controller, self._obs, action, self.scale)
+        obs, reward, terminated, truncated, info = self.env.step(full)
+        self._obs = obs
+        return obs, reward, terminated, truncated, info
+
+
+def residual_action(controller, obs, action, scale: float) -> np.ndarray:
+    base = controller.act(np.asarray(obs, dtype=np.float64))
+    return np.clip(base + scale * np.asarray(action, dtype=np.float64), -1.0, 1.0).astype(np.float32)
+
+
+class ResidualPolicy:
+    """A policy trained under :class:`ResidualClassical`, flown in the plain environment."""
+
+    def __init__(self, policy, controller: ClassicalController, scale: float):
+        self.policy = policy
+        self.controller = controller
+        self.scale = float(scale)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        action, state = self.policy.predict(observation, state, episode_start, deterministic)
+        obs = np.asarray(observation)
+        if obs.ndim == 1:
+            return residual_action(self.controller, obs, action, self.scale), state
+        return np.stack([residual_action(self.controller, o, a, self.scale)
+                         for o, a in zip(obs, action)]), state

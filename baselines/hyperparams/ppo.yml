@@ -1,0 +1,32 @@
+# PPO on TerrainFollow-v0, in rl-baselines3-zoo's format:
+#   python -m rl_zoo3.train --algo ppo --env TerrainFollow-v0 --gym-packages tfenv \
+#       --conf-file baselines/hyperparams/ppo.yml
+# tfbench train reads the same keys. Training-only aids (evaluation always flies the plain env):
+#   env_kwargs.max_deviation_ft: the deviation corridor ends an episode 300 ft off F;
+#   RandomStarts: start states drawn around the three paper cases' (one policy flies all three).
+# Keys "TerrainFollow-v0/<aid>" hold the variants of `tfbench train --aid <aid>` (the zoo
+# ignores them).
+TerrainFollow-v0: &ppo_defaults
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  n_envs: 8
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.995}"
+  env_kwargs:
+    max_deviation_ft: 300.0
+  env_wrapper:
+    - baselines.aids.RandomStarts
+  n_steps: 512
+  batch_size: 256
+  gamma: 0.995
+  gae_lambda: 0.95
+  n_epochs: 10
+  learning_rate: !!float 3e-4
+  ent_coef: 0.0
+  clip_range: 0.2
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"
+
+TerrainFollow-v0/residual:
+  <<: *ppo_defaults
+  n_timesteps: !!float 3e5
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-2.0)"

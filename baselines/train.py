@@ -1,0 +1,481 @@
+"""``tfbench train``: PPO and SAC with zoo-format hyperparameters, checkpoints and resume.
+
+A run directory holds everything a run is:
+
+==========================  ===========================================================
+``settings.json``           the :class:`TrainSettings` and the resolved hyperparameters
+``checkpoint/``             the last checkpoint: ``model.zip``, ``vecnormalize.pkl``,
+                            ``replay_buffer.pkl`` (SAC) and ``state.json`` (written last:
+                            a checkpoint exists only once its ``state.json`` does)
+``model.zip``               the final model, ``vecnormalize.pkl`` its observation statistics
+``learning_curve.csv``      periodic evaluation: steps, wall time, J and events per paper case
+``monitor/``, ``tb/``       SB3 Monitor files and TensorBoard logs
+``done.json``               written at the end: steps, wall time
+==========================  ===========================================================
+
+``--resume`` continues from ``checkpoint/`` with the step counter, the normalization
+statistics, the replay buffer and the learning curve so far.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import importlib
+import io
+import json
+import math
+import os
+import pickle
+import shutil
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import tfenv  # noqa: F401  (registers the environments)
+from baselines.cli import UserError
+from baselines.io import atomic_path, write_json, write_text
+
+__all__ = ["TrainSettings", "train", "load_hyperparams", "load_run_policy", "ALGOS", "ENV_IDS"]
+
+ALGOS = ("ppo", "sac")
+ENV_IDS = ("TerrainFollow-v0", "TerrainFollowRandom-v0")
+HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
+_CURVE_FIELDS = ("steps", "wall_time_s", "episodes")
+
+
+@dataclasses.dataclass
+class TrainSettings:
+    """Settings of one training run (the hyperparameters live in the YAML file)."""
+
+    algo: str = "ppo"
+    """``ppo`` or ``sac``."""
+    env_id: str = "TerrainFollow-v0"
+    """Gymnasium id of the training environment."""
+    aid: str = "none"
+    """Learning aid: ``none`` or ``residual`` (see :mod:`baselines.aids`)."""
+    seed: int = 0
+    """Seed of the environments, the networks and the sampling."""
+    timesteps: int | None = None
+    """Environment steps in total; None: the file's ``n_timesteps``."""
+    out: str = "runs"
+    """Parent directory of the run directory."""
+    name: str | None = None
+    """Run directory name; None: ``<algo>-<aid>-seed<seed>``."""
+    hyperparams: str | None = None
+    """YAML file; None: ``baselines/hyperparams/<algo>.yml``."""
+    eval_freq: int = 50_000
+    """Evaluate on the three paper cases every this many steps (0: never)."""
+    checkpoint_freq: int = 50_000
+    """Write a checkpoint every this many steps (0: only at the end)."""
+    resume: bool = False
+    """Continue from the run directory's last checkpoint."""
+    progress_bar: bool = False
+    """Show SB3's progress bar."""
+    torch_threads: int = 1
+    """``torch.set_num_threads``: 1 keeps runs reproducible and leaves cores to others."""
+
+    @property
+    def run_dir(self) -> Path:
+        return Path(self.out) / (self.name or f"{self.algo}-{self.aid}-seed{self.seed}")
+
+
+# ---------------------------------------------------------------- hyperparameters
+def _eval_kwargs(text):
+    """Evaluate a zoo-style ``"dict(...)"`` string (``nn`` is torch.nn)."""
+    if not isinstance(text, str):
+        return text
+    import torch.nn as nn
+
+    return eval(text, {"__builtins__": {}}, {"dict": dict, "nn": nn})  # noqa: S307 (our own file)
+
+
+def load_hyperparams(algo: str, env_id: str, aid: str = "none", path=None) -> dict:
+    """The zoo-format hyperparameters of ``algo`` on ``env_id`` with the aid's variant applied."""
+    import yaml
+
+    from baselines.aids import AIDS
+
+    if algo not in ALGOS:
+        raise UserError(f"unknown algo {algo!r}; choose one of {', '.join(ALGOS)}")
+    if env_id not in ENV_IDS:
+        raise UserError(f"unknown environment {env_id!r}; choose one of {', '.join(ENV_IDS)}")
+    if aid not in AIDS:
+        raise UserError(f"unknown aid {aid!r}; choose one of {', '.join(AIDS)}")
+    path = Path(path) if path else HYPERPARAMS_DIR / f"{algo}.yml"
+    with open(path, encoding="utf-8") as handle:
+        table = yaml.safe_load(handle)
+    key = env_id if aid == "none" else f"{env_id}/{aid}"
+    if key not in table:
+        if env_id not in table:
+            raise UserError(f"{path} has no hyperparameters for {env_id!r}")
+        key = env_id
+    params = dict(table[key])
+    params["env_wrapper"] = list(params.get("env_wrapper") or []) + AIDS[aid]
+    return params
+
+
+def _wrapper_chain(entries):
+    """A callable applying the zoo ``env_wrapper`` entries in order."""
+    resolved = []
+    for entry in entries:
+        name, kwargs = (entry, {}) if isinstance(entry, str) else next(iter(entry.items()))
+        module, _, attr = name.rpartition(".")
+        resolved.append((getattr(importlib.import_module(module), attr), dict(kwargs or {})))
+
+    def wrap(env):
+        for cls, kwargs in resolved:
+            env = cls(env, **kwargs)
+        return env
+
+    return wrap
+
+
+def _normalize_kwargs(value) -> dict | None:
+    if value in (None, False):
+        return None
+    if value is True:
+        return {}
+    return dict(_eval_kwargs(value))
+
+
+def _algo_kwargs(params: dict) -> dict:
+    skip = {"n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "env_wrapper",
+            "callback", "frame_stack", "vec_env_wrapper"}
+    kwargs = {k: v for k, v in params.items() if k not in skip}
+    if "policy_kwargs" in kwargs:
+        kwargs["policy_kwargs"] = _eval_kwargs(kwargs["policy_kwargs"])
+    return kwargs
+
+
+# ---------------------------------------------------------------- environments
+def make_train_env(env_id: str, params: dict, seed: int, monitor_dir=None):
+    """The vectorized, normalized training environment of the hyperparameters."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    venv = make_vec_env(env_id, n_envs=int(params.get("n_envs", 1)), seed=seed,
+                        env_kwargs=dict(params.get("env_kwargs") or {}),
+                        wrapper_class=_wrapper_chain(params.get("env_wrapper") or []),
+                        monitor_dir=None if monitor_dir is None else str(monitor_dir),
+                        vec_env_cls=DummyVecEnv)
+    norm = _normalize_kwargs(params.get("normalize"))
+    if norm is not None:
+        venv = VecNormalize(venv, **norm)
+    return venv
+
+
+def _algo_class(algo: str):
+    from stable_baselines3 import PPO, SAC
+
+    return {"ppo": PPO, "sac": SAC}[algo]
+
+
+# ---------------------------------------------------------------- policies of finished runs
+class NormalizedPolicy:
+    """An SB3 model plus frozen observation statistics: ``predict`` on raw observations."""
+
+    def __init__(self, model, obs_rms=None, clip_obs: float = 10.0, epsilon: float = 1e-8):
+        self.model = model
+        self.obs_rms = obs_rms
+        self.clip_obs = clip_obs
+        self.epsilon = epsilon
+
+    def normalize(self, obs):
+        obs = np.asarray(obs, dtype=np.float32)
+        if self.obs_rms is None:
+            return obs
+        scaled = (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon)
+        return np.clip(scaled, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        return self.model.predict(self.normalize(observation), state, episode_start, deterministic)
+
+
+def _load_model(algo: str, model_path: Path, norm_path: Path):
+    cls = _algo_class(algo)
+    try:
+        model = cls.load(model_path, device="cpu")
+    except Exception as exc:  # zipfile, pickle, torch errors: all mean a broken file
+        raise UserError(f"cannot load {model_path}: corrupt or not an SB3 {algo} model "
+                        f"({type(exc).__name__}: {exc})") from None
+    vecnorm = None
+    if norm_path.exists():
+        try:
+            with open(norm_path, "rb") as handle:
+                vecnorm = pickle.load(handle)
+        except Exception as exc:
+            raise UserError(f"cannot load {norm_path}: corrupt ({type(exc).__name__})") from None
+    return model, vecnorm
+
+
+def load_run_policy(run_dir, env=None):
+    """The deterministic policy of a finished run, flying raw observations of the plain env.
+
+    Raises
+    ------
+    UserError
+        The run is unfinished, missing or its files are corrupt.
+    """
+    from baselines.aids import ResidualPolicy, classical_for
+
+    run_dir = Path(run_dir)
+    settings_path = run_dir / "settings.json"
+    if not (run_dir / "done.json").exists() or not settings_path.exists():
+        raise UserError(f"{run_dir} is not a finished training run (no done.json)")
+    meta = json.loads(settings_path.read_text())
+    model, vecnorm = _load_model(meta["settings"]["algo"], run_dir / "model.zip",
+                                 run_dir / "vecnormalize.pkl")
+    policy = NormalizedPolicy(model, None if vecnorm is None else vecnorm.obs_rms,
+                              *(() if vecnorm is None else (vecnorm.clip_obs, vecnorm.epsilon)))
+    for entry in meta["hyperparams"].get("env_wrapper") or []:
+        name, kwargs = (entry, {}) if isinstance(entry, str) else next(iter(entry.items()))
+        if name.endswith("ResidualClassical"):
+            if env is None:
+                env = gym.make(meta["settings"]["env_id"])
+            policy = ResidualPolicy(policy, classical_for(env), (kwargs or {}).get("scale", 0.3))
+    return policy
+
+
+# ---------------------------------------------------------------- callbacks
+def evaluate_paper_cases(policy, env_id: str = "TerrainFollow-v0") -> dict:
+    """Fly the three paper cases in the plain env: J, event and return of each."""
+    from baselines.rollout import rollout
+
+    row = {}
+    for case in tfenv.PAPER_CASES:
+        env = gym.make("TerrainFollow-v0", scenario=case)
+        trajectory = rollout(env, policy, seed=0)
+        row[f"{case}_cost"] = round(trajectory.cost, 4)
+        row[f"{case}_return"] = round(trajectory.episode_return, 4)
+        row[f"{case}_event"] = trajectory.event
+        env.close()
+    return row
+
+
+def _make_callback(settings: TrainSettings, state: dict, params: dict):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class RunCallback(BaseCallback):
+        """Periodic evaluation on the paper cases and atomic checkpoints."""
+
+        def __init__(self):
+            super().__init__()
+            self.t0 = time.perf_counter() - state["wall_time_s"]
+            self.next_eval = _next_multiple(state["steps"], settings.eval_freq)
+            self.next_ckpt = _next_multiple(state["steps"], settings.checkpoint_freq)
+
+        def wall(self) -> float:
+            return time.perf_counter() - self.t0
+
+        def _on_step(self) -> bool:
+            n = self.num_timesteps
+            if settings.eval_freq and n >= self.next_eval:
+                self.next_eval = _next_multiple(n, settings.eval_freq)
+                self.evaluate()
+            if settings.checkpoint_freq and n >= self.next_ckpt:
+                self.next_ckpt = _next_multiple(n, settings.checkpoint_freq)
+                self.checkpoint()
+            return True
+
+        def evaluate(self):
+            venv = self.model.get_env()
+            rms = getattr(venv, "obs_rms", None)
+            policy = _policy_from(self.model, rms, venv, params)
+            row = {"steps": self.num_timesteps, "wall_time_s": round(self.wall(), 2),
+                   "episodes": _episodes(venv)}
+            row.update(evaluate_paper_cases(policy))
+            state["curve"].append(row)
+            if self.logger is not None:
+                for case in tfenv.PAPER_CASES:
+                    self.logger.record(f"eval/{case}_cost", row[f"{case}_cost"])
+                    self.logger.record(f"eval/{case}_arrived", float(row[f"{case}_event"] == "arrived"))
+
+        def checkpoint(self):
+            state["steps"] = int(self.num_timesteps)
+            state["wall_time_s"] = round(self.wall(), 2)
+            write_checkpoint(settings.run_dir / "checkpoint", self.model, state)
+
+    return RunCallback()
+
+
+def _episodes(venv) -> int:
+    try:
+        return int(sum(len(e.get_episode_rewards()) for e in venv.get_attr("env")
+                       if hasattr(e, "get_episode_rewards")))
+    except Exception:
+        return -1
+
+
+def _policy_from(model, obs_rms, venv, params):
+    from baselines.aids import ResidualPolicy, classical_for
+
+    policy = NormalizedPolicy(model, None if obs_rms is None else _copy_rms(obs_rms),
+                              getattr(venv, "clip_obs", 10.0), getattr(venv, "epsilon", 1e-8))
+    for entry in params.get("env_wrapper") or []:
+        name, kwargs = (entry, {}) if isinstance(entry, str) else next(iter(entry.items()))
+        if name.endswith("ResidualClassical"):
+            env = gym.make("TerrainFollow-v0")
+            policy = ResidualPolicy(policy, classical_for(env), (kwargs or {}).get("scale", 0.3))
+    return policy
+
+
+def _copy_rms(rms):
+    import copy
+
+    return copy.deepcopy(rms)
+
+
+def _next_multiple(n: int, every: int) -> int:
+    return (n // every + 1) * every if every else math.inf
+
+
+def _write_bytes(path: Path, data: bytes) -> None:
+    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+        handle.write(data)
+
+
+def write_checkpoint(directory: Path, model, state: dict) -> None:
+    """Model, normalization statistics, replay buffer, then ``state.json`` (the commit mark)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    state_path = directory / "state.json"
+    # Invalidate the previous checkpoint before overwriting its parts.
+    if state_path.exists():
+        state_path.unlink()
+    buffer = io.BytesIO()
+    model.save(buffer)
+    _write_bytes(directory / "model.zip", buffer.getvalue())
+    venv = model.get_env()
+    if hasattr(venv, "obs_rms"):
+        _write_bytes(directory / "vecnormalize.pkl", pickle.dumps(venv))
+    if hasattr(model, "replay_buffer") and model.replay_buffer is not None:
+        buffer = io.BytesIO()
+        model.save_replay_buffer(buffer)
+        _write_bytes(directory / "replay_buffer.pkl", buffer.getvalue())
+    write_json(state_path, state)
+
+
+def _write_curve(path: Path, curve: list[dict]) -> None:
+    if not curve:
+        return
+    fields = list(dict.fromkeys(k for row in curve for k in row))
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=fields, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(curve)
+    write_text(path, text.getvalue())
+
+
+# ---------------------------------------------------------------- training
+def train(settings: TrainSettings) -> Path:
+    """Train (or resume) one run; return its directory."""
+    import torch
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    params = load_hyperparams(settings.algo, settings.env_id, settings.aid, settings.hyperparams)
+    total = int(settings.timesteps if settings.timesteps is not None else params["n_timesteps"])
+    if total <= 0:
+        raise UserError(f"timesteps must be > 0, got {total}")
+    run_dir = settings.run_dir
+    ckpt = run_dir / "checkpoint"
+    if (run_dir / "done.json").exists() and settings.resume:
+        return run_dir
+    resuming = settings.resume and (ckpt / "state.json").exists()
+    if not resuming and run_dir.exists() and any(run_dir.iterdir()) and not settings.resume:
+        if (run_dir / "settings.json").exists():
+            raise UserError(f"{run_dir} already holds a run; use --resume or another --name")
+    torch.set_num_threads(max(1, settings.torch_threads))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_json(run_dir / "settings.json", {"settings": dataclasses.asdict(settings) | {"timesteps": total},
+                                           "hyperparams": params})
+    algo_cls = _algo_class(settings.algo)
+    if resuming:
+        state = json.loads((ckpt / "state.json").read_text())
+        model, vecnorm = _load_model(settings.algo, ckpt / "model.zip", ckpt / "vecnormalize.pkl")
+        venv = make_train_env(settings.env_id, params, seed=settings.seed + state["steps"],
+                              monitor_dir=run_dir / "monitor" / f"from{state['steps']}")
+        if vecnorm is not None:
+            vecnorm.set_venv(venv.venv if isinstance(venv, VecNormalize) else venv)
+            venv = vecnorm
+        model = algo_cls.load(ckpt / "model.zip", env=venv, device="cpu",
+                              tensorboard_log=str(run_dir / "tb"))
+        if (ckpt / "replay_buffer.pkl").exists():
+            model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+    else:
+        if run_dir.joinpath("checkpoint").exists():
+            shutil.rmtree(run_dir / "checkpoint")
+        state = {"steps": 0, "wall_time_s": 0.0, "curve": []}
+        venv = make_train_env(settings.env_id, params, seed=settings.seed,
+                              monitor_dir=run_dir / "monitor" / "from0")
+        model = algo_cls(params.get("policy", "MlpPolicy"), venv, seed=settings.seed, device="cpu",
+                         tensorboard_log=str(run_dir / "tb"), verbose=0, **_algo_kwargs(params))
+    callback = _make_callback(settings, state, params)
+    remaining = total - int(state["steps"])
+    if remaining > 0:
+        model.learn(remaining, callback=callback, reset_num_timesteps=not resuming,
+                    progress_bar=settings.progress_bar, tb_log_name="run")
+    state["steps"] = int(model.num_timesteps)
+    state["wall_time_s"] = round(callback.wall(), 2)
+    if not state["curve"] or state["curve"][-1]["steps"] != state["steps"]:
+        callback.evaluate()
+    buffer = io.BytesIO()
+    model.save(buffer)
+    _write_bytes(run_dir / "model.zip", buffer.getvalue())
+    if isinstance(model.get_env(), VecNormalize):
+        _write_bytes(run_dir / "vecnormalize.pkl", pickle.dumps(model.get_env()))
+    _write_curve(run_dir / "learning_curve.csv", state["curve"])
+    write_json(run_dir / "learning_curve.json", state["curve"])
+    write_json(run_dir / "done.json", {"steps": state["steps"], "wall_time_s": state["wall_time_s"]})
+    venv.close()
+    return run_dir
+
+
+# ---------------------------------------------------------------- CLI
+def add_parser(subparsers):
+    from baselines.aids import AIDS
+
+    parser = subparsers.add_parser(
+        "train", help="train a PPO or SAC policy",
+        description="Train a stable-baselines3 policy with the zoo-format hyperparameters of "
+                    "baselines/hyperparams/<algo>.yml; resumable from atomic checkpoints.")
+    parser.add_argument("--algo", required=True, help="ppo or sac")
+    parser.add_argument("--env", dest="env_id", default="TerrainFollow-v0", help="environment id")
+    parser.add_argument("--aid", default="none", help=f"learning aid: {', '.join(AIDS)}")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--timesteps", type=int, default=None,
+                        help="total environment steps (default: the file's n_timesteps)")
+    parser.add_argument("--out", default="runs", help="parent directory of the run")
+    parser.add_argument("--name", default=None, help="run directory name")
+    parser.add_argument("--hyperparams", default=None, help="another zoo-format YAML file")
+    parser.add_argument("--eval-freq", type=int, default=50_000)
+    parser.add_argument("--checkpoint-freq", type=int, default=50_000)
+    parser.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
+    parser.add_argument("--progress-bar", action=argparse_bool(), default=False)
+    parser.set_defaults(func=run)
+    return parser
+
+
+def argparse_bool():
+    import argparse
+
+    return argparse.BooleanOptionalAction
+
+
+def run(args) -> int:
+    settings = TrainSettings(algo=args.algo, env_id=args.env_id, aid=args.aid, seed=args.seed,
+                             timesteps=args.timesteps, out=args.out, name=args.name,
+                             hyperparams=args.hyperparams, eval_freq=args.eval_freq,
+                             checkpoint_freq=args.checkpoint_freq, resume=args.resume,
+                             progress_bar=args.progress_bar)
+    run_dir = train(settings)
+    done = json.loads((run_dir / "done.json").read_text())
+    curve = json.loads((run_dir / "learning_curve.json").read_text())
+    print(f"trained {settings.algo} ({settings.aid}) seed {settings.seed}: {done['steps']} steps "
+          f"in {done['wall_time_s']:.1f} s -> {run_dir}")
+    if curve:
+        last = curve[-1]
+        for case in tfenv.PAPER_CASES:
+            print(f"  {case}: J = {last[f'{case}_cost']:.3f} s, {last[f'{case}_event']}")
+    return 0
