@@ -52,10 +52,10 @@ def terrain_eval(ta, x):
     knots = ta[0]
     c = ta[1]
     n = knots.shape[0]
-    if x <= knots[0]:
+    if x < knots[0]:
         s = x - knots[0]
         return c[0, 0] + c[0, 1] * s, c[0, 1], 0.0
-    if x >= knots[n - 1]:
+    if x > knots[n - 1]:
         i = n - 2
         h = knots[n - 1] - knots[i]
         g_end = c[i, 0] + h * (c[i, 1] + h * (c[i, 2] + h * c[i, 3]))

@@ -1,0 +1,425 @@
+"""``TerrainFollowVectorEnv``: N aircraft stepped by one compiled call, Gymnasium's vector API.
+
+``gym.make_vec("TerrainFollow-v0", num_envs=N, vectorization_mode="vector_entry_point")`` (or
+``"TerrainFollowRandom-v0"``) builds this class. One :meth:`~TerrainFollowVectorEnv.step` is one
+call of the Numba kernel :func:`batch_step`, a parallel loop (``prange``) over the aircraft that
+calls the single environment's own step kernel, :func:`tfenv.stepper.env_step`, on row ``i`` of
+2-D state, observation and output arrays. There is no second copy of the physics: the batch flies
+the very equations, integrator, cost and observation of :class:`tfenv.env.TerrainFollowEnv`, and
+gives bit-for-bit the trajectories of N single environments made by ``gym.make`` and seeded like
+:class:`gymnasium.vector.SyncVectorEnv` seeds them (sub-environment i gets ``seed + i``);
+``tests/test_vector.py`` checks this against ``SyncVectorEnv`` across autoresets.
+
+Autoreset
+---------
+The default mode is Gymnasium's ``AutoresetMode.NEXT_STEP`` (``metadata["autoreset_mode"]``),
+exactly as ``SyncVectorEnv`` does it:
+
+- a step that ends a sub-environment's episode (``terminated`` or ``truncated``) returns that
+  episode's last observation, reward and info;
+- the *next* ``step`` resets that sub-environment instead of stepping it: its action is ignored,
+  it returns the first observation of the new episode, reward 0, ``terminated`` and ``truncated``
+  False, and the reset's info.
+
+``AutoresetMode.DISABLED`` is also offered: stepping a finished sub-environment raises, reset it
+with ``reset(options={"reset_mask": mask})``. ``reset_mask`` works in both modes (as in
+``SyncVectorEnv``); :mod:`baselines.vec_env` uses it to give Stable-Baselines3 its immediate
+resets.
+
+Infos
+-----
+A dict of arrays with ``_key`` masks, as Gymnasium's vector environments build it: every step has
+the 14 per-step keys of the single environment (``x_ft``, ..., ``cost_deviation``, float64, all
+masks True); ``event`` (object array of str, None elsewhere) and ``terminal_penalty`` (float64)
+appear when some sub-environment terminates, masked to those sub-environments.
+
+Truncation is the registered ``max_episode_steps`` (``gym.make_vec`` passes it as a keyword,
+as Gymnasium's ``TimeLimit`` would apply it to each single environment); ``None`` means no limit.
+
+Terrains
+--------
+``TerrainFollowRandom-v0`` draws, at every reset of sub-environment i, the terrain index from that
+sub-environment's own RNG exactly as the single environment does
+(``np_random.integers(split_size)``). Terrains differ in their number of knots, so the batch keeps
+them padded in ``(N, K)`` / ``(N, K - 1, 4)`` arrays with a per-row knot count, and grows K when a
+terrain with more knots arrives. Each vector env caches the terrains it has drawn, by index
+(:meth:`tfenv.terrain.TerrainGenerator.sample` is a pure function of split and index).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numba import prange
+
+from tfenv import stepper
+from tfenv._jit import njit
+from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, N_STATE, S_DEV, S_GAMMA, S_T, S_V, S_X, S_Y
+from tfenv.env import TerrainFollowEnv
+from tfenv.scenarios import get_scenario
+from tfenv.terrain import Terrain, TerrainGenerator
+
+__all__ = ["TerrainFollowVectorEnv", "batch_step", "RESET"]
+
+_DEG = 180.0 / math.pi  # as tfenv.env, so that the info values agree bit for bit
+
+#: Event code that :func:`batch_step` writes for a sub-environment it reset instead of stepping.
+RESET = -2
+
+
+@njit(parallel=True)
+def batch_step(ac, cp, knots, coeffs, n_knots, clearance, ep, s, previous_action, actions, low,
+               high, obs, out, reset_mask, y0, v0, gamma0, ground0, events):
+    """Step (or reset) every aircraft of the batch, in parallel over the rows.
+
+    Row i flies with the terrain ``(knots[i, :n_knots[i]], coeffs[i, :n_knots[i] - 1],
+    clearance[i])``, the episode vector ``ep[i]``, the state ``s[i]`` and the previous action
+    ``previous_action[i]``. Where ``reset_mask[i]``, the row is reset to (x = 0, y0[i], v0[i],
+    gamma0[i]) as :meth:`TerrainFollowEnv.reset` does it and ``events[i] = RESET``; elsewhere
+    :func:`tfenv.stepper.env_step` flies ``actions[i]`` and ``events[i]`` is its event code.
+    """
+    n = s.shape[0]
+    for i in prange(n):
+        m = n_knots[i]
+        ta = (knots[i, :m], coeffs[i, :m - 1], clearance[i])
+        if reset_mask[i]:
+            stepper.reset_state(s[i], previous_action[i], y0[i], v0[i], gamma0[i])
+            stepper.write_observation(ac, ta, ep[i], s[i], previous_action[i], low, high, obs[i])
+            alpha0, eta0 = stepper.action_to_controls(ac, 0.0, 0.0)
+            out[i, stepper.O_REWARD] = 0.0
+            out[i, stepper.O_PENALTY] = 0.0
+            out[i, stepper.O_ALPHA] = alpha0
+            out[i, stepper.O_ETA] = eta0
+            out[i, stepper.O_GROUND] = ground0[i]
+            events[i] = RESET
+        else:
+            events[i] = stepper.env_step(ac, ta, cp, ep[i], s[i], previous_action[i], actions[i],
+                                         low, high, obs[i], out[i])
+
+
+class _Episode(NamedTuple):
+    """What a reset needs of one scenario (terrain and initial conditions)."""
+
+    terrain: Terrain
+    ep: np.ndarray  # (N_EPISODE,) the episode vector
+    initial_altitude_ft: float
+    initial_mach: float
+    gamma0_rad: float
+    ground0_ft: float
+
+
+
+class TerrainFollowVectorEnv(VectorEnv):
+    """N terrain-following aircraft in one numpy batch (see the module docstring).
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of aircraft N.
+    max_episode_steps : int or None
+        Truncation after this many steps of an episode (``gym.make_vec`` passes the registered
+        4000); None: no limit.
+    autoreset_mode : AutoresetMode or str
+        ``NEXT_STEP`` (default, as ``SyncVectorEnv``) or ``DISABLED``.
+    **kwargs
+        The keyword arguments of :class:`tfenv.env.TerrainFollowEnv` (``scenario``,
+        ``random_terrain``, ``phi``, ...), the same for every aircraft. ``render_mode`` must be
+        None: render single environments instead.
+
+    Notes
+    -----
+    ``step`` takes actions of shape (N, 2); like the single environment it clips them to [-1, 1]
+    and raises ``ValueError`` for a NaN or infinite action of a sub-environment that it steps.
+    Observations are float32 (N, 13 + preview_points), rewards float64, terminations and
+    truncations bool.
+    """
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **kwargs):
+        if int(num_envs) != num_envs or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if max_episode_steps is not None and (int(max_episode_steps) != max_episode_steps
+                                              or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
+        mode = AutoresetMode(autoreset_mode)
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED):
+            raise ValueError(f"autoreset_mode must be NEXT_STEP or DISABLED, got {mode}")
+        if kwargs.get("render_mode") is not None:
+            raise ValueError("TerrainFollowVectorEnv does not render; render a single TerrainFollowEnv")
+        # One single environment, never stepped: it validates the keyword arguments and owns the
+        # scenario set-up (episode vector, ceiling) that every row copies.
+        self._template = TerrainFollowEnv(**kwargs)
+        t = self._template
+        self.num_envs = n = int(num_envs)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.autoreset_mode = mode
+        self.metadata = {"render_modes": [], "autoreset_mode": mode}
+        self.render_mode = None
+        self.single_observation_space = t.observation_space
+        self.single_action_space = t.action_space
+        self.observation_space = batch_space(t.observation_space, n)
+        self.action_space = batch_space(t.action_space, n)
+        self.observation_names = t.observation_names
+        self.random_terrain = t.random_terrain
+
+        self._ac = t._ac
+        self._cp = t._cp
+        self._phi = float(t._cp[0])
+        self._a0 = t.aircraft.speed_of_sound_fps
+        self._low, self._high = t._low, t._high
+        obs_dim = t.observation_space.shape[0]
+        self._s = np.zeros((n, N_STATE))
+        self._prev = np.zeros((n, 2))
+        self._obs = np.zeros((n, obs_dim), np.float32)
+        self._out = np.zeros((n, stepper.N_OUT))
+        self._ep = np.zeros((n, stepper.N_EPISODE))
+        self._events = np.zeros(n, np.int64)
+        self._y0 = np.zeros(n)
+        self._v0 = np.zeros(n)
+        self._gamma0 = np.zeros(n)
+        self._ground0 = np.zeros(n)
+        self._clearance = np.zeros(n)
+        self._n_knots = np.zeros(n, np.int64)
+        self._knots = np.zeros((n, 0))
+        self._coeffs = np.zeros((n, 0, 4))
+        self._episodes: list[_Episode | None] = [None] * n
+        self._cache: dict[int, _Episode] = {}
+        self._elapsed = np.zeros(n, np.int64)
+        self._terminations = np.zeros(n, bool)
+        self._truncations = np.zeros(n, bool)
+        self._autoreset = np.zeros(n, bool)
+        self._started = False
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._seeds: list[int | None] = [None] * n
+        self._no_actions = np.zeros((n, 2))
+        if not self.random_terrain:
+            episode = self._episode_of(t.scenario)
+            for i in range(n):
+                self._load(i, episode)
+
+    # ------------------------------------------------------------------ set-up
+    def _episode_of(self, scenario) -> _Episode:
+        t = self._template
+        t._set_scenario(scenario)
+        sc = t.scenario
+        return _Episode(sc.terrain, t._ep.copy(), sc.initial_altitude_ft, sc.initial_mach,
+                        math.radians(sc.initial_flight_path_deg), float(sc.terrain.ground(0.0)))
+
+    def _random_episode(self, rng: np.random.Generator) -> _Episode:
+        t = self._template
+        gen: TerrainGenerator = t.terrain_generator
+        index = int(rng.integers(gen.split_size(t.split)))  # as TerrainFollowEnv.reset
+        episode = self._cache.get(index)
+        if episode is None:
+            scenario = get_scenario(t.scenario_name, terrain=gen.sample(t.split, index),
+                                    clearance_ft=t.clearance_ft)
+            episode = self._cache[index] = self._episode_of(scenario)
+        return episode
+
+    def _load(self, i: int, episode: _Episode) -> None:
+        """Put an episode's terrain and conditions into row i."""
+        ta = episode.terrain.arrays()
+        m = ta.knots_ft.shape[0]
+        if m > self._knots.shape[1]:
+            knots = np.zeros((self.num_envs, m))
+            coeffs = np.zeros((self.num_envs, m - 1, 4))
+            k = self._knots.shape[1]
+            knots[:, :k] = self._knots
+            coeffs[:, :max(k - 1, 0)] = self._coeffs
+            self._knots, self._coeffs = knots, coeffs
+        self._knots[i, :m] = ta.knots_ft
+        self._coeffs[i, :m - 1] = ta.coeffs
+        self._n_knots[i] = m
+        self._clearance[i] = ta.clearance_ft
+        self._ep[i] = episode.ep
+        self._episodes[i] = episode
+
+    def _prepare_initial(self, i: int, episode: _Episode, options: dict | None) -> None:
+        """The initial state of row i, with the reset options applied and checked."""
+        options = dict(options or {})
+        y0 = float(options.pop("initial_altitude_ft", episode.initial_altitude_ft))
+        mach0 = float(options.pop("initial_mach", episode.initial_mach))
+        if options:
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; "
+                             "known: initial_altitude_ft, initial_mach, reset_mask")
+        ceiling = float(episode.ep[stepper.E_CEILING])
+        if not (math.isfinite(y0) and episode.ground0_ft <= y0 < ceiling):
+            raise ValueError(
+                f"initial_altitude_ft must be between the ground ({episode.ground0_ft:g} ft) and "
+                f"the ceiling ({ceiling:g} ft), got {y0!r}"
+            )
+        stall, mach_max = self._template.stall_mach, self._template.aircraft.mach_max
+        if not (math.isfinite(mach0) and stall < mach0 < mach_max):
+            raise ValueError(f"initial_mach must be in ({stall:g}, {mach_max:g}), got {mach0!r}")
+        self._y0[i] = y0
+        self._v0[i] = mach0 * self._a0  # as TerrainFollowEnv.reset
+        self._gamma0[i] = episode.gamma0_rad
+        self._ground0[i] = episode.ground0_ft
+
+    def _begin_episodes(self, rows: Sequence[int] | np.ndarray, options: dict | None) -> None:
+        """Draw the terrain (random terrain) and set the initial state of the rows to reset."""
+        for i in rows:
+            i = int(i)
+            if self.random_terrain:
+                if self._rngs[i] is None:
+                    self._rngs[i], self._seeds[i] = seeding.np_random()
+                self._load(i, self._random_episode(self._rngs[i]))
+            self._prepare_initial(i, self._episodes[i], options)
+
+    def _run(self, actions: np.ndarray, reset_mask: np.ndarray) -> None:
+        batch_step(self._ac, self._cp, self._knots, self._coeffs, self._n_knots, self._clearance,
+                   self._ep, self._s, self._prev, actions, self._low, self._high, self._obs,
+                   self._out, reset_mask, self._y0, self._v0, self._gamma0, self._ground0,
+                   self._events)
+
+    # ------------------------------------------------------------------ API
+    @property
+    def np_random_seed(self) -> tuple[int | None, ...]:
+        """The seeds of the sub-environments' RNGs (as ``SyncVectorEnv.np_random_seed``)."""
+        return tuple(self._seeds)
+
+    @property
+    def np_random(self) -> tuple[np.random.Generator | None, ...]:
+        """The sub-environments' RNGs (only ``TerrainFollowRandom`` draws from them)."""
+        return tuple(self._rngs)
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict[str, Any] | None = None):
+        """Reset all sub-environments, or those of ``options["reset_mask"]``.
+
+        Parameters
+        ----------
+        seed : None, int or list
+            None: keep (or lazily draw) each RNG; int: sub-environment i gets ``seed + i``; a
+            list: one seed (or None) per sub-environment, as ``SyncVectorEnv.reset``.
+        options : dict, optional
+            ``initial_altitude_ft``, ``initial_mach`` (for every reset sub-environment, as the
+            single environment's reset options) and ``reset_mask`` (bool array of shape (N,)).
+        """
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+        if len(seeds) != n:
+            raise ValueError(f"If seeds are passed as a list the length must match num_envs={n} "
+                             f"but got length={len(seeds)}.")
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(n, bool)
+        else:
+            if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != (n,):
+                raise TypeError(f"options['reset_mask'] must be a bool numpy array of shape ({n},)")
+            if not mask.any():
+                raise ValueError("options['reset_mask'] must have at least one True value")
+        rows = np.flatnonzero(mask)
+        for i in rows:
+            if seeds[i] is not None:
+                self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
+        self._begin_episodes(rows, options)
+        self._run(self._no_actions, mask)
+        self._elapsed[mask] = 0
+        self._terminations[mask] = False
+        self._truncations[mask] = False
+        self._autoreset[mask] = False
+        self._started = True
+        return self._obs.copy(), self._infos(mask)
+
+    def step(self, actions):
+        """Step every sub-environment (NEXT_STEP: reset those that ended on the last step)."""
+        if not self._started:
+            raise RuntimeError("step() called before reset()")
+        actions = np.asarray(actions)
+        if actions.shape != (self.num_envs, 2):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
+        # float32 and float64 actions both reach env_step as the same float64 values.
+        actions = np.ascontiguousarray(actions, dtype=np.float64)
+        resetting = self._autoreset
+        if self.autoreset_mode == AutoresetMode.DISABLED and resetting.any():
+            raise RuntimeError(
+                f"sub-environment(s) {np.flatnonzero(resetting).tolist()} ended; with "
+                "autoreset_mode=DISABLED reset them with reset(options={'reset_mask': ...})"
+            )
+        stepping = ~resetting
+        if not np.isfinite(actions[stepping]).all():
+            bad = int(np.flatnonzero(stepping & ~np.isfinite(actions).all(axis=1))[0])
+            raise ValueError(f"action must be finite, got {actions[bad].tolist()} for sub-environment {bad}")
+        if resetting.any():
+            self._begin_episodes(np.flatnonzero(resetting), None)
+        self._run(actions, resetting)
+        events = self._events
+        terminations = events > EVENT_NONE
+        self._elapsed += 1
+        self._elapsed[resetting] = 0
+        if self.max_episode_steps is None:
+            truncations = np.zeros(self.num_envs, bool)
+        else:
+            truncations = stepping & (self._elapsed >= self.max_episode_steps)
+        self._terminations = terminations
+        self._truncations = truncations
+        self._autoreset = terminations | truncations
+        infos = self._infos(None)
+        if terminations.any():
+            names = np.full(self.num_envs, None, dtype=object)
+            ended = np.flatnonzero(terminations)
+            names[ended] = [EVENT_NAMES[e] for e in events[ended]]
+            penalty = np.zeros(self.num_envs)
+            penalty[ended] = self._out[ended, stepper.O_PENALTY]
+            infos["event"], infos["_event"] = names, terminations.copy()
+            infos["terminal_penalty"], infos["_terminal_penalty"] = penalty, terminations.copy()
+        rewards = self._out[:, stepper.O_REWARD].copy()
+        return self._obs.copy(), rewards, terminations.copy(), truncations.copy(), infos
+
+    def _infos(self, mask: np.ndarray | None) -> dict[str, np.ndarray]:
+        """The per-step info keys of the single environment, batched (rows of ``mask``, or all)."""
+        s = self._s
+        out = self._out
+        y = s[:, S_Y]
+        v = s[:, S_V]
+        ground = out[:, stepper.O_GROUND]
+        reference = ground + self._clearance
+        cost_time = self._phi * s[:, S_T]
+        cost_deviation = s[:, S_DEV]
+        values = {
+            "x_ft": s[:, S_X],
+            "altitude_ft": y,
+            "speed_fps": v,
+            "mach": v / self._a0,
+            "flight_path_deg": s[:, S_GAMMA] * _DEG,
+            "alpha_deg": out[:, stepper.O_ALPHA] * _DEG,
+            "throttle": out[:, stepper.O_ETA],
+            "time_s": s[:, S_T],
+            "reference_altitude_ft": reference,
+            "ground_ft": ground,
+            "deviation_ft": y - reference,
+            "cost": cost_time + cost_deviation,
+            "cost_time": cost_time,
+            "cost_deviation": cost_deviation,
+        }
+        infos: dict[str, np.ndarray] = {}
+        for key, value in values.items():
+            if mask is None:
+                infos[key] = np.array(value)
+                infos["_" + key] = np.ones(self.num_envs, bool)
+            else:
+                infos[key] = np.where(mask, value, 0.0)
+                infos["_" + key] = mask.copy()
+        return infos
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def terrains(self) -> tuple[Terrain | None, ...]:
+        """The terrain each sub-environment flies now."""
+        return tuple(None if e is None else e.terrain for e in self._episodes)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._template.close()
