@@ -16,6 +16,7 @@ import sys
 COMMAND_MODULES = (
     "baselines.fly",
     "baselines.train",
+    "baselines.evaluate",
 )
 
 
