@@ -165,3 +165,21 @@ def test_any_valid_points_make_a_spline_through_them(heights):
     ta = terrain.arrays()
     for xi, gi in zip(x, heights):
         assert terrain_eval(ta, xi)[0] == pytest.approx(gi, abs=1e-6)
+
+
+def test_spline_equals_scipys_clamped_cubic_spline():
+    from scipy.interpolate import CubicSpline
+
+    x = np.array([0, 800, 2100, 2500, 4100, 7000.0])
+    g = np.array([5, 60, -30, 10, 90, 20.0])
+    reference = CubicSpline(x, g, bc_type=((1, 0.03), (1, -0.02)))
+    terrain = Terrain(x, g, end_slopes=(0.03, -0.02))
+    xs = np.linspace(0, 7000, 301)
+    for d in range(3):
+        np.testing.assert_allclose(terrain.ground(xs, d), reference(xs, d), rtol=1e-9, atol=1e-11)
+    assert float(terrain.ground(2100.0)) == pytest.approx(-30.0)
+
+
+def test_highest_ground_is_the_paper_peak():
+    # SPEC section 6: the highest ground is 922 ft at x = 43.9 kft
+    assert paper_terrain().highest_ground_ft == pytest.approx(922.0, abs=1.0)

@@ -242,8 +242,7 @@ class TerrainFollowEnv(gym.Env):
         ep[stepper.E_GAMMA_F] = math.radians(scenario.final_flight_path_deg)
         ep[stepper.E_YF] = scenario.final_altitude_ft
         if self._ceiling_ft is None:
-            highest = float(np.max(self.terrain.ground(np.linspace(0, self.terrain.length_ft, 512))))
-            ep[stepper.E_CEILING] = highest + 5000.0
+            ep[stepper.E_CEILING] = self.terrain.highest_ground_ft + 5000.0
         else:
             ep[stepper.E_CEILING] = float(self._ceiling_ft)
 

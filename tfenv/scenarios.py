@@ -75,7 +75,7 @@ class Scenario:
     def final_mach(self) -> float:
         return self.final_speed_fps / self.aircraft.speed_of_sound_fps
 
-    def replace(self, **changes) -> "Scenario":
+    def replace(self, **changes) -> Scenario:
         return dataclasses.replace(self, **changes)
 
 
@@ -86,6 +86,7 @@ def paper_data() -> dict:
     return json.loads(text)
 
 
+@functools.lru_cache(maxsize=1)
 def paper_aircraft() -> Aircraft:
     """The paper aircraft with the thrust scale k and g-limits of ``paper_terrain.json``."""
     data = paper_data()
@@ -94,6 +95,7 @@ def paper_aircraft() -> Aircraft:
                     load_factor_max_g=n_max)
 
 
+@functools.lru_cache(maxsize=16)
 def paper_terrain(clearance_ft: float | None = None) -> Terrain:
     """The paper scenario's terrain (five hills, Xf = 66,520 ft, clearance 200 ft)."""
     data = paper_data()

@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import hashlib
 import math
 import os
 from typing import NamedTuple
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.linalg import solve_banded
 
 from tfenv._jit import njit
 
@@ -109,6 +110,68 @@ def _as_points(x_ft, ground_ft) -> tuple[np.ndarray, np.ndarray]:
     return x, g
 
 
+def clamped_spline_coeffs(x: np.ndarray, g: np.ndarray, slope_start: float,
+                          slope_end: float) -> np.ndarray:
+    """Local power-basis coefficients (n - 1, 4) of the clamped cubic spline through (x, g).
+
+    Solves the tridiagonal system for the second derivatives M_i (the end rows impose the slopes),
+    then on segment i with s = x - x_i: G = g_i + c1 s + M_i / 2 s^2 + (M_{i+1} - M_i) / (6 h_i) s^3.
+    """
+    h = np.diff(x)
+    secant = np.diff(g) / h
+    n = x.size
+    ab = np.zeros((3, n))
+    rhs = np.empty(n)
+    ab[1, 0] = 2 * h[0]
+    ab[0, 1] = h[0]
+    rhs[0] = 6 * (secant[0] - slope_start)
+    ab[1, 1:-1] = 2 * (h[:-1] + h[1:])
+    ab[0, 2:] = h[1:]
+    ab[2, :-2] = h[:-1]
+    rhs[1:-1] = 6 * (secant[1:] - secant[:-1])
+    ab[2, -2] = h[-1]
+    ab[1, -1] = 2 * h[-1]
+    rhs[-1] = 6 * (slope_end - secant[-1])
+    m = solve_banded((1, 1), ab, rhs)
+    coeffs = np.empty((n - 1, 4))
+    coeffs[:, 0] = g[:-1]
+    coeffs[:, 1] = secant - h * (2 * m[:-1] + m[1:]) / 6
+    coeffs[:, 2] = m[:-1] / 2
+    coeffs[:, 3] = (m[1:] - m[:-1]) / (6 * h)
+    return coeffs
+
+
+def evaluate_spline(knots: np.ndarray, coeffs: np.ndarray, x_ft, derivative: int = 0):
+    """Vectorized :func:`terrain_eval`: the spline or its derivative, end tangents outside."""
+    x = np.asarray(x_ft, dtype=float)
+    i = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, knots.size - 2)
+    inside = np.clip(x, knots[0], knots[-1])
+    s = inside - knots[i]
+    c0, c1, c2, c3 = coeffs[i, 0], coeffs[i, 1], coeffs[i, 2], coeffs[i, 3]
+    slope = c1 + s * (2 * c2 + 3 * s * c3)
+    if derivative == 1:
+        return slope
+    if derivative == 2:
+        return np.where(x == inside, 2 * c2 + 6 * s * c3, 0.0)
+    return c0 + s * (c1 + s * (c2 + s * c3)) + (x - inside) * slope
+
+
+def _max_slope(knots: np.ndarray, c: np.ndarray) -> float:
+    h = np.diff(knots)
+    candidates = [np.abs(c[:, 1]), np.abs(c[:, 1] + h * (2 * c[:, 2] + 3 * h * c[:, 3]))]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_star = np.where(c[:, 3] != 0, -c[:, 2] / (3 * c[:, 3]), -1.0)
+    inside = (s_star > 0) & (s_star < h)
+    vertex = np.abs(c[:, 1] + s_star * (2 * c[:, 2] + 3 * s_star * c[:, 3]))
+    candidates.append(np.where(inside, vertex, 0.0))
+    return float(np.max(candidates))
+
+
+def _max_curvature(knots: np.ndarray, c: np.ndarray) -> float:
+    h = np.diff(knots)
+    return float(max(np.abs(2 * c[:, 2]).max(), np.abs(2 * c[:, 2] + 6 * h * c[:, 3]).max()))
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Terrain:
     """Ground profile G(x) through digitized points, and the clearance that defines F = G + c.
@@ -155,15 +218,13 @@ class Terrain:
         if not (math.isfinite(s0) and math.isfinite(s1)):
             raise ValueError(f"end_slopes must be finite, got {self.end_slopes!r}")
         object.__setattr__(self, "end_slopes", (s0, s1))
-        spline = CubicSpline(x, g, bc_type=((1, s0), (1, s1)))
-        coeffs = np.ascontiguousarray(spline.c[::-1].T)  # scipy: highest power first
+        coeffs = clamped_spline_coeffs(x, g, s0, s1)
         coeffs.setflags(write=False)
-        object.__setattr__(self, "_spline", spline)
         object.__setattr__(self, "_arrays", TerrainArrays(x, coeffs, clearance))
 
     # ---------------------------------------------------------------- construction
     @classmethod
-    def from_csv(cls, path, clearance_ft: float = 200.0, **kwargs) -> "Terrain":
+    def from_csv(cls, path, clearance_ft: float = 200.0, **kwargs) -> Terrain:
         """Read a terrain from a CSV file with a header and the columns ``x_ft`` and ``ground_ft``.
 
         Raises
@@ -207,7 +268,7 @@ class Terrain:
             for x, g in zip(self.x_ft, self.ground_ft):
                 writer.writerow([repr(float(x)), repr(float(g))])
 
-    def with_clearance(self, clearance_ft: float) -> "Terrain":
+    def with_clearance(self, clearance_ft: float) -> Terrain:
         """The same ground with another clearance."""
         return dataclasses.replace(self, clearance_ft=clearance_ft)
 
@@ -226,18 +287,17 @@ class Terrain:
 
         Inside [0, Xf] this is the spline; beyond, the end tangent (as :func:`terrain_eval`).
         """
-        x = np.asarray(x_ft, dtype=float)
-        x0, x1 = 0.0, self.length_ft
-        inside = np.clip(x, x0, x1)
-        value = self._spline(inside, derivative)
-        if derivative == 0:
-            value = value + np.where(x < x0, (x - x0) * self.end_slopes[0], 0.0)
-            value = value + np.where(x > x1, (x - x1) * self.end_slopes[1], 0.0)
-        elif derivative == 2:
-            value = np.where((x < x0) | (x > x1), 0.0, value)
-        elif derivative != 1:
+        if derivative not in (0, 1, 2):
             raise ValueError(f"derivative must be 0, 1 or 2, got {derivative}")
-        return value
+        if isinstance(x_ft, (float, int)):  # a scalar: the compiled kernel, ~1 us
+            return np.float64(terrain_eval(self._arrays, float(x_ft))[derivative])
+        return evaluate_spline(self.x_ft, self._arrays.coeffs, x_ft, derivative)
+
+    @functools.cached_property
+    def highest_ground_ft(self) -> float:
+        """max G over [0, Xf] [ft] (on a grid of 16 points per segment, plus the knots)."""
+        grid = np.linspace(0.0, self.length_ft, 16 * self.x_ft.size + 1)
+        return float(max(self.ground(grid).max(), self.ground_ft.max()))
 
     def reference(self, x_ft, derivative: int = 0) -> np.ndarray:
         """F(x) = G(x) + clearance [ft], or its derivatives (SPEC section 4)."""
@@ -246,21 +306,11 @@ class Terrain:
 
     def max_slope(self) -> float:
         """max |G'| over [0, Xf] [-], exact (G' is piecewise quadratic)."""
-        c = self._arrays.coeffs
-        h = np.diff(self.x_ft)
-        candidates = [np.abs(c[:, 1]), np.abs(c[:, 1] + h * (2 * c[:, 2] + 3 * h * c[:, 3]))]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s_star = np.where(c[:, 3] != 0, -c[:, 2] / (3 * c[:, 3]), -1.0)
-        inside = (s_star > 0) & (s_star < h)
-        vertex = np.abs(c[:, 1] + s_star * (2 * c[:, 2] + 3 * s_star * c[:, 3]))
-        candidates.append(np.where(inside, vertex, 0.0))
-        return float(np.max(candidates))
+        return _max_slope(self.x_ft, self._arrays.coeffs)
 
     def max_curvature(self) -> float:
         """max |G''| over [0, Xf] [1/ft], exact (G'' is piecewise linear)."""
-        c = self._arrays.coeffs
-        h = np.diff(self.x_ft)
-        return float(max(np.abs(2 * c[:, 2]).max(), np.abs(2 * c[:, 2] + 6 * h * c[:, 3]).max()))
+        return _max_curvature(self.x_ft, self._arrays.coeffs)
 
     def fingerprint(self) -> str:
         """A content hash (SHA-256 hex) of the points, clearance and end slopes."""
@@ -389,7 +439,13 @@ class TerrainGenerator:
             object.__setattr__(self, "max_curvature_per_ft", kappa)
 
     def sample(self, split: str = "train", index: int = 0) -> Terrain:
-        """Terrain number ``index`` of the frozen ``split`` ('train' or 'test')."""
+        """Terrain number ``index`` of the frozen ``split`` ('train' or 'test').
+
+        Terrains are immutable and memoized (up to 16384), so a reset is cheap.
+        """
+        return _sample(self, split, int(index))
+
+    def _generate(self, split: str, index: int) -> Terrain:
         if split not in SPLITS:
             raise ValueError(f"unknown terrain split {split!r}; choose one of {sorted(SPLITS)}")
         key, size = SPLITS[split]
@@ -412,19 +468,24 @@ class TerrainGenerator:
         for i in range(x.size):
             level = 0.5 * level + math.sqrt(1 - 0.25) * rng.normal()  # AR(1), unit variance
             heights[i] = relief * level
-        raw = Terrain(x, heights, clearance_ft=self.clearance_ft)
+        raw = clamped_spline_coeffs(x, heights, 0.0, 0.0)
         scale = min(
             1.0,
-            0.98 * self.max_slope / max(raw.max_slope(), 1e-12),
-            0.98 * self.max_curvature_per_ft / max(raw.max_curvature(), 1e-12),
+            0.98 * self.max_slope / max(_max_slope(x, raw), 1e-12),
+            0.98 * self.max_curvature_per_ft / max(_max_curvature(x, raw), 1e-12),
         )
         ground = heights * scale
-        shaped = Terrain(x, ground, clearance_ft=self.clearance_ft)
-        lowest = float(shaped.ground(np.linspace(0, length, 2001)).min())
+        lowest = scale * float(evaluate_spline(x, raw, np.linspace(0, length, 2001)).min())
         return Terrain(x, ground - lowest, clearance_ft=self.clearance_ft,
                        name=f"{split}-{index:05d}")
 
     def split_size(self, split: str) -> int:
+        """Number of terrains in ``split``."""
         if split not in SPLITS:
             raise ValueError(f"unknown terrain split {split!r}; choose one of {sorted(SPLITS)}")
         return SPLITS[split][1]
+
+
+@functools.lru_cache(maxsize=16384)
+def _sample(generator: TerrainGenerator, split: str, index: int) -> Terrain:
+    return generator._generate(split, index)
