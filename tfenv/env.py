@@ -123,6 +123,7 @@ class TerrainFollowEnv(gym.Env):
     | crash_penalty               | float               | 1000.0     | fixed part of the crash penalty               |
     | crash_penalty_per_distance  | float               | 3000.0     | distance-to-go part of the crash penalty      |
     | aircraft                    | Aircraft, None      | None       | None: the paper aircraft (k = 0.815)          |
+    | terrain_generator           | TerrainGenerator    | None       | generator of random_terrain; None: default    |
     | render_mode                 | str, None           | None       | "rgb_array" or "human"                        |
 
     ``info`` at every step: ``x_ft``, ``altitude_ft``, ``speed_fps``, ``mach``,

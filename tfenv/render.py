@@ -47,7 +47,8 @@ def render_frame(env, figure=None, human: bool = False):
     ax.set_ylim(floor, top + 400)
     ax.set_xlabel("downrange x [kft]")
     ax.set_ylabel("altitude [ft]")
-    ax.set_title(f"{env.scenario.name}  t = {env._s[0]:.1f} s  M = {env._s[3] / env.aircraft.speed_of_sound_fps:.2f}")
+    mach = env._s[3] / env.aircraft.speed_of_sound_fps
+    ax.set_title(f"{env.scenario.name}  t = {env._s[0]:.1f} s  M = {mach:.2f}")
     ax.legend(loc="upper left", fontsize=8)
     figure.tight_layout()
     figure.canvas.draw()
