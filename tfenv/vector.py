@@ -2,12 +2,13 @@
 
 ``gym.make_vec("TerrainFollow-v0", num_envs=N, vectorization_mode="vector_entry_point")`` (or
 ``"TerrainFollowRandom-v0"``) builds this class. One :meth:`~TerrainFollowVectorEnv.step` is one
-call of the Numba kernel :func:`batch_step`, a parallel loop (``prange``) over the aircraft that
-calls the single environment's own step kernel, :func:`tfenv.stepper.env_step`, on row ``i`` of
-2-D state, observation and output arrays. There is no second copy of the physics: the batch flies
-the very equations, integrator, cost and observation of :class:`tfenv.env.TerrainFollowEnv`, and
-gives bit-for-bit the trajectories of N single environments made by ``gym.make`` and seeded like
-:class:`gymnasium.vector.SyncVectorEnv` seeds them (sub-environment i gets ``seed + i``);
+call of the Numba kernel :func:`batch_step`, a loop over the aircraft (``prange``; threaded with
+``parallel=True``) that calls the single environment's own step kernel,
+:func:`tfenv.stepper.env_step`, on row ``i`` of 2-D state, observation and output arrays.
+There is no second copy of the physics: the batch flies the very equations, integrator, cost and
+observation of :class:`tfenv.env.TerrainFollowEnv`, and gives bit-for-bit the trajectories of N
+single environments made by ``gym.make`` and seeded like :class:`gymnasium.vector.SyncVectorEnv`
+seeds them (sub-environment i gets ``seed + i``);
 ``tests/test_vector.py`` checks this against ``SyncVectorEnv`` across autoresets.
 
 Autoreset
@@ -65,30 +66,36 @@ from tfenv.env import TerrainFollowEnv
 from tfenv.scenarios import get_scenario
 from tfenv.terrain import Terrain, TerrainGenerator
 
-__all__ = ["TerrainFollowVectorEnv", "batch_step", "RESET"]
+__all__ = ["TerrainFollowVectorEnv", "batch_step", "batch_step_parallel", "RESET"]
 
 _DEG = 180.0 / math.pi  # as tfenv.env, so that the info values agree bit for bit
 
 #: Event code that :func:`batch_step` writes for a sub-environment it reset instead of stepping.
 RESET = -2
+#: What :func:`batch_step` does with a row.
+MODE_STEP = 0
+MODE_RESET = 1
+MODE_SKIP = 2
 
 
-@njit(parallel=True)
-def batch_step(ac, cp, knots, coeffs, n_knots, clearance, ep, s, previous_action, actions, low,
-               high, obs, out, reset_mask, y0, v0, gamma0, ground0, events):
-    """Step (or reset) every aircraft of the batch, in parallel over the rows.
+def _batch_step(ac, cp, knots, coeffs, n_knots, clearance, ep, s, previous_action, actions, low,
+               high, obs, out, mode, y0, v0, gamma0, ground0, events):
+    """Step (or reset) every aircraft of the batch.
 
     Row i flies with the terrain ``(knots[i, :n_knots[i]], coeffs[i, :n_knots[i] - 1],
     clearance[i])``, the episode vector ``ep[i]``, the state ``s[i]`` and the previous action
-    ``previous_action[i]``. Where ``reset_mask[i]``, the row is reset to (x = 0, y0[i], v0[i],
-    gamma0[i]) as :meth:`TerrainFollowEnv.reset` does it and ``events[i] = RESET``; elsewhere
-    :func:`tfenv.stepper.env_step` flies ``actions[i]`` and ``events[i]`` is its event code.
+    ``previous_action[i]``, by ``mode[i]``: ``MODE_STEP``, :func:`tfenv.stepper.env_step` flies
+    ``actions[i]`` and ``events[i]`` is its event code; ``MODE_RESET``, the row is reset to
+    (x = 0, y0[i], v0[i], gamma0[i]) as :meth:`TerrainFollowEnv.reset` does it and
+    ``events[i] = RESET``; ``MODE_SKIP``, the row is left alone.
     """
     n = s.shape[0]
     for i in prange(n):
+        if mode[i] == MODE_SKIP:
+            continue
         m = n_knots[i]
         ta = (knots[i, :m], coeffs[i, :m - 1], clearance[i])
-        if reset_mask[i]:
+        if mode[i] == MODE_RESET:
             stepper.reset_state(s[i], previous_action[i], y0[i], v0[i], gamma0[i])
             stepper.write_observation(ac, ta, ep[i], s[i], previous_action[i], low, high, obs[i])
             alpha0, eta0 = stepper.action_to_controls(ac, 0.0, 0.0)
@@ -101,6 +108,13 @@ def batch_step(ac, cp, knots, coeffs, n_knots, clearance, ep, s, previous_action
         else:
             events[i] = stepper.env_step(ac, ta, cp, ep[i], s[i], previous_action[i], actions[i],
                                          low, high, obs[i], out[i])
+
+
+#: The batch kernel, a plain loop over the rows (the default).
+batch_step = njit(_batch_step)
+#: The same source compiled with ``parallel=True``: ``prange`` spreads the rows over Numba's
+#: threads. Opt-in (``parallel=True``): see docs/performance.md for when it pays.
+batch_step_parallel = njit(parallel=True)(_batch_step)
 
 
 class _Episode(NamedTuple):
@@ -127,6 +141,10 @@ class TerrainFollowVectorEnv(VectorEnv):
         4000); None: no limit.
     autoreset_mode : AutoresetMode or str
         ``NEXT_STEP`` (default, as ``SyncVectorEnv``) or ``DISABLED``.
+    parallel : bool
+        Step the rows on Numba's threads (:data:`batch_step_parallel`) instead of one loop
+        (:data:`batch_step`). Off by default: on the 2-vCPU machine of docs/performance.md the
+        threaded kernel is slower. Results are identical either way.
     **kwargs
         The keyword arguments of :class:`tfenv.env.TerrainFollowEnv` (``scenario``,
         ``random_terrain``, ``phi``, ...), the same for every aircraft. ``render_mode`` must be
@@ -141,17 +159,20 @@ class TerrainFollowVectorEnv(VectorEnv):
     """
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
-                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **kwargs):
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 parallel: bool = False, **kwargs):
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if max_episode_steps is not None and (int(max_episode_steps) != max_episode_steps
                                               or max_episode_steps < 1):
-            raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
+            raise ValueError("max_episode_steps must be a positive integer or None, "
+                             f"got {max_episode_steps!r}")
         mode = AutoresetMode(autoreset_mode)
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED):
             raise ValueError(f"autoreset_mode must be NEXT_STEP or DISABLED, got {mode}")
         if kwargs.get("render_mode") is not None:
-            raise ValueError("TerrainFollowVectorEnv does not render; render a single TerrainFollowEnv")
+            raise ValueError("TerrainFollowVectorEnv does not render; "
+                             "render a single TerrainFollowEnv")
         # One single environment, never stepped: it validates the keyword arguments and owns the
         # scenario set-up (episode vector, ceiling) that every row copies.
         self._template = TerrainFollowEnv(**kwargs)
@@ -159,6 +180,8 @@ class TerrainFollowVectorEnv(VectorEnv):
         self.num_envs = n = int(num_envs)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.autoreset_mode = mode
+        self.parallel = bool(parallel)
+        self._kernel = batch_step_parallel if self.parallel else batch_step
         self.metadata = {"render_modes": [], "autoreset_mode": mode}
         self.render_mode = None
         self.single_observation_space = t.observation_space
@@ -272,10 +295,10 @@ class TerrainFollowVectorEnv(VectorEnv):
                 self._load(i, self._random_episode(self._rngs[i]))
             self._prepare_initial(i, self._episodes[i], options)
 
-    def _run(self, actions: np.ndarray, reset_mask: np.ndarray) -> None:
-        batch_step(self._ac, self._cp, self._knots, self._coeffs, self._n_knots, self._clearance,
+    def _run(self, actions: np.ndarray, mode: np.ndarray) -> None:
+        self._kernel(self._ac, self._cp, self._knots, self._coeffs, self._n_knots, self._clearance,
                    self._ep, self._s, self._prev, actions, self._low, self._high, self._obs,
-                   self._out, reset_mask, self._y0, self._v0, self._gamma0, self._ground0,
+                   self._out, mode, self._y0, self._v0, self._gamma0, self._ground0,
                    self._events)
 
     # ------------------------------------------------------------------ API
@@ -326,7 +349,7 @@ class TerrainFollowVectorEnv(VectorEnv):
             if seeds[i] is not None:
                 self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
         self._begin_episodes(rows, options)
-        self._run(self._no_actions, mask)
+        self._run(self._no_actions, np.where(mask, MODE_RESET, MODE_SKIP).astype(np.int8))
         self._elapsed[mask] = 0
         self._terminations[mask] = False
         self._truncations[mask] = False
@@ -352,10 +375,11 @@ class TerrainFollowVectorEnv(VectorEnv):
         stepping = ~resetting
         if not np.isfinite(actions[stepping]).all():
             bad = int(np.flatnonzero(stepping & ~np.isfinite(actions).all(axis=1))[0])
-            raise ValueError(f"action must be finite, got {actions[bad].tolist()} for sub-environment {bad}")
+            raise ValueError(f"action must be finite, got {actions[bad].tolist()} "
+                             f"for sub-environment {bad}")
         if resetting.any():
             self._begin_episodes(np.flatnonzero(resetting), None)
-        self._run(actions, resetting)
+        self._run(actions, resetting.astype(np.int8))  # MODE_STEP or MODE_RESET
         events = self._events
         terminations = events > EVENT_NONE
         self._elapsed += 1

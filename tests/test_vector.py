@@ -1,0 +1,193 @@
+"""The batched vector env flies exactly the trajectories of N single environments."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+import tfenv  # noqa: F401
+from tfenv.vector import TerrainFollowVectorEnv
+
+N = 6
+STEPS = 160
+MAX_STEPS = 50  # short episodes: some end by truncation, most by a crash
+
+
+def _actions(seed: int, steps: int = STEPS, n: int = N) -> np.ndarray:
+    """Random float32 actions biased to pull up or push over, so that episodes end quickly."""
+    rng = np.random.default_rng(seed)
+    actions = rng.uniform(-1, 1, (steps, n, 2)).astype(np.float32)
+    actions[:, ::2, 0] = np.clip(actions[:, ::2, 0] + 1.0, -1, 1)  # climb: envelope or stall
+    actions[:, 1::2, 0] = np.clip(actions[:, 1::2, 0] - 0.8, -1, 1)  # dive: ground strike
+    return actions
+
+
+def _assert_same_infos(got: dict, want: dict, where: str) -> None:
+    assert got.keys() == want.keys(), f"{where}: keys {got.keys() ^ want.keys()}"
+    for key, value in want.items():
+        assert got[key].dtype == value.dtype, f"{where}: {key} dtype"
+        assert np.array_equal(got[key], value), f"{where}: {key} {got[key]} != {value}"
+
+
+def _compare(env_id: str, seed: int, **kwargs) -> tuple[int, int]:
+    vec = gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point", **kwargs)
+    sync = gym.make_vec(env_id, num_envs=N, vectorization_mode="sync", **kwargs)
+    assert isinstance(vec.unwrapped, TerrainFollowVectorEnv)
+    assert isinstance(sync, SyncVectorEnv)
+    assert vec.observation_space == sync.observation_space
+    assert vec.action_space == sync.action_space
+    assert vec.single_observation_space == sync.single_observation_space
+    obs, info = vec.reset(seed=seed)
+    obs_ref, info_ref = sync.reset(seed=seed)
+    assert obs.dtype == np.float32
+    assert np.array_equal(obs, obs_ref)
+    _assert_same_infos(info, info_ref, "reset")
+    ends = truncations = 0
+    for t, action in enumerate(_actions(seed)):
+        got = vec.step(action)
+        want = sync.step(action)
+        for name, a, b in zip(("obs", "reward", "terminated", "truncated"), got[:4], want[:4]):
+            assert a.dtype == b.dtype, f"step {t}: {name} dtype"
+            assert np.array_equal(a, b), f"step {t}: {name}\n{a}\n{b}"
+        _assert_same_infos(got[4], want[4], f"step {t}")
+        ends += int(np.sum(got[2] | got[3]))
+        truncations += int(np.sum(got[3]))
+    vec.close()
+    sync.close()
+    return ends, truncations
+
+
+def test_make_vec_returns_the_batched_env():
+    env = gym.make_vec("TerrainFollow-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    assert isinstance(env, TerrainFollowVectorEnv)
+    assert env.num_envs == 3
+    assert env.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    assert env.max_episode_steps == gym.spec("TerrainFollow-v0").max_episode_steps
+    assert env.observation_space.shape == (3, *env.single_observation_space.shape)
+    env.close()
+
+
+def test_same_trajectories_as_sync_vector_env_across_resets():
+    ends, truncations = _compare("TerrainFollow-v0", seed=11, max_episode_steps=MAX_STEPS)
+    assert ends >= 2 * N  # every sub-environment went through at least two autoresets
+    assert truncations > 0
+
+
+def test_same_trajectories_with_a_terrain_per_sub_env():
+    ends, _ = _compare("TerrainFollowRandom-v0", seed=5, max_episode_steps=MAX_STEPS)
+    assert ends >= 2 * N
+
+
+def test_random_terrains_differ_between_sub_envs_and_follow_the_seed():
+    env = gym.make_vec("TerrainFollowRandom-v0", num_envs=4,
+                       vectorization_mode="vector_entry_point")
+    env.reset(seed=3)
+    names = [t.name for t in env.terrains]
+    assert len(set(names)) == 4
+    single = gym.make("TerrainFollowRandom-v0")
+    single.reset(seed=3 + 2)
+    assert single.unwrapped.terrain == env.terrains[2]
+    env.reset(seed=3)
+    assert [t.name for t in env.terrains] == names
+
+
+def test_parallel_kernel_gives_the_same_numbers():
+    kwargs = dict(num_envs=N, vectorization_mode="vector_entry_point", max_episode_steps=MAX_STEPS)
+    serial = gym.make_vec("TerrainFollowRandom-v0", **kwargs)
+    threaded = gym.make_vec("TerrainFollowRandom-v0", parallel=True, **kwargs)
+    a, _ = serial.reset(seed=2)
+    b, _ = threaded.reset(seed=2)
+    assert np.array_equal(a, b)
+    for action in _actions(2, steps=60):
+        for x, y in zip(serial.step(action)[:4], threaded.step(action)[:4]):
+            assert np.array_equal(x, y)
+
+
+def test_reset_mask_and_options():
+    env = gym.make_vec("TerrainFollow-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(np.zeros((3, 2), np.float32))
+    mask = np.array([False, True, False])
+    obs, info = env.reset(options={"reset_mask": mask, "initial_altitude_ft": 900.0})
+    assert info["altitude_ft"][1] == 900.0 and info["time_s"][1] == 0.0
+    assert info["_altitude_ft"].tolist() == mask.tolist()
+    assert info["time_s"][0] == 0.0  # masked out: no info
+    assert env.unwrapped._s[0, 0] == pytest.approx(0.5)  # row 0 neither reset nor stepped
+    single = gym.make("TerrainFollow-v0")
+    first, _ = single.reset(options={"initial_altitude_ft": 900.0})
+    assert np.array_equal(obs[1], first)
+    with pytest.raises(ValueError, match="initial_altitude_ft"):
+        env.reset(options={"initial_altitude_ft": -1e6})
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(options={"altitude": 1.0})
+    with pytest.raises(TypeError, match="reset_mask"):
+        env.reset(options={"reset_mask": [True, False, True]})
+
+
+def test_bad_actions_and_modes():
+    env = gym.make_vec("TerrainFollow-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    with pytest.raises(RuntimeError, match="before reset"):
+        env.step(np.zeros((2, 2)))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([[0.0, 0.0], [np.nan, 0.0]]))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(2))
+    with pytest.raises(ValueError, match="render"):
+        TerrainFollowVectorEnv(num_envs=2, render_mode="rgb_array")
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        TerrainFollowVectorEnv(num_envs=2, autoreset_mode=AutoresetMode.SAME_STEP)
+    with pytest.raises(ValueError, match="phi"):
+        TerrainFollowVectorEnv(num_envs=2, phi=2.0)
+
+    disabled = TerrainFollowVectorEnv(num_envs=2, max_episode_steps=3,
+                                      autoreset_mode=AutoresetMode.DISABLED)
+    disabled.reset(seed=0)
+    for _ in range(3):
+        _, _, _, truncated, _ = disabled.step(np.zeros((2, 2)))
+    assert truncated.all()
+    with pytest.raises(RuntimeError, match="DISABLED"):
+        disabled.step(np.zeros((2, 2)))
+    disabled.reset(options={"reset_mask": np.array([True, True])})
+    disabled.step(np.zeros((2, 2)))
+
+
+def test_sb3_adapter_matches_dummy_vec_env():
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from baselines.vec_env import make_sb3_vec_env
+
+    env_id = "TerrainFollowRandom-v0"
+    ours = make_sb3_vec_env(env_id, n_envs=N, seed=7, monitor=False, max_episode_steps=MAX_STEPS)
+    ref = DummyVecEnv([lambda: gym.make(env_id, max_episode_steps=MAX_STEPS)] * N)
+    ref.seed(7)
+    assert np.array_equal(ours.reset(), ref.reset())
+    dones_seen = 0
+    for t, action in enumerate(_actions(7, steps=120)):
+        obs, rew, done, infos = ours.step(action)
+        obs_r, rew_r, done_r, infos_r = ref.step(action)
+        assert np.array_equal(obs, obs_r), t
+        assert rew.dtype == rew_r.dtype and np.array_equal(rew, rew_r), t
+        assert np.array_equal(done, done_r), t
+        for got, want in zip(infos, infos_r):
+            assert got.keys() == want.keys(), t
+            for key, value in want.items():
+                assert np.array_equal(got[key], value), (t, key)
+        dones_seen += int(done.sum())
+    assert dones_seen >= N
+
+
+def test_sb3_vec_env_trains_with_ppo():
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+
+    from baselines.vec_env import make_sb3_vec_env
+
+    env = make_sb3_vec_env("TerrainFollow-v0", n_envs=4, seed=0)
+    model = PPO("MlpPolicy", env, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(128)
+    assert model.num_timesteps >= 128
