@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "baselines.fly",
     "baselines.train",
     "baselines.evaluate",
+    "baselines.report",
 )
 
 
