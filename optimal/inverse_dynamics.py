@@ -1,0 +1,274 @@
+"""Inverse dynamics along downrange: the compiled kernels of the method (SPEC section 7).
+
+Given the altitude profile z(x) = F(x) + d(x) (:mod:`optimal.spline`) and a throttle schedule
+eta(x), everything but the speed follows from the path:
+
+- gamma = atan z'(x) and, from Eq. (35), the flight-path rate that the path needs,
+  dgamma/dt = v cos^3(gamma) z''(x);
+- alpha solves Eq. (4) for that rate, i.e. the algebraic Eq. (37)
+
+  .. math:: A_T \\sin\\alpha + A_L(\\alpha) - \\cos\\gamma\\,(1 + V^2 \\cos^2\\gamma\\, z'') = 0,
+
+  by safeguarded Newton (:func:`solve_alpha`): the residual is strictly increasing in alpha on
+  (-90, 90) deg, so a bracket plus Newton always converges; the root is sought in a wide bracket
+  (+-80 deg) so that an alpha outside its bounds is reported as a smooth constraint value rather
+  than clipped;
+- V, t and J are integrated along x by classical RK4 (Eqs. (33)-(35), dimensional):
+  dv/dx = (dv/dt) / (v cos gamma), dt/dx = 1 / (v cos gamma),
+  dJ/dx = running_cost_rate(z - F, phi, ell) / (v cos gamma).
+
+The time derivatives come from :func:`tfenv.dynamics.derivatives` and the cost rate from
+:func:`tfenv.cost.running_cost_rate`: the optimizer and the environment share one model and one
+cost.
+
+The throttle is a piecewise-linear function of x through points (tx, tv) with tx nondecreasing;
+a repeated abscissa is a jump, so a bang-bang schedule with switch points s_k is
+``tx = [0, s1, s1, ..., Xf]``. Every RK4 step that contains a breakpoint of eta is split there,
+so J is a smooth function of the switch points.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit as _numba_njit
+from numba import prange
+
+from tfenv._jit import njit
+from tfenv.aircraft import P_A0, P_MASS, P_WING_AREA, alpha_limits, density, lift_slope, max_thrust
+from tfenv.cost import running_cost_rate
+from tfenv.dynamics import derivatives
+from tfenv.terrain import terrain_eval
+
+__all__ = ["spline_eval", "solve_alpha", "fly_path", "fly_batch", "ALPHA_SEARCH_RAD"]
+
+#: Half-width of the bracket in which Eq. (37) is solved [rad] (80 deg).
+ALPHA_SEARCH_RAD = math.radians(80.0)
+#: Speed floor inside the rates [ft/s]; a path that needs a lower speed is infeasible anyway
+#: and is reported through the speed constraint.
+SPEED_FLOOR_FPS = 50.0
+_NEWTON_TOL_RAD = 1e-13
+_NEWTON_MAX_ITER = 60
+
+# Columns of the per-point record.
+R_ALPHA = 0  # alpha [rad]
+R_ALPHA_LO = 1  # lower admissible alpha (bounds and g-limit) [rad]
+R_ALPHA_HI = 2  # upper admissible alpha [rad]
+R_V = 3  # speed [ft/s]
+R_T = 4  # time [s]
+R_ETA = 5  # throttle [-]
+R_Z = 6  # altitude [ft]
+R_GAMMA = 7  # flight-path angle [rad]
+R_J = 8  # cost so far [s]
+R_D = 9  # deviation z - F [ft]
+N_RECORD = 10
+
+
+@njit
+def spline_eval(knots, coeffs, x):
+    """d(x), d'(x), d''(x) of a piecewise cubic (ascending powers of x - x_i), clamped to ends."""
+    n = knots.shape[0]
+    if x <= knots[0]:
+        i = 0
+    elif x >= knots[n - 1]:
+        i = n - 2
+    else:
+        lo = 0
+        hi = n - 1
+        while hi - lo > 1:
+            mid = (lo + hi) >> 1
+            if knots[mid] <= x:
+                lo = mid
+            else:
+                hi = mid
+        i = lo
+    s = x - knots[i]
+    c0 = coeffs[i, 0]
+    c1 = coeffs[i, 1]
+    c2 = coeffs[i, 2]
+    c3 = coeffs[i, 3]
+    return (c0 + s * (c1 + s * (c2 + s * c3)), c1 + s * (2.0 * c2 + 3.0 * s * c3),
+            2.0 * c2 + 6.0 * s * c3)
+
+
+@njit
+def solve_alpha(ac, y, v, gamma, eta, gamma_rate, alpha_guess):
+    """alpha [rad] with dgamma/dt = gamma_rate [rad/s] in Eq. (4), i.e. Eq. (37).
+
+    Safeguarded Newton on r(alpha) = dgamma/dt(alpha) - gamma_rate, which is strictly increasing
+    (r' = (T cos alpha + q S CLa) / (m v) > 0), within the bracket +-ALPHA_SEARCH_RAD. Returns
+    (alpha, dv/dt at alpha). If no root lies in the bracket the bracket's end is returned.
+    """
+    p = ac[0]
+    mach = v / p[P_A0]
+    thrust = eta * max_thrust(ac, mach, y)
+    qs_cla = 0.5 * density(ac, y) * v * v * p[P_WING_AREA] * lift_slope(ac, mach)
+    mv = p[P_MASS] * v
+    lo = -ALPHA_SEARCH_RAD
+    hi = ALPHA_SEARCH_RAD
+    alpha = min(max(alpha_guess, lo), hi)
+    vdot = 0.0
+    for _ in range(_NEWTON_MAX_ITER):
+        d = derivatives(ac, y, v, gamma, alpha, eta)
+        vdot = d[2]
+        r = d[3] - gamma_rate
+        slope = (thrust * math.cos(alpha) + qs_cla) / mv
+        step = -r / slope
+        if abs(step) < _NEWTON_TOL_RAD:
+            break
+        if r > 0.0:
+            hi = alpha
+        else:
+            lo = alpha
+        new = alpha + step
+        if not (lo < new < hi):
+            new = 0.5 * (lo + hi)
+        alpha = new
+        if hi - lo < _NEWTON_TOL_RAD:
+            d = derivatives(ac, y, v, gamma, alpha, eta)
+            vdot = d[2]
+            break
+    return alpha, vdot
+
+
+@njit
+def _throttle_piece(tx, tv, k, x):
+    """eta on piece k (tx[k] <= x <= tx[k + 1]) of the piecewise-linear schedule."""
+    width = tx[k + 1] - tx[k]
+    if width <= 0.0:
+        return tv[k + 1]
+    w = (x - tx[k]) / width
+    return tv[k] + (tv[k + 1] - tv[k]) * w
+
+
+@njit
+def _rates(ac, ta, knots, coeffs, phi, ell, x, v, eta, alpha_guess):
+    """(dV/dx, dt/dx, dJ/dx, alpha, z, gamma, d) at downrange x for speed v and throttle eta."""
+    d, d1, d2 = spline_eval(knots, coeffs, x)
+    ground, g1, g2 = terrain_eval(ta, x)
+    z = ground + ta[2] + d
+    zp = g1 + d1
+    zpp = g2 + d2
+    gamma = math.atan(zp)
+    cg = math.cos(gamma)
+    vs = max(v, SPEED_FLOOR_FPS)
+    # Eq. (35): dgamma/dx = z'' cos^2(gamma), so dgamma/dt = v cos^3(gamma) z''.
+    gamma_rate = vs * cg * cg * cg * zpp
+    alpha, vdot = solve_alpha(ac, z, vs, gamma, eta, gamma_rate, alpha_guess)
+    xdot = vs * cg  # Eq. (2)
+    dtdx = 1.0 / xdot
+    return vdot * dtdx, dtdx, running_cost_rate(d, phi, ell) * dtdx, alpha, z, gamma, d
+
+
+@njit
+def fly_path(ac, ta, knots, coeffs, tx, tv, phi, ell, v0, xg, record):
+    """Integrate V, t and J along the grid ``xg`` for the path (knots, coeffs) and throttle.
+
+    Parameters
+    ----------
+    ac, ta : packed aircraft and terrain
+    knots, coeffs : the deviation spline d(x) (nseg + 1,), (nseg, 4)
+    tx, tv : the throttle schedule's points (nondecreasing x [ft], eta [-]), tx[0] <= 0,
+        tx[-1] >= Xf
+    phi, ell : cost weights of Eq. (16)
+    v0 : initial speed [ft/s]
+    xg : (npts,) integration grid [ft], from 0 to Xf
+    record : (npts, N_RECORD) output, one row per grid point (columns R_*)
+
+    Returns
+    -------
+    (J [s], t_f [s], v(Xf) [ft/s])
+    """
+    npts = xg.shape[0]
+    ntx = tx.shape[0]
+    v = v0
+    t = 0.0
+    cost = 0.0
+    alpha = 0.0
+    k = 0
+    for i in range(npts - 1):
+        xa = xg[i]
+        xb = xg[i + 1]
+        a = xa
+        first = True
+        while a < xb:
+            while k < ntx - 2 and tx[k + 1] <= a:
+                k += 1
+            b = xb
+            if tx[k + 1] > a and tx[k + 1] < xb:
+                b = tx[k + 1]
+            h = b - a
+            hh = 0.5 * h
+            e1 = _throttle_piece(tx, tv, k, a)
+            em = _throttle_piece(tx, tv, k, a + hh)
+            e2 = _throttle_piece(tx, tv, k, b)
+            k1 = _rates(ac, ta, knots, coeffs, phi, ell, a, v, e1, alpha)
+            alpha = k1[3]
+            if first:
+                lo, hi = alpha_limits(ac, k1[4], max(v, SPEED_FLOOR_FPS))
+                record[i, R_ALPHA] = k1[3]
+                record[i, R_ALPHA_LO] = lo
+                record[i, R_ALPHA_HI] = hi
+                record[i, R_V] = v
+                record[i, R_T] = t
+                record[i, R_ETA] = e1
+                record[i, R_Z] = k1[4]
+                record[i, R_GAMMA] = k1[5]
+                record[i, R_J] = cost
+                record[i, R_D] = k1[6]
+                first = False
+            k2 = _rates(ac, ta, knots, coeffs, phi, ell, a + hh, v + hh * k1[0], em, alpha)
+            k3 = _rates(ac, ta, knots, coeffs, phi, ell, a + hh, v + hh * k2[0], em, k2[3])
+            k4 = _rates(ac, ta, knots, coeffs, phi, ell, b, v + h * k3[0], e2, k3[3])
+            w = h / 6.0
+            v += w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+            t += w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+            cost += w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+            a = b
+    # the end point
+    xe = xg[npts - 1]
+    while k < ntx - 2 and tx[k + 1] < xe:
+        k += 1
+    ee = _throttle_piece(tx, tv, k, xe)
+    ke = _rates(ac, ta, knots, coeffs, phi, ell, xe, v, ee, alpha)
+    lo, hi = alpha_limits(ac, ke[4], max(v, SPEED_FLOOR_FPS))
+    j = npts - 1
+    record[j, R_ALPHA] = ke[3]
+    record[j, R_ALPHA_LO] = lo
+    record[j, R_ALPHA_HI] = hi
+    record[j, R_V] = v
+    record[j, R_T] = t
+    record[j, R_ETA] = ee
+    record[j, R_Z] = ke[4]
+    record[j, R_GAMMA] = ke[5]
+    record[j, R_J] = cost
+    record[j, R_D] = ke[6]
+    return cost, t, v
+
+
+@_numba_njit(parallel=True, cache=True, nogil=True)
+def fly_batch(ac, ta, knots, coeffs_batch, tx_batch, tv_batch, phi, ell, v0, xg, scalars, records):
+    """:func:`fly_path` for a batch of paths and schedules, in parallel (finite differences).
+
+    ``coeffs_batch`` (B, nseg, 4), ``tx_batch``/``tv_batch`` (B, ntx); outputs ``scalars``
+    (B, 3) = (J, t_f, v(Xf)) and ``records`` (B, npts, N_RECORD).
+    """
+    batch = coeffs_batch.shape[0]
+    for b in prange(batch):
+        cost, tf, vf = fly_path(ac, ta, knots, coeffs_batch[b], tx_batch[b], tv_batch[b], phi, ell,
+                                v0, xg, records[b])
+        scalars[b, 0] = cost
+        scalars[b, 1] = tf
+        scalars[b, 2] = vf
+
+
+def integration_grid(nodes_ft, step_ft: float) -> np.ndarray:
+    """A grid that contains every spline node, each interval cut into equal steps <= step_ft."""
+    nodes = np.asarray(nodes_ft, dtype=float)
+    parts = []
+    for a, b in zip(nodes[:-1], nodes[1:]):
+        n = max(1, int(math.ceil((b - a) / step_ft - 1e-9)))
+        parts.append(np.linspace(a, b, n + 1)[:-1])
+    parts.append(nodes[-1:])
+    return np.ascontiguousarray(np.concatenate(parts))

@@ -1,0 +1,613 @@
+"""The reference optimum by inverse dynamics and SQP (SPEC section 7; Lu & Pierson 1995, Sec. IV).
+
+:func:`solve` minimizes J of Eq. (16) over the altitude profile z(x) (a clamped cubic spline with
+the boundary conditions built in, :mod:`optimal.spline`) and the throttle schedule eta(x), with
+alpha, V, t and J following by inverse dynamics (:mod:`optimal.inverse_dynamics`), by scipy's
+SLSQP. Gradients are forward differences of the compiled kernel, all parameters at once in one
+parallel batch call (:func:`optimal.inverse_dynamics.fly_batch`); at a few microseconds per
+integration step a full Jacobian costs a few milliseconds.
+
+Constraints of the nonlinear program, all on the integration grid:
+
+- v(Xf) = vf (equality), Eqs. (14), (45); y(Xf) = F(Xf), gamma(0) = gamma0, gamma(Xf) = 0 hold by
+  construction;
+- alpha_min <= alpha <= alpha_max, Eq. (44), and the load factor n = L / W in [n_min, n_max]
+  (SPEC section 2); since n = q S CLa alpha / W both are bounds on alpha, combined by
+  :func:`tfenv.aircraft.alpha_limits`;
+- v >= 0.2 a0 (the environment's stall limit; keeps infeasible iterates meaningful);
+- min-time only: y >= F pointwise (SPEC section 5 allows this in place of (46)-(47)).
+
+Throttle: ``piecewise-linear`` (node values in [0, 1]), ``bang-bang`` (piecewise-constant levels
+0/1, the switch points as parameters) or ``auto``: piecewise-linear first, the switching structure
+read off its solution (eta crossing 1/2), then bang-bang with that structure warm-started from it;
+the bang-bang result is returned with the piecewise-linear one attached
+(``result.piecewise_linear``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from scipy.optimize import minimize
+
+from optimal.inverse_dynamics import (
+    N_RECORD,
+    R_ALPHA,
+    R_ALPHA_HI,
+    R_ALPHA_LO,
+    R_D,
+    R_ETA,
+    R_GAMMA,
+    R_J,
+    R_T,
+    R_V,
+    R_Z,
+    fly_batch,
+    fly_path,
+    integration_grid,
+)
+from optimal.result import OptimalResult
+from optimal.spline import DeviationSpline, node_grid
+from tfenv.aircraft import aero_forces
+from tfenv.cost import validate_length_scale, validate_phi
+from tfenv.scenarios import Scenario, get_scenario
+
+__all__ = ["solve", "OBJECTIVES", "THROTTLE_MODES", "Tolerances", "detect_switching"]
+
+OBJECTIVES = ("tf", "min-time", "ptf")
+THROTTLE_MODES = ("auto", "piecewise-linear", "bang-bang")
+
+_DEG = 180.0 / math.pi
+# Scales of the NLP's constraint rows (to make one unit of violation comparable).
+_ALPHA_SCALE = 10.0  # per rad
+_SPEED_SCALE_FPS = 100.0
+_DEVIATION_SCALE_FT = 10.0
+_FINAL_SPEED_SCALE_FPS = 10.0
+_STALL_MACH = 0.2  # the environment's stall limit [-]
+_FD_STEP = 1e-7  # forward-difference step in scaled parameters
+
+
+class Tolerances:
+    """Acceptance tolerances of a solution (class attributes, public units).
+
+    A result has ``success=True`` only if SLSQP converged and every one of these holds.
+    """
+
+    final_speed_fps = 0.5  # |v(Xf) - vf| on the fine grid [ft/s]
+    alpha_deg = 0.02  # largest excursion of alpha beyond its admissible interval [deg]
+    min_deviation_ft = 0.5  # min-time: the largest y < F [ft]
+    # re-simulation in time through tfenv.dynamics.rk4_step with the found alpha(t), eta(t)
+    resim_altitude_gap_ft = 3.0  # largest |y_sim(x) - z(x)| [ft]
+    resim_final_speed_fps = 3.0  # |v_sim(Xf) - vf| [ft/s]
+    resim_final_flight_path_deg = 0.2  # |gamma_sim(Xf)| [deg]
+    resim_time_of_flight_s = 0.05  # |t_sim(Xf) - t_f| [s]
+
+
+class _Problem:
+    """The nonlinear program for one scenario, objective and throttle parametrization."""
+
+    def __init__(self, scenario: Scenario, phi, ell, min_time, nodes, step_ft, mode,
+                 throttle_nodes_ft=None, levels=None, dev_scale_ft=1.0):
+        self.scenario = scenario
+        self.ac = scenario.aircraft.arrays()
+        self.ta = scenario.terrain.arrays()
+        terrain = scenario.terrain
+        self.xf = scenario.final_downrange_ft
+        self.phi = phi
+        self.ell = ell
+        self.min_time = min_time
+        self.mode = mode
+        self.v0 = scenario.initial_speed_fps
+        self.vf = scenario.final_speed_fps
+        self.vmin = _STALL_MACH * scenario.aircraft.speed_of_sound_fps
+        self.spline = DeviationSpline(
+            nodes,
+            scenario.initial_altitude_ft - float(terrain.reference(0.0)),
+            math.tan(math.radians(scenario.initial_flight_path_deg)) - float(terrain.reference(0.0, 1)),
+            scenario.final_altitude_ft - float(terrain.reference(self.xf)),
+            math.tan(math.radians(scenario.final_flight_path_deg))
+            - float(terrain.reference(self.xf, 1)),
+        )
+        self.step_ft = step_ft
+        self.xg = integration_grid(self.spline.nodes_ft, step_ft)
+        self.dev_scale = dev_scale_ft
+        self.n_dev = self.spline.n_free
+        if mode == "piecewise-linear":
+            self.throttle_nodes = np.asarray(throttle_nodes_ft, dtype=float)
+            self.n_thr = self.throttle_nodes.size
+        else:
+            self.levels = np.asarray(levels, dtype=float)
+            self.n_thr = self.levels.size - 1
+        self.n = self.n_dev + self.n_thr
+        self.j_scale = 1.0
+        self.n_kernel = 0
+        self._cache = {}
+
+    # ------------------------------------------------------------------ parameters
+    def pack(self, free_dev_ft, throttle):
+        thr = np.asarray(throttle, dtype=float)
+        if self.mode != "piecewise-linear":
+            thr = thr / self.xf
+        return np.concatenate([np.asarray(free_dev_ft, dtype=float) / self.dev_scale, thr])
+
+    def free_dev(self, p):
+        return p[: self.n_dev] * self.dev_scale
+
+    def schedule(self, p):
+        """(tx, tv) of the throttle for parameters p."""
+        thr = p[self.n_dev:]
+        if self.mode == "piecewise-linear":
+            return self.throttle_nodes.copy(), np.clip(thr, 0.0, 1.0)
+        s = np.sort(np.clip(thr, 0.0, 1.0)) * self.xf
+        tx = np.concatenate([[0.0], np.repeat(s, 2), [self.xf]])
+        tv = np.repeat(self.levels, 2)
+        return tx, tv
+
+    def bounds(self):
+        big = 5000.0 / self.dev_scale
+        lo_dev = 0.0 if self.min_time else -big
+        return [(lo_dev, big)] * self.n_dev + [(0.0, 1.0)] * self.n_thr
+
+    # ------------------------------------------------------------------ evaluation
+    def fly(self, p, xg=None):
+        """(J, t_f, v(Xf), record) for parameters p on the grid xg (default: the NLP's)."""
+        xg = self.xg if xg is None else xg
+        coeffs = self.spline.coefficients(self.free_dev(p))
+        tx, tv = self.schedule(p)
+        record = np.zeros((xg.size, N_RECORD))
+        cost, tf, vf = fly_path(self.ac, self.ta, self.spline.nodes_ft, coeffs, tx, tv, self.phi,
+                                self.ell, self.v0, xg, record)
+        self.n_kernel += 1
+        return cost, tf, vf, record
+
+    def _outputs(self, scalars, records, p_batch):
+        """Rows [objective, equality, inequalities...] for a batch, shape (B, 2 + m)."""
+        alpha = records[..., R_ALPHA]
+        parts = [
+            scalars[:, :1] / self.j_scale,
+            (scalars[:, 2:3] - self.vf) / _FINAL_SPEED_SCALE_FPS,
+            (alpha - records[..., R_ALPHA_LO]) * _ALPHA_SCALE,
+            (records[..., R_ALPHA_HI] - alpha) * _ALPHA_SCALE,
+            (records[..., R_V] - self.vmin) / _SPEED_SCALE_FPS,
+        ]
+        if self.min_time:
+            parts.append(records[..., R_D] / _DEVIATION_SCALE_FT)
+        if self.mode == "bang-bang" and self.n_thr > 1:
+            parts.append(np.diff(p_batch[:, self.n_dev:], axis=1) * 100.0)
+        return np.concatenate(parts, axis=1)
+
+    def evaluate(self, p, jacobian):
+        p = np.array(p, dtype=float)
+        key = (p.tobytes(), jacobian)
+        if key in self._cache:
+            return self._cache[key]
+        if len(self._cache) > 8:
+            self._cache.clear()
+        if jacobian:
+            batch = np.repeat(p[None, :], self.n + 1, axis=0)
+            batch[1:] += _FD_STEP * np.eye(self.n)
+        else:
+            batch = p[None, :]
+        base = self.spline.coefficients(self.free_dev(p))
+        coeffs = np.repeat(base[None], batch.shape[0], axis=0)
+        if jacobian:
+            coeffs[1: 1 + self.n_dev] += (_FD_STEP * self.dev_scale) * self.spline.basis
+        schedules = [self.schedule(q) for q in batch]
+        tx = np.ascontiguousarray([s[0] for s in schedules])
+        tv = np.ascontiguousarray([s[1] for s in schedules])
+        scalars = np.zeros((batch.shape[0], 3))
+        records = np.zeros((batch.shape[0], self.xg.size, N_RECORD))
+        fly_batch(self.ac, self.ta, self.spline.nodes_ft, coeffs, tx, tv, self.phi, self.ell,
+                  self.v0, self.xg, scalars, records)
+        self.n_kernel += batch.shape[0]
+        out = self._outputs(scalars, records, batch)
+        if jacobian:
+            value = (out[0], (out[1:] - out[0]).T / _FD_STEP)
+        else:
+            value = (out[0], None)
+        self._cache[key] = value
+        return value
+
+    # scipy callbacks
+    def objective(self, p):
+        return float(self.evaluate(p, False)[0][0])
+
+    # (copies: the optimizer may write into what it is given, and these views share the cache)
+    def objective_grad(self, p):
+        return self.evaluate(p, True)[1][0].copy()
+
+    def eq(self, p):
+        return self.evaluate(p, False)[0][1:2].copy()
+
+    def eq_jac(self, p):
+        return self.evaluate(p, True)[1][1:2].copy()
+
+    def ineq(self, p):
+        return self.evaluate(p, False)[0][2:].copy()
+
+    def ineq_jac(self, p):
+        return self.evaluate(p, True)[1][2:].copy()
+
+    def run_slsqp(self, p0, maxiter, ftol):
+        self.j_scale = max(abs(self.fly(p0)[0]), 1e-3)
+        self._cache.clear()
+        return minimize(
+            self.objective, p0, jac=self.objective_grad, method="SLSQP", bounds=self.bounds(),
+            constraints=[{"type": "eq", "fun": self.eq, "jac": self.eq_jac},
+                         {"type": "ineq", "fun": self.ineq, "jac": self.ineq_jac}],
+            options={"maxiter": maxiter, "ftol": ftol},
+        )
+
+
+# ---------------------------------------------------------------------- helpers
+def _initial_deviation(spline: DeviationSpline, taper_ft: float) -> np.ndarray:
+    """Start the path at y0 and join F smoothly (a cosine taper over ``taper_ft``)."""
+    x = spline.nodes_ft
+    d0 = spline.start_value_ft
+    w = np.where(x < taper_ft, 0.5 * (1.0 + np.cos(np.pi * np.minimum(x / taper_ft, 1.0))), 0.0)
+    d = d0 * w
+    return d[1:-1]
+
+
+def _switch_for_final_speed(problem: _Problem, free_dev) -> float:
+    """Full-to-zero switch point [ft] that meets v(Xf) = vf on a given path (bisection)."""
+    def final_speed(s):
+        p = problem.pack(free_dev, [s])
+        return problem.fly(p)[2] - problem.vf
+
+    lo, hi = 0.0, problem.xf
+    f_lo, f_hi = final_speed(lo), final_speed(hi)
+    if f_lo >= 0.0:
+        return lo
+    if f_hi <= 0.0:
+        return hi
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if final_speed(mid) > 0.0:
+            hi = mid
+        else:
+            lo = mid
+    return 0.5 * (lo + hi)
+
+
+def detect_switching(x_ft, throttle, threshold: float = 0.5, min_length_ft: float = 0.0):
+    """Switching structure of a throttle history: (switch points [ft], levels).
+
+    Levels are 1 where eta > threshold and 0 elsewhere; switch points are the crossings of the
+    threshold (linear interpolation). Runs shorter than ``min_length_ft`` are merged away.
+    """
+    x = np.asarray(x_ft, dtype=float)
+    eta = np.asarray(throttle, dtype=float)
+    on = eta > threshold
+    levels = [float(on[0])]
+    points = []
+    for i in range(1, x.size):
+        if on[i] != on[i - 1]:
+            e0, e1 = eta[i - 1] - threshold, eta[i] - threshold
+            w = e0 / (e0 - e1) if e0 != e1 else 0.5
+            points.append(float(x[i - 1] + w * (x[i] - x[i - 1])))
+            levels.append(float(on[i]))
+    # merge runs that are too short
+    changed = True
+    while changed and points:
+        changed = False
+        edges = [x[0]] + points + [x[-1]]
+        for k in range(len(levels)):
+            if edges[k + 1] - edges[k] < min_length_ft and len(levels) > 1:
+                if k == 0:
+                    del points[0]
+                    del levels[0]
+                elif k == len(levels) - 1:
+                    del points[-1]
+                    del levels[-1]
+                else:
+                    del points[k - 1: k + 1]
+                    del levels[k: k + 2]
+                changed = True
+                break
+    return points, levels
+
+
+def _interior_intervals(x, eta, low=0.02, high=0.98):
+    """Intervals [ft] of x where low < eta < high."""
+    inside = (eta > low) & (eta < high)
+    intervals = []
+    start = None
+    for i in range(x.size):
+        if inside[i] and start is None:
+            start = x[max(i - 1, 0)]
+        if not inside[i] and start is not None:
+            intervals.append([float(start), float(x[i])])
+            start = None
+    if start is not None:
+        intervals.append([float(start), float(x[-1])])
+    return intervals
+
+
+def _resolve_scenario(scenario) -> Scenario:
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, str):
+        return get_scenario(scenario)
+    raise ValueError(f"scenario must be a Scenario or a scenario name, got {type(scenario).__name__}")
+
+
+def _objective_weights(objective, phi, length_scale_ft):
+    if objective not in OBJECTIVES:
+        raise ValueError(f"unknown objective {objective!r}; choose one of {', '.join(OBJECTIVES)}")
+    ell = validate_length_scale(length_scale_ft)
+    if objective == "min-time":
+        return 1.0, ell
+    if objective == "ptf":
+        return 0.0, ell
+    phi = validate_phi(phi)
+    if not 0.0 < phi < 1.0:
+        raise ValueError(f"objective 'tf' needs 0 < phi < 1, got {phi}; use 'min-time' or 'ptf'")
+    return phi, ell
+
+
+# ---------------------------------------------------------------------- the solver
+def solve(
+    scenario: Scenario | str,
+    objective: str = "tf",
+    phi: float = 0.5,
+    length_scale_ft: float = 30.0,
+    throttle: str = "auto",
+    node_subdivisions: int = 2,
+    throttle_nodes: int = 16,
+    switch_levels=None,
+    step_ft: float = 200.0,
+    output_step_ft: float = 25.0,
+    maxiter: int = 200,
+    ftol: float = 1e-10,
+    verify: bool = True,
+) -> OptimalResult:
+    """The optimal trajectory of a scenario by inverse dynamics and SQP (SPEC section 7).
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+        A :class:`tfenv.scenarios.Scenario` or a paper case name (``"paper-1"`` ...).
+    objective : {"tf", "min-time", "ptf"}
+        ``tf``: J of Eq. (16) with 0 < phi < 1; ``min-time``: phi = 1 with y >= F (17);
+        ``ptf``: phi = 0.
+    phi : float
+        Time weight of Eq. (16), used by ``tf`` only. Default 0.5 (the paper's, and the
+        environment's default).
+    length_scale_ft : float
+        Deviation length scale ell [ft] of Eq. (16). Default 30 ft, the environment's default;
+        1 ft reproduces the paper (SPEC section 5). Compare a policy only with a solution of its
+        own phi and ell.
+    throttle : {"auto", "piecewise-linear", "bang-bang"}
+        Throttle parametrization (module docstring).
+    node_subdivisions : int
+        Altitude spline intervals per terrain interval (nodes at the terrain knots and evenly
+        between them). Default 2.
+    throttle_nodes : int
+        Nodes of the piecewise-linear throttle, evenly spaced in x. Default 16.
+    switch_levels : sequence of 0/1, optional
+        Bang-bang structure (levels of the pieces) when ``throttle="bang-bang"``; default
+        ``[1, 0]``: one full-to-zero switch.
+    step_ft : float
+        RK4 step along x of the NLP [ft]. Default 200 ft (J converged to ~1e-8 relative).
+    output_step_ft : float
+        Step of the fine output grid [ft]; the reported J and arrays are integrated on it.
+    maxiter, ftol : SLSQP options.
+    verify : bool
+        Re-simulate through tfenv's integrator (recommended; ``success`` requires it).
+
+    Returns
+    -------
+    OptimalResult
+
+    Raises
+    ------
+    ValueError
+        Bad arguments (unknown objective or throttle mode, phi out of range, bad node counts).
+        An infeasible scenario does not raise: it returns ``success=False`` with the cause.
+    """
+    started = time.perf_counter()
+    sc = _resolve_scenario(scenario)
+    phi_eff, ell = _objective_weights(objective, phi, length_scale_ft)
+    if throttle not in THROTTLE_MODES:
+        raise ValueError(f"unknown throttle mode {throttle!r}; choose one of {', '.join(THROTTLE_MODES)}")
+    if int(throttle_nodes) != throttle_nodes or throttle_nodes < 2:
+        raise ValueError(f"throttle_nodes must be an integer >= 2, got {throttle_nodes!r}")
+    if not (step_ft > 0 and output_step_ft > 0):
+        raise ValueError("step_ft and output_step_ft must be > 0")
+    nodes = node_grid(sc.terrain.x_ft, node_subdivisions)
+    min_time = objective == "min-time"
+    dev_scale = 100.0 if min_time else min(ell, 100.0)
+    common = dict(scenario=sc, phi=phi_eff, ell=ell, min_time=min_time, nodes=nodes,
+                  step_ft=float(step_ft), dev_scale_ft=dev_scale)
+    settings = dict(objective=objective, output_step_ft=float(output_step_ft), maxiter=maxiter,
+                    ftol=ftol, verify=verify)
+
+    # initial path and a full-to-zero throttle that meets vf on it
+    probe = _Problem(mode="bang-bang", levels=[1.0, 0.0], **common)
+    taper = min(15_000.0, 0.3 * probe.xf)
+    dev0 = _initial_deviation(probe.spline, taper)
+    s0 = _switch_for_final_speed(probe, dev0)
+
+    if throttle in ("auto", "piecewise-linear"):
+        tnodes = np.linspace(0.0, probe.xf, int(throttle_nodes))
+        pl = _Problem(mode="piecewise-linear", throttle_nodes_ft=tnodes, **common)
+        spacing = tnodes[1] - tnodes[0]
+        eta0 = np.clip((s0 - tnodes) / spacing + 0.5, 0.0, 1.0)
+        pl_result, pl_p = _run(pl, pl.pack(dev0, eta0), started, **settings)
+        pl_result.nfev += probe.n_kernel
+        if throttle == "piecewise-linear":
+            return pl_result
+        points, levels = detect_switching(pl_result.x_ft, pl_result.throttle,
+                                          min_length_ft=0.01 * probe.xf)
+        dev_start = pl.free_dev(pl_p)
+        if len(levels) == 1:  # no switch at all: keep one, at the end, so the NLP has a parameter
+            levels = levels + [1.0 - levels[0]]
+            points = [probe.xf]
+    else:
+        pl_result = None
+        levels = [1.0, 0.0] if switch_levels is None else [float(v) for v in switch_levels]
+        if any(v not in (0.0, 1.0) for v in levels) or len(levels) < 2:
+            raise ValueError(f"switch_levels must be two or more 0/1 values, got {switch_levels!r}")
+        dev_start = dev0
+        if levels == [1.0, 0.0]:
+            points = [s0]
+        else:
+            points = list(np.linspace(0.0, probe.xf, len(levels) + 1)[1:-1])
+    bb = _Problem(mode="bang-bang", levels=levels, **common)
+    bb_result, _ = _run(bb, bb.pack(dev_start, points), started, **settings)
+    if pl_result is not None:
+        bb_result.piecewise_linear = pl_result
+        bb_result.nit += pl_result.nit
+        bb_result.nfev += pl_result.nfev
+        bb_result.njev += pl_result.njev
+    else:
+        bb_result.nfev += probe.n_kernel
+    bb_result.solve_time_s = time.perf_counter() - started
+    return bb_result
+
+
+def _run(problem: _Problem, p0, started, objective, output_step_ft, maxiter, ftol, verify):
+    res = problem.run_slsqp(p0, maxiter, ftol)
+    p = np.asarray(res.x, dtype=float)
+    result = _build_result(problem, p, res, objective, output_step_ft, started, verify)
+    return result, p
+
+
+def _build_result(problem: _Problem, p, res, objective, output_step_ft, started, verify):
+    sc = problem.scenario
+    terrain = sc.terrain
+    ac = problem.ac
+    xg = integration_grid(problem.spline.nodes_ft, output_step_ft)
+    cost, tf, vf, rec = problem.fly(p, xg)
+    alpha = rec[:, R_ALPHA]
+    v = rec[:, R_V]
+    z = rec[:, R_Z]
+    lift = np.array([aero_forces(ac, z[i], v[i], alpha[i])[0] for i in range(xg.size)])
+    a0 = sc.aircraft.speed_of_sound_fps
+    reference = terrain.reference(xg)
+    arrays = {
+        "x_ft": xg,
+        "t_s": rec[:, R_T].copy(),
+        "altitude_ft": z.copy(),
+        "speed_fps": v.copy(),
+        "mach": v / a0,
+        "flight_path_deg": rec[:, R_GAMMA] * _DEG,
+        "alpha_deg": alpha * _DEG,
+        "throttle": rec[:, R_ETA].copy(),
+        "reference_altitude_ft": reference,
+        "ground_ft": terrain.ground(xg),
+        "deviation_ft": rec[:, R_D].copy(),
+        "load_factor_g": lift / sc.aircraft.weight_lb,
+        "alpha_min_deg": rec[:, R_ALPHA_LO] * _DEG,
+        "alpha_max_deg": rec[:, R_ALPHA_HI] * _DEG,
+        "cost_so_far": rec[:, R_J].copy(),
+    }
+    tx, tv = problem.schedule(p)
+    node_dev = np.concatenate([[problem.spline.start_value_ft], problem.free_dev(p),
+                               [problem.spline.end_value_ft]])
+    parameters = {"node_x_ft": problem.spline.nodes_ft.copy(), "node_deviation_ft": node_dev,
+                  "throttle_x_ft": tx, "throttle_values": tv}
+    if problem.mode == "bang-bang":
+        switches = [float(s) for s in tx[1:-1:2]]
+        levels = [float(level) for level in problem.levels]
+    else:
+        switches, levels = detect_switching(xg, arrays["throttle"])
+    # constraint checks on the fine grid
+    excess = np.maximum(rec[:, R_ALPHA_LO] - alpha, alpha - rec[:, R_ALPHA_HI]) * _DEG
+    worst = int(np.argmax(excess))
+    speed_error = vf - problem.vf
+    deviation = arrays["deviation_ft"]
+    margin = np.minimum(alpha - rec[:, R_ALPHA_LO], rec[:, R_ALPHA_HI] - alpha) * _DEG
+    interior = _interior_intervals(xg, arrays["throttle"])
+    if problem.mode == "bang-bang":
+        interior = []
+    theorem = {
+        "alpha_interior": bool(np.all(margin > 0.05)),
+        "alpha_margin_deg": float(margin.min()),
+        "alpha_margin_at_ft": float(xg[int(np.argmin(margin))]),
+        "alpha_range_deg": [float(arrays["alpha_deg"].min()), float(arrays["alpha_deg"].max())],
+        "load_factor_range_g": [float(arrays["load_factor_g"].min()),
+                                float(arrays["load_factor_g"].max())],
+        "n_switches": len(switches),
+        "switch_sequence": levels,
+        "interior_throttle_intervals_ft": interior,
+    }
+    status = 0
+    message = "optimal: SLSQP converged, constraints hold"
+    problems = []
+    tol = Tolerances
+    if abs(speed_error) > tol.final_speed_fps:
+        problems.append(
+            f"terminal speed vf = {problem.vf:.1f} ft/s (Mach {problem.vf / a0:.3f}) unreachable: "
+            f"the best trajectory found arrives at x = {problem.xf:,.0f} ft with "
+            f"v = {vf:.1f} ft/s (Mach {vf / a0:.3f})")
+    if excess[worst] > tol.alpha_deg:
+        x_bad = xg[worst]
+        lo_b, hi_b = sc.aircraft.alpha_min_deg, sc.aircraft.alpha_max_deg
+        a_bad = alpha[worst] * _DEG
+        if a_bad > arrays["alpha_max_deg"][worst]:
+            limit = arrays["alpha_max_deg"][worst]
+            which = "alpha bound" if abs(limit - hi_b) < 1e-9 else "load-factor limit n_max"
+        else:
+            limit = arrays["alpha_min_deg"][worst]
+            which = "alpha bound" if abs(limit - lo_b) < 1e-9 else "load-factor limit n_min"
+        problems.append(
+            f"the path cannot be flown at x = {x_bad:,.0f} ft: it needs alpha = {a_bad:.1f} deg "
+            f"beyond the admissible {limit:.1f} deg ({which}); the terrain is too steep or too "
+            "sharply curved for the aircraft's alpha bounds and load-factor limits")
+    slow = np.nonzero(v < problem.vmin)[0]
+    if slow.size:
+        problems.append(f"the speed falls below Mach {_STALL_MACH} at x = {xg[slow[0]]:,.0f} ft")
+    if problem.min_time and deviation.min() < -tol.min_deviation_ft:
+        i = int(np.argmin(deviation))
+        problems.append(f"min-time path is {-deviation[i]:.1f} ft below F at x = {xg[i]:,.0f} ft")
+    if problems:
+        status = 2
+        message = "infeasible: " + "; ".join(problems)
+    elif not res.success:
+        status = 1
+        message = f"SLSQP did not converge: {res.message}"
+    verification = {}
+    if verify:
+        from optimal.verify import resimulate
+
+        verification = resimulate(sc, problem.phi, problem.ell, arrays, switches, levels,
+                                  problem.mode, cost)
+        if status == 0 and not verification["agrees"]:
+            status = 3
+            message = "re-simulation disagrees with the path: " + verification["disagreement"]
+    return OptimalResult(
+        success=status == 0,
+        status=status,
+        message=message,
+        nit=int(res.nit),
+        nfev=int(problem.n_kernel),
+        njev=int(getattr(res, "njev", 0) or 0),
+        scenario=sc.name,
+        objective=objective,
+        throttle_mode=problem.mode,
+        phi=problem.phi,
+        length_scale_ft=problem.ell,
+        cost=float(cost),
+        time_of_flight_s=float(tf),
+        deviation_cost=float(cost - problem.phi * tf),
+        switch_points_ft=switches,
+        switch_levels=levels,
+        solve_time_s=time.perf_counter() - started,
+        final_speed_fps=float(vf),
+        final_speed_error_fps=float(speed_error),
+        max_alpha_violation_deg=float(max(excess[worst], 0.0)),
+        min_deviation_ft=float(deviation.min()),
+        max_abs_deviation_ft=float(np.abs(deviation).max()),
+        n_altitude_nodes=int(problem.spline.nodes_ft.size),
+        n_throttle_parameters=int(problem.n_thr),
+        n_parameters=int(problem.n),
+        integration_step_ft=float(problem.step_ft),
+        verification=verification,
+        theorem=theorem,
+        arrays=arrays,
+        parameters=parameters,
+    )

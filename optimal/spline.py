@@ -1,0 +1,102 @@
+"""The altitude parametrization of the inverse-dynamics method (SPEC section 7, step 1).
+
+The altitude profile is z(x) = F(x) + d(x): the reference F of the terrain plus a deviation d(x),
+a clamped cubic spline through nodes x_0 = 0 < x_1 < ... < x_n = Xf. The end values and slopes
+of d are fixed so that the boundary conditions hold by construction,
+
+.. math::
+
+    d(0) = y_0 - F(0), \\quad d'(0) = \\tan\\gamma_0 - F'(0), \\quad
+    d(X_f) = 0, \\quad d'(X_f) = \\tan\\gamma_f - F'(X_f),
+
+and the interior node values d_1 .. d_{n-1} are the optimization parameters. The nodes contain the
+terrain's own knots, so the spline space contains F itself: d = 0 (z = F) is representable
+exactly, which a parametrization of z through other nodes would not allow.
+
+Because a spline is linear in its data, :class:`DeviationSpline` precomputes the map from
+(interior values, fixed end data) to the piecewise power-basis coefficients that the compiled
+kernel :func:`optimal.inverse_dynamics.spline_eval` evaluates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+__all__ = ["DeviationSpline", "node_grid"]
+
+
+def node_grid(terrain_knots_ft, subdivisions: int = 2) -> np.ndarray:
+    """Spline nodes: the terrain knots, each interval split into ``subdivisions`` equal parts.
+
+    Parameters
+    ----------
+    terrain_knots_ft : array_like
+        The terrain's breakpoints [ft], strictly increasing, from 0 to Xf.
+    subdivisions : int
+        Number of spline intervals per terrain interval (>= 1). 2 puts one free node between
+        each pair of knots (the default of :func:`optimal.solve`).
+    """
+    knots = np.asarray(terrain_knots_ft, dtype=float)
+    subdivisions = int(subdivisions)
+    if subdivisions < 1:
+        raise ValueError(f"node subdivisions must be >= 1, got {subdivisions}")
+    parts = [np.linspace(a, b, subdivisions + 1)[:-1] for a, b in zip(knots[:-1], knots[1:])]
+    return np.concatenate(parts + [knots[-1:]])
+
+
+class DeviationSpline:
+    """Clamped cubic spline d(x) through fixed nodes, linear in its interior node values.
+
+    Parameters
+    ----------
+    nodes_ft : array_like
+        Strictly increasing nodes [ft], at least 3.
+    start_value_ft, start_slope, end_value_ft, end_slope : float
+        The fixed end data of d.
+    """
+
+    def __init__(self, nodes_ft, start_value_ft, start_slope, end_value_ft, end_slope):
+        nodes = np.ascontiguousarray(nodes_ft, dtype=float)
+        if nodes.ndim != 1 or nodes.size < 3 or not np.all(np.diff(nodes) > 0):
+            raise ValueError("spline nodes must be strictly increasing, at least 3")
+        self.nodes_ft = nodes
+        n = nodes.size
+        self.n_free = n - 2
+        nseg = n - 1
+        # Basis coefficients: one (nseg, 4) block per interior value, plus the fixed part.
+        self.basis = np.empty((self.n_free, nseg, 4))
+        for j in range(self.n_free):
+            values = np.zeros(n)
+            values[j + 1] = 1.0
+            self.basis[j] = self._coefficients(values, 0.0, 0.0)
+        values = np.zeros(n)
+        values[0] = start_value_ft
+        values[-1] = end_value_ft
+        self.fixed = self._coefficients(values, start_slope, end_slope)
+        self.start_value_ft = float(start_value_ft)
+        self.end_value_ft = float(end_value_ft)
+
+    def _coefficients(self, values, s0, s1):
+        spline = CubicSpline(self.nodes_ft, values, bc_type=((1, s0), (1, s1)))
+        return np.ascontiguousarray(spline.c[::-1].T)  # ascending powers of (x - x_i)
+
+    def coefficients(self, free_values_ft) -> np.ndarray:
+        """Piecewise coefficients (nseg, 4) of d for the interior node values [ft]."""
+        free = np.asarray(free_values_ft, dtype=float)
+        return self.fixed + np.tensordot(free, self.basis, axes=1)
+
+    def values_matrix(self, x_ft) -> tuple[np.ndarray, np.ndarray]:
+        """(A, b) with d(x) = A @ free_values + b at the points x [ft] (a linear map)."""
+        x = np.asarray(x_ft, dtype=float)
+        idx = np.clip(np.searchsorted(self.nodes_ft, x, side="right") - 1, 0, self.nodes_ft.size - 2)
+        s = x - self.nodes_ft[idx]
+        powers = np.stack([np.ones_like(s), s, s * s, s * s * s], axis=-1)
+        a = np.einsum("jpk,pk->pj", self.basis[:, idx, :], powers)
+        b = np.einsum("pk,pk->p", self.fixed[idx], powers)
+        return a, b
+
+    def free_values_for(self, target_ft) -> np.ndarray:
+        """Interior node values that interpolate ``target_ft`` (an array over all nodes)."""
+        target = np.asarray(target_ft, dtype=float)
+        return np.array(target[1:-1], dtype=float)

@@ -1,0 +1,166 @@
+"""Independent check of a solution: fly its alpha(t), eta(t) forward in time (SPEC section 7.6).
+
+The inverse-dynamics solution is a path z(x) with the controls that fly it. Here the controls are
+taken as functions of *time* and Eqs. (1)-(4) are integrated forward through tfenv's own
+integrator, :func:`tfenv.dynamics.rk4_step` (the one the environment uses), open loop, from the
+initial state. If the solution is right, the simulated altitude reproduces z(x) and the end state
+meets the terminal conditions; the differences are reported and judged against
+:class:`optimal.solver.Tolerances`.
+
+Controls in time: alpha(t) is a cubic spline through the solution's fine-grid (t, alpha) points,
+one spline per constant-throttle piece (alpha jumps where the thrust does); eta(t) is the
+bang-bang level of the piece, or for a piecewise-linear schedule eta(x(t)). Each RK4 step holds
+the controls at their mid-step values, and steps end exactly at the switch times.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from tfenv.dynamics import rk4_step
+
+__all__ = ["resimulate", "RESIM_STEP_S"]
+
+#: Time step of the re-simulation [s].
+RESIM_STEP_S = 0.01
+_ARRIVAL_ITERATIONS = 20
+
+
+def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode, cost,
+               step_s: float = RESIM_STEP_S) -> dict:
+    """Fly the solution's controls open loop in time; compare with the path.
+
+    Returns
+    -------
+    dict with ``max_altitude_gap_ft``, ``terminal_speed_error_fps``, ``terminal_flight_path_deg``,
+    ``terminal_altitude_error_ft``, ``time_of_flight_gap_s``, ``cost_gap`` (relative),
+    ``resim_cost``, ``tolerances``, ``agrees`` and, if not, ``disagreement``.
+    """
+    from optimal.solver import Tolerances
+
+    ac = scenario.aircraft.arrays()
+    ta = scenario.terrain.arrays()
+    xf = scenario.final_downrange_ft
+    x = arrays["x_ft"]
+    t = arrays["t_s"]
+    alpha = np.radians(arrays["alpha_deg"])
+    eta = arrays["throttle"]
+    tf = float(t[-1])
+    path = CubicSpline(x, arrays["altitude_ft"])
+    x_of_t = CubicSpline(t, x)
+
+    if mode == "bang-bang":
+        switch_times = [float(np.interp(s, x, t)) for s in switch_points_ft]
+        edges_x = [-np.inf] + list(switch_points_ft) + [np.inf]
+        pieces = []
+        for k in range(len(switch_levels)):
+            sel = (x > edges_x[k]) & (x < edges_x[k + 1])
+            if k == 0:
+                sel |= x <= x[0]
+            if np.count_nonzero(sel) >= 4:
+                pieces.append(CubicSpline(t[sel], alpha[sel]))
+            elif np.count_nonzero(sel) >= 1:
+                tt, aa = t[sel], alpha[sel]
+                pieces.append(lambda q, tt=tt, aa=aa: np.interp(q, tt, aa))
+            else:
+                pieces.append(None)
+    else:
+        switch_times = []
+        pieces = [CubicSpline(t, alpha)]
+
+    # the time grid: steps of step_s, ending exactly at the switch times, running past tf
+    edges_t = [0.0] + [s for s in switch_times if 0.0 < s < tf] + [tf + 2.0]
+    grid = [np.array([0.0])]
+    piece_of_step = []
+    for k in range(len(edges_t) - 1):
+        a, b = edges_t[k], edges_t[k + 1]
+        n = max(1, int(math.ceil((b - a) / step_s)))
+        grid.append(np.linspace(a, b, n + 1)[1:])
+        piece_of_step += [k] * n
+    times = np.concatenate(grid)
+    mids = 0.5 * (times[:-1] + times[1:])
+    piece_of_step = np.array(piece_of_step)
+    alpha_mid = np.empty(mids.size)
+    eta_mid = np.empty(mids.size)
+    if mode == "bang-bang":
+        for k, fn in enumerate(pieces):
+            sel = piece_of_step == k
+            if fn is None:
+                alpha_mid[sel] = np.interp(mids[sel], t, alpha)
+            else:
+                alpha_mid[sel] = fn(mids[sel])
+            eta_mid[sel] = switch_levels[k] if k < len(switch_levels) else switch_levels[-1]
+    else:
+        alpha_mid[:] = pieces[0](np.minimum(mids, tf))
+        eta_mid[:] = np.interp(x_of_t(np.minimum(mids, tf)), x, eta)
+
+    y = scenario.initial_altitude_ft
+    xx = 0.0
+    v = scenario.initial_speed_fps
+    gamma = math.radians(scenario.initial_flight_path_deg)
+    dev = 0.0
+    time_s = 0.0
+    gap = 0.0
+    arrived = False
+    for i in range(mids.size):
+        h = times[i + 1] - times[i]
+        a_i, e_i = float(alpha_mid[i]), float(eta_mid[i])
+        y1, x1, v1, g1, d1 = rk4_step(ac, ta, phi, ell, y, xx, v, gamma, dev, a_i, e_i, h)
+        if x1 >= xf:
+            step = h * (xf - xx) / (x1 - xx)
+            for _ in range(_ARRIVAL_ITERATIONS):
+                y1, x1, v1, g1, d1 = rk4_step(ac, ta, phi, ell, y, xx, v, gamma, dev, a_i, e_i,
+                                              step)
+                miss = xf - x1
+                if abs(miss) < 1e-9:
+                    break
+                step += miss / (v1 * math.cos(g1))
+            time_s += step
+            y, xx, v, gamma, dev = y1, x1, v1, g1, d1
+            gap = max(gap, abs(y - float(path(min(xx, xf)))))
+            arrived = True
+            break
+        y, xx, v, gamma, dev = y1, x1, v1, g1, d1
+        time_s += h
+        gap = max(gap, abs(y - float(path(xx))))
+        if not (math.isfinite(y) and math.isfinite(v) and v > 0):
+            break
+    resim_cost = phi * time_s + dev
+    tol = Tolerances
+    out = {
+        "integrator": "tfenv.dynamics.rk4_step",
+        "step_s": step_s,
+        "arrived": arrived,
+        "max_altitude_gap_ft": float(gap),
+        "terminal_speed_error_fps": float(v - scenario.final_speed_fps),
+        "terminal_flight_path_deg": float(math.degrees(gamma) - scenario.final_flight_path_deg),
+        "terminal_altitude_error_ft": float(y - scenario.final_altitude_ft),
+        "time_of_flight_s": float(time_s),
+        "time_of_flight_gap_s": float(time_s - tf),
+        "resim_cost": float(resim_cost),
+        "cost_gap": float((resim_cost - cost) / max(abs(cost), 1e-9)),
+        "tolerances": {
+            "altitude_gap_ft": tol.resim_altitude_gap_ft,
+            "final_speed_fps": tol.resim_final_speed_fps,
+            "final_flight_path_deg": tol.resim_final_flight_path_deg,
+            "time_of_flight_s": tol.resim_time_of_flight_s,
+        },
+    }
+    reasons = []
+    if not arrived:
+        reasons.append(f"the simulated flight did not reach Xf (stopped at x = {xx:,.0f} ft)")
+    if out["max_altitude_gap_ft"] > tol.resim_altitude_gap_ft:
+        reasons.append(f"altitude gap {out['max_altitude_gap_ft']:.2f} ft")
+    if abs(out["terminal_speed_error_fps"]) > tol.resim_final_speed_fps:
+        reasons.append(f"final speed error {out['terminal_speed_error_fps']:.2f} ft/s")
+    if abs(out["terminal_flight_path_deg"]) > tol.resim_final_flight_path_deg:
+        reasons.append(f"final flight-path angle {out['terminal_flight_path_deg']:.3f} deg")
+    if abs(out["time_of_flight_gap_s"]) > tol.resim_time_of_flight_s:
+        reasons.append(f"time-of-flight gap {out['time_of_flight_gap_s']:.3f} s")
+    out["agrees"] = not reasons
+    if reasons:
+        out["disagreement"] = ", ".join(reasons)
+    return out
