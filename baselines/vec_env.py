@@ -113,13 +113,17 @@ class TerrainFollowSB3VecEnv(VecEnv):
     # ------------------------------------------------------------------ helpers
     def _split(self, info: dict[str, np.ndarray]) -> list[dict[str, Any]]:
         """Gymnasium's dict of arrays with ``_key`` masks -> one dict per sub-environment."""
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        for key, values in info.items():
-            if key.startswith("_"):
+        keys = [key for key in info if not key.startswith("_")]
+        full = [key for key in keys if info["_" + key].all()]
+        columns = [info[key].tolist() for key in full]
+        infos: list[dict[str, Any]] = [dict(zip(full, row)) for row in zip(*columns)]
+        if not full:
+            infos = [{} for _ in range(self.num_envs)]
+        for key in keys:
+            if key in full:
                 continue
-            mask = info["_" + key]
-            values = values.tolist()
-            for i in np.flatnonzero(mask).tolist():
+            values = info[key].tolist()
+            for i in np.flatnonzero(info["_" + key]).tolist():
                 infos[i][key] = values[i]
         return infos
 
