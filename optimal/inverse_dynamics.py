@@ -36,7 +36,7 @@ from numba import njit as _numba_njit
 from numba import prange
 
 from tfenv._jit import njit
-from tfenv.aircraft import P_A0, P_MASS, P_WING_AREA, alpha_limits, density, lift_slope, max_thrust
+from tfenv.aircraft import P_A0, P_GRAVITY, P_MASS, P_WING_AREA, alpha_limits, density, lift_slope, max_thrust
 from tfenv.cost import running_cost_rate
 from tfenv.dynamics import derivatives
 from tfenv.terrain import terrain_eval
@@ -105,15 +105,14 @@ def solve_alpha(ac, y, v, gamma, eta, gamma_rate, alpha_guess):
     thrust = eta * max_thrust(ac, mach, y)
     qs_cla = 0.5 * density(ac, y) * v * v * p[P_WING_AREA] * lift_slope(ac, mach)
     mv = p[P_MASS] * v
+    # Eq. (4) with the weight term moved over: T sin(alpha) + L(alpha) = m v rate + m g cos(gamma)
+    target = mv * gamma_rate + p[P_MASS] * p[P_GRAVITY] * math.cos(gamma)
     lo = -ALPHA_SEARCH_RAD
     hi = ALPHA_SEARCH_RAD
     alpha = min(max(alpha_guess, lo), hi)
-    vdot = 0.0
     for _ in range(_NEWTON_MAX_ITER):
-        d = derivatives(ac, y, v, gamma, alpha, eta)
-        vdot = d[2]
-        r = d[3] - gamma_rate
-        slope = (thrust * math.cos(alpha) + qs_cla) / mv
+        r = thrust * math.sin(alpha) + qs_cla * alpha - target
+        slope = thrust * math.cos(alpha) + qs_cla
         step = -r / slope
         if abs(step) < _NEWTON_TOL_RAD:
             break
@@ -126,9 +125,8 @@ def solve_alpha(ac, y, v, gamma, eta, gamma_rate, alpha_guess):
             new = 0.5 * (lo + hi)
         alpha = new
         if hi - lo < _NEWTON_TOL_RAD:
-            d = derivatives(ac, y, v, gamma, alpha, eta)
-            vdot = d[2]
             break
+    vdot = derivatives(ac, y, v, gamma, alpha, eta)[2]  # Eq. (3), tfenv's model
     return alpha, vdot
 
 

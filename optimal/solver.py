@@ -66,6 +66,7 @@ _SPEED_SCALE_FPS = 100.0
 _DEVIATION_SCALE_FT = 10.0
 _FINAL_SPEED_SCALE_FPS = 10.0
 _STALL_MACH = 0.2  # the environment's stall limit [-]
+_SPEED_CONSTRAINT_STRIDE = 4  # the speed floor is checked on every 4th grid point
 _FD_STEP = 1e-7  # forward-difference step in scaled parameters
 
 
@@ -170,7 +171,7 @@ class _Problem:
             (scalars[:, 2:3] - self.vf) / _FINAL_SPEED_SCALE_FPS,
             (alpha - records[..., R_ALPHA_LO]) * _ALPHA_SCALE,
             (records[..., R_ALPHA_HI] - alpha) * _ALPHA_SCALE,
-            (records[..., R_V] - self.vmin) / _SPEED_SCALE_FPS,
+            (records[..., ::_SPEED_CONSTRAINT_STRIDE, R_V] - self.vmin) / _SPEED_SCALE_FPS,
         ]
         if self.min_time:
             parts.append(records[..., R_D] / _DEVIATION_SCALE_FT)

@@ -103,7 +103,8 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
     gamma = math.radians(scenario.initial_flight_path_deg)
     dev = 0.0
     time_s = 0.0
-    gap = 0.0
+    xs = [xx]
+    ys = [y]
     arrived = False
     for i in range(mids.size):
         h = times[i + 1] - times[i]
@@ -120,14 +121,18 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
                 step += miss / (v1 * math.cos(g1))
             time_s += step
             y, xx, v, gamma, dev = y1, x1, v1, g1, d1
-            gap = max(gap, abs(y - float(path(min(xx, xf)))))
+            xs.append(xx)
+            ys.append(y)
             arrived = True
             break
         y, xx, v, gamma, dev = y1, x1, v1, g1, d1
         time_s += h
-        gap = max(gap, abs(y - float(path(xx))))
+        xs.append(xx)
+        ys.append(y)
         if not (math.isfinite(y) and math.isfinite(v) and v > 0):
             break
+    xs = np.minimum(np.array(xs), xf)
+    gap = float(np.max(np.abs(np.array(ys) - path(xs))))
     resim_cost = phi * time_s + dev
     tol = Tolerances
     out = {
