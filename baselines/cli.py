@@ -15,6 +15,7 @@ import sys
 # Modules that contribute sub-commands, in the order of ``tfbench --help``.
 COMMAND_MODULES = (
     "baselines.fly",
+    "optimal.cli",
     "baselines.train",
     "baselines.evaluate",
     "baselines.report",

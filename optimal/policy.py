@@ -54,11 +54,11 @@ class OptimalPolicy:
     dt_s : float
         The environment's agent step [s] (0.1 by default in TerrainFollow-v0).
     bandwidth_rad_s, damping : float
-        omega and zeta of the altitude-error dynamics (defaults 1.5 rad/s and 0.9).
+        omega and zeta of the altitude-error dynamics (defaults 3 rad/s and 0.9).
     """
 
     def __init__(self, solution, scenario: Scenario | None = None, dt_s: float = 0.1,
-                 bandwidth_rad_s: float = 1.5, damping: float = 0.9):
+                 bandwidth_rad_s: float = 3.0, damping: float = 0.9):
         self.solution = solution
         self.scenario = scenario if scenario is not None else get_scenario(solution.scenario)
         self.ac = self.scenario.aircraft.arrays()
