@@ -68,6 +68,7 @@ _FINAL_SPEED_SCALE_FPS = 10.0
 _STALL_MACH = 0.2  # the environment's stall limit [-]
 _SPEED_CONSTRAINT_STRIDE = 4  # the speed floor is checked on every 4th grid point
 _FD_STEP = 1e-7  # forward-difference step in scaled parameters
+_UNREACHABLE_MAXITER = 30  # SQP iterations when vf looks out of reach
 
 
 class Tolerances:
@@ -431,6 +432,11 @@ def solve(
     taper = min(15_000.0, 0.3 * probe.xf)
     dev0 = _initial_deviation(probe.spline, taper)
     s0 = _switch_for_final_speed(probe, dev0)
+    full = probe.fly(probe.pack(dev0, [probe.xf]))[2]
+    if full < probe.vf - 0.05 * probe.vf:
+        # even full throttle all the way falls well short of vf on the initial path: give SQP a
+        # short budget to find a path that does, then let the checks report the cause
+        settings["maxiter"] = min(maxiter, _UNREACHABLE_MAXITER)
 
     if throttle in ("auto", "piecewise-linear"):
         tnodes = np.linspace(0.0, probe.xf, int(throttle_nodes))
@@ -525,8 +531,15 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
     interior = _interior_intervals(xg, arrays["throttle"])
     if problem.mode == "bang-bang":
         interior = []
+    bounds_margin = np.minimum(alpha * _DEG - sc.aircraft.alpha_min_deg,
+                               sc.aircraft.alpha_max_deg - alpha * _DEG)
+    g_limited = margin < bounds_margin - 1e-9
     theorem = {
-        "alpha_interior": bool(np.all(margin > 0.05)),
+        # SPEC section 5: alpha strictly inside its bounds (Eq. (44)) everywhere
+        "alpha_interior": bool(np.all(bounds_margin > 0.05)),
+        "alpha_bounds_margin_deg": float(bounds_margin.min()),
+        # the g-limit narrows the admissible alpha (ours, SPEC section 2); active where margin ~ 0
+        "load_factor_limit_active": bool(np.any(g_limited & (margin < 0.05))),
         "alpha_margin_deg": float(margin.min()),
         "alpha_margin_at_ft": float(xg[int(np.argmin(margin))]),
         "alpha_range_deg": [float(arrays["alpha_deg"].min()), float(arrays["alpha_deg"].max())],
@@ -540,11 +553,6 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
     message = "optimal: SLSQP converged, constraints hold"
     problems = []
     tol = Tolerances
-    if abs(speed_error) > tol.final_speed_fps:
-        problems.append(
-            f"terminal speed vf = {problem.vf:.1f} ft/s (Mach {problem.vf / a0:.3f}) unreachable: "
-            f"the best trajectory found arrives at x = {problem.xf:,.0f} ft with "
-            f"v = {vf:.1f} ft/s (Mach {vf / a0:.3f})")
     if excess[worst] > tol.alpha_deg:
         x_bad = xg[worst]
         lo_b, hi_b = sc.aircraft.alpha_min_deg, sc.aircraft.alpha_max_deg
@@ -565,6 +573,11 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
     if problem.min_time and deviation.min() < -tol.min_deviation_ft:
         i = int(np.argmin(deviation))
         problems.append(f"min-time path is {-deviation[i]:.1f} ft below F at x = {xg[i]:,.0f} ft")
+    if abs(speed_error) > tol.final_speed_fps:
+        problems.append(
+            f"terminal speed vf = {problem.vf:.1f} ft/s (Mach {problem.vf / a0:.3f}) unreachable: "
+            f"the best trajectory found arrives at x = {problem.xf:,.0f} ft with "
+            f"v = {vf:.1f} ft/s (Mach {vf / a0:.3f})")
     if problems:
         status = 2
         message = "infeasible: " + "; ".join(problems)

@@ -1,0 +1,228 @@
+"""Tests of the reference optimizer (package ``optimal``, issue 3).
+
+Expected values: SPEC section 6 (the paper's case-1 and case-3 flight times, Lu & Pierson 1995,
+reproduced on our terrain by an independent direct-collocation solution): paper-1 TF 63.4 s and
+paper-3 TF bang-bang 48.7 s, phi = 0.5, ell = 1 ft, within 0.5 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import optimal
+import tfenv  # noqa: F401  (registers the environments)
+from optimal.inverse_dynamics import N_RECORD, fly_path, integration_grid, solve_alpha
+from optimal.policy import OptimalPolicy, fly_in_env
+from optimal.spline import DeviationSpline, node_grid
+from tfenv.dynamics import derivatives
+from tfenv.scenarios import get_scenario
+from tfenv.terrain import Terrain
+
+PAPER_TOLERANCE_S = 0.5  # SPEC section 6: "more than half a second means something to find"
+
+
+@pytest.fixture(scope="module")
+def paper1_tf():
+    return optimal.solve("paper-1", "tf", phi=0.5, length_scale_ft=1.0)
+
+
+@pytest.fixture(scope="module")
+def paper3_tf():
+    return optimal.solve("paper-3", "tf", phi=0.5, length_scale_ft=1.0)
+
+
+# ---------------------------------------------------------------------- kernels
+def test_alpha_solves_flight_path_equation():
+    ac = get_scenario("paper-1").aircraft.arrays()
+    y, v, gamma, eta = 500.0, 900.0, 0.05, 1.0
+    for rate in (-0.05, 0.0, 0.02, 0.1):
+        alpha, vdot = solve_alpha(ac, y, v, gamma, eta, rate, 0.0)
+        d = derivatives(ac, y, v, gamma, alpha, eta)
+        assert d[3] == pytest.approx(rate, abs=1e-12)  # Eq. (4) holds at the root
+        assert vdot == pytest.approx(d[2], rel=1e-12)
+
+
+def test_zero_deviation_is_the_reference_exactly():
+    sc = get_scenario("paper-1")
+    nodes = node_grid(sc.terrain.x_ft, 2)
+    spline = DeviationSpline(nodes, 0.0, 0.0, 0.0, 0.0)
+    xg = integration_grid(nodes, 200.0)
+    rec = np.zeros((xg.size, N_RECORD))
+    tx = np.array([0.0, sc.final_downrange_ft])
+    tv = np.array([1.0, 1.0])
+    fly_path(sc.aircraft.arrays(), sc.terrain.arrays(), spline.nodes_ft,
+             spline.coefficients(np.zeros(spline.n_free)), tx, tv, 0.5, 1.0,
+             sc.initial_speed_fps, xg, rec)
+    np.testing.assert_allclose(rec[:, 6], sc.terrain.reference(xg), atol=1e-9)
+
+
+def test_integration_step_converged():
+    coarse = optimal.solve("paper-1", "tf", length_scale_ft=1.0, throttle="bang-bang",
+                           verify=False, output_step_ft=200.0)
+    assert coarse.cost == pytest.approx(
+        optimal.solve("paper-1", "tf", length_scale_ft=1.0, throttle="bang-bang",
+                      verify=False).cost, rel=1e-6)
+
+
+# ---------------------------------------------------------------------- paper regression
+def test_paper1_tf_flight_time(paper1_tf):
+    r = paper1_tf
+    assert r.success, r.message
+    assert r.throttle_mode == "bang-bang"
+    assert abs(r.time_of_flight_s - 63.4) < PAPER_TOLERANCE_S  # SPEC section 6, paper case 1
+    # a single full-to-zero switch, alpha interior (SPEC section 5)
+    assert r.switch_levels == [1.0, 0.0]
+    assert r.theorem["n_switches"] == 1
+    assert r.theorem["alpha_interior"]
+    # indistinguishable from F at plot scale
+    assert r.max_abs_deviation_ft < 1.0
+    assert r.final_speed_fps == pytest.approx(1114.9, abs=0.5)
+
+
+def test_paper3_tf_bang_bang_flight_time(paper3_tf):
+    r = paper3_tf
+    assert r.success, r.message
+    assert abs(r.time_of_flight_s - 48.7) < PAPER_TOLERANCE_S  # SPEC section 6, paper case 3
+    assert r.switch_levels == [1.0, 0.0]
+    assert r.theorem["alpha_interior"]
+
+
+@pytest.mark.parametrize("fixture", ["paper1_tf", "paper3_tf"])
+def test_bang_bang_not_worse_than_piecewise_linear(fixture, request):
+    r = request.getfixturevalue(fixture)
+    assert r.piecewise_linear is not None
+    assert r.piecewise_linear.throttle_mode == "piecewise-linear"
+    assert r.cost <= r.piecewise_linear.cost * (1 + 1e-9)
+    # the piecewise-linear schedule has a ramp that looks singular; bang-bang has none
+    assert r.piecewise_linear.theorem["interior_throttle_intervals_ft"]
+    assert r.theorem["interior_throttle_intervals_ft"] == []
+
+
+def test_min_time_faster_than_tf_and_stays_above_f(paper1_tf):
+    r = optimal.solve("paper-1", "min-time", throttle="bang-bang", maxiter=40)
+    assert r.time_of_flight_s < paper1_tf.time_of_flight_s
+    assert r.min_deviation_ft > -optimal.Tolerances.min_deviation_ft
+    assert r.throttle[-1] == 0.0  # ends coasting
+    assert r.cost == pytest.approx(r.time_of_flight_s)
+
+
+# ---------------------------------------------------------------------- verification
+def test_resimulation_agrees(paper1_tf, paper3_tf):
+    for r in (paper1_tf, paper3_tf):
+        v = r.verification
+        assert v["integrator"] == "tfenv.dynamics.rk4_step"
+        assert v["agrees"] and v["arrived"]
+        assert v["max_altitude_gap_ft"] < 0.5
+        assert abs(v["terminal_speed_error_fps"]) < 0.5
+        assert abs(v["terminal_flight_path_deg"]) < 0.01
+        assert abs(v["time_of_flight_gap_s"]) < 0.01
+
+
+def test_refinement_changes_cost_little(paper1_tf):
+    fine = optimal.solve("paper-1", "tf", length_scale_ft=1.0, node_subdivisions=4,
+                         throttle_nodes=32)
+    assert fine.success, fine.message
+    assert abs(fine.cost - paper1_tf.cost) / paper1_tf.cost < 0.005
+
+
+# ---------------------------------------------------------------------- the policy
+def test_optimal_policy_return_matches_optimum():
+    r = optimal.solve("paper-1", "tf", phi=0.5, length_scale_ft=30.0)  # the env's defaults
+    env = gym.make("TerrainFollow-v0")
+    out = fly_in_env(OptimalPolicy(r), env)
+    env.close()
+    assert out["info"]["event"] == "arrived"
+    assert out["info"]["terminal_penalty"] == 0.0
+    assert abs(out["return"] + r.cost) / r.cost < 0.005
+
+
+def test_policy_predict_signature(paper1_tf):
+    policy = OptimalPolicy(paper1_tf)
+    env = gym.make("TerrainFollow-v0")
+    obs, _ = env.reset(seed=0)
+    action, state = policy.predict(obs, state=None, episode_start=None, deterministic=True)
+    assert action.shape == (2,) and state is None
+    batch, _ = policy.predict(np.stack([obs, obs]))
+    assert batch.shape == (2, 2)
+    assert env.action_space.contains(action)
+    env.close()
+
+
+# ---------------------------------------------------------------------- bad input
+def test_unreachable_terminal_speed():
+    sc = get_scenario("paper-1").replace(final_speed_fps=2400.0)
+    r = optimal.solve(sc, "tf", throttle="bang-bang")
+    assert not r.success and r.status == 2
+    assert "terminal speed" in r.message and "66,520 ft" in r.message
+
+
+def test_terrain_too_steep():
+    steep = Terrain([0, 10000, 11000, 12000, 30000], [0, 0, 2500, 0, 0], clearance_ft=200)
+    r = optimal.solve(get_scenario("paper-1", terrain=steep), "min-time", throttle="bang-bang",
+                      maxiter=60)
+    assert not r.success
+    assert "too steep" in r.message and "x = 11," in r.message
+
+
+@pytest.mark.parametrize("kwargs", [
+    {"objective": "fastest"}, {"throttle": "smooth"}, {"objective": "tf", "phi": 1.0},
+    {"length_scale_ft": 0.0}, {"throttle_nodes": 1},
+])
+def test_bad_arguments_raise(kwargs):
+    with pytest.raises(ValueError):
+        optimal.solve("paper-1", **kwargs)
+
+
+# ---------------------------------------------------------------------- persistence and CLI
+def test_save_load_round_trip(paper1_tf, tmp_path):
+    npz, js = paper1_tf.save(tmp_path / "p1")
+    loaded = optimal.load_result(npz)
+    assert loaded.summary() == paper1_tf.summary()
+    for name in optimal.result.ARRAY_FIELDS:
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(paper1_tf, name))
+    assert loaded.piecewise_linear is not None
+    assert loaded.piecewise_linear.cost == paper1_tf.piecewise_linear.cost
+    summary = json.loads((tmp_path / "p1.json").read_text())
+    assert summary["time_of_flight_s"] == paper1_tf.time_of_flight_s
+    assert not list(tmp_path.glob(".tmp-*"))
+    # a loaded result flies like the original
+    assert OptimalPolicy(loaded).controls(0.0, 200.0, 557.5, 0.0) == \
+        OptimalPolicy(paper1_tf).controls(0.0, 200.0, 557.5, 0.0)
+
+
+def _parse(argv):
+    from optimal.cli import add_parser
+
+    parser = argparse.ArgumentParser()
+    add_parser(parser.add_subparsers(dest="command"))
+    return parser.parse_args(argv)
+
+
+def test_cli_solve_writes_json(tmp_path):
+    out = tmp_path / "out.json"
+    args = _parse(["solve", "--scenario", "paper-3", "--objective", "tf", "--throttle",
+                   "bang-bang", "--json", str(out)])
+    assert args.length_scale_ft == 30.0 and args.phi == 0.5
+    assert args.func(args) == 0
+    data = json.loads(out.read_text())
+    for key in ("success", "message", "nit", "nfev", "cost", "time_of_flight_s",
+                "switch_points_ft", "solve_time_s"):
+        assert key in data
+    assert data["success"] is True
+    assert math.isfinite(data["cost"])
+
+
+def test_cli_solve_failure_exits_nonzero(tmp_path, capsys):
+    bad = tmp_path / "steep.csv"
+    Terrain([0, 10000, 11000, 12000, 30000], [0, 0, 2500, 0, 0]).to_csv(bad)
+    args = _parse(["solve", "--objective", "min-time", "--throttle", "bang-bang", "--terrain",
+                   str(bad)])
+    assert args.func(args) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "infeasible" in err[0]
