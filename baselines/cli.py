@@ -19,6 +19,7 @@ COMMAND_MODULES = (
     "baselines.train",
     "baselines.evaluate",
     "baselines.report",
+    "baselines.run",
 )
 
 

@@ -121,8 +121,8 @@ def _optimal_module():
         import optimal
     except Exception as exc:  # not there yet, or broken
         raise UserError(f"package 'optimal' cannot be imported ({type(exc).__name__}: {exc})") from None
-    if not hasattr(optimal, "solve"):
-        raise UserError("package 'optimal' has no solve() yet")
+    if not hasattr(optimal, "solve") or not hasattr(optimal, "load_result"):
+        raise UserError("package 'optimal' has no solve() or load_result() yet")
     return optimal
 
 
@@ -135,8 +135,14 @@ def solution_key(env) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
+_SOLUTIONS: dict[str, object] = {}
+
+
 def optimal_solution(env, cache_dir=None):
     """The optimizer's solution for ``env``'s scenario, phi and ell; cached by content hash.
+
+    The key hashes the terrain's fingerprint, the scenario (name and initial state), phi and
+    ell; solutions live in ``cache_dir/optimal-<key>.npz/.json`` and in memory.
 
     Raises
     ------
@@ -146,23 +152,28 @@ def optimal_solution(env, cache_dir=None):
     optimal = _optimal_module()
     base = env.unwrapped
     cm = base.cost_model
-    path = None
+    key = solution_key(env)
+    if key in _SOLUTIONS:
+        return _SOLUTIONS[key]
+    stem = None
+    result = None
     if cache_dir is not None:
-        path = Path(cache_dir) / f"optimal-{solution_key(env)}.npz"
-        if path.exists() and hasattr(optimal, "load"):
+        stem = Path(cache_dir) / f"optimal-{key}"
+        if stem.with_suffix(".npz").exists():
             try:
-                return optimal.load(path)
+                result = optimal.load_result(str(stem))
             except Exception:  # a stale or broken cache entry: solve again
-                path.unlink(missing_ok=True)
-    result = optimal.solve(base.scenario, objective="tf", phi=float(cm.phi),
-                           length_scale_ft=float(cm.length_scale_ft))
+                result = None
+    if result is None:
+        result = optimal.solve(base.scenario, objective="tf", phi=float(cm.phi),
+                               length_scale_ft=float(cm.length_scale_ft))
+        if stem is not None and getattr(result, "success", False):
+            stem.parent.mkdir(parents=True, exist_ok=True)
+            result.save(str(stem))
     if not getattr(result, "success", True):
         raise UserError(f"the optimizer failed on {base.scenario.name}: "
                         f"{getattr(result, 'message', 'no message')}")
-    if path is not None and hasattr(result, "save"):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_path(path) as tmp:
-            result.save(tmp)
+    _SOLUTIONS[key] = result
     return result
 
 
@@ -197,7 +208,7 @@ def _builtin_policy(name: str, env, seed: int, cache_dir):
         solution = optimal_solution(env, cache_dir)
         import optimal
 
-        return optimal.OptimalPolicy(solution)
+        return optimal.OptimalPolicy(solution, scenario=env.unwrapped.scenario)
     raise UserError(f"unknown policy {name!r}; choose from {', '.join(BUILTIN_POLICIES)} "
                     "or give training runs with --runs")
 

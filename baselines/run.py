@@ -1,0 +1,155 @@
+"""``tfbench run``: the main job, solve -> train -> evaluate -> report, resumable.
+
+``tfbench run --budget smoke|quick|full --out DIR`` trains PPO and SAC, plain and with the
+residual-action aid, for several seeds, evaluates them beside the optimum, the classical
+controller and a random policy on the three paper cases, and writes ``DIR/report.md``,
+``DIR/report.html`` and ``DIR/metrics.json``. A second call with the same ``DIR`` reuses the
+cached optimal solutions and finished training runs, and resumes unfinished ones from their
+last checkpoint.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+from baselines.cli import UserError
+from baselines.io import write_json
+
+__all__ = ["BUDGETS", "Budget", "run_benchmark"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Budget:
+    """What one budget trains."""
+
+    seeds: tuple[int, ...]
+    """Training seeds of every learned policy."""
+    runs: tuple[tuple[str, str, int], ...]
+    """(algo, aid, environment steps) of each learned policy."""
+    eval_freq: int
+    """Steps between evaluations on the paper cases (learning curves)."""
+    checkpoint_freq: int
+    """Steps between checkpoints."""
+
+
+BUDGETS = {
+    # Under 3 minutes: the pipeline end to end, nothing learned.
+    "smoke": Budget(seeds=(0, 1), runs=(("ppo", "none", 2048), ("sac", "none", 1000),
+                                        ("ppo", "residual", 2048), ("sac", "residual", 1000)),
+                    eval_freq=1024, checkpoint_freq=1024),
+    # The README's main command: about 15 minutes on 2 cores.
+    "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 600_000), ("sac", "none", 150_000),
+                                        ("ppo", "residual", 150_000), ("sac", "residual", 40_000)),
+                    eval_freq=25_000, checkpoint_freq=50_000),
+    # The benchmark of the README's table.
+    "full": Budget(seeds=(0, 1, 2, 3, 4),
+                   runs=(("ppo", "none", 3_000_000), ("sac", "none", 1_000_000),
+                         ("ppo", "residual", 1_000_000), ("sac", "residual", 300_000)),
+                   eval_freq=50_000, checkpoint_freq=100_000),
+}
+
+
+def _closing_note(records) -> str:
+    from baselines.report import scores
+
+    score_name, ok = scores(records)
+    lines = [f"**Closing note: measured {score_name} of the learned policies on each paper case** "
+             "(mean over seeds; min-max in brackets; arrivals out of seeds)", ""]
+    learned = sorted({r["policy"] for r in ok if r["policy"] not in ("optimal", "classical", "random")})
+    for policy in ["classical", *learned]:
+        parts = []
+        for case in ("paper-1", "paper-2", "paper-3"):
+            group = [r for r in ok if r["policy"] == policy and r["scenario"] == case]
+            vals = [r["score"] for r in group if r.get("score") is not None]
+            if not vals:
+                parts.append(f"{case} -")
+                continue
+            arrived = sum(bool(r["arrived"]) for r in group)
+            parts.append(f"{case} {sum(vals) / len(vals):.3f} [{min(vals):.3f}-{max(vals):.3f}], "
+                         f"{arrived}/{len(group)} arrived")
+        lines.append(f"- {policy}: " + "; ".join(parts))
+    return "\n".join(lines)
+
+
+def run_benchmark(budget_name: str, out, log=print) -> Path:
+    """Run (or resume) the whole benchmark into ``out``; return the report path."""
+    from baselines.evaluate import BUILTIN_POLICIES, evaluate, print_table, write_records
+    from baselines.report import build_report
+    from baselines.train import TrainSettings, train
+
+    if budget_name not in BUDGETS:
+        raise UserError(f"unknown budget {budget_name!r}; choose one of {', '.join(BUDGETS)}")
+    budget = BUDGETS[budget_name]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    manifest_path = out / "run.json"
+    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
+    if manifest.get("budget", budget_name) != budget_name:
+        raise UserError(f"{out} holds a --budget {manifest['budget']} run; use another --out")
+    manifest.update({"budget": budget_name, "budget_settings": dataclasses.asdict(budget),
+                     "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.system()}",
+                     "steps": manifest.get("steps", {})})
+    write_json(manifest_path, manifest)
+    cache = out / "cache"
+
+    # 1. the optimum (cached by content hash; evaluation reads the cache)
+    t0 = time.perf_counter()
+    evaluate(["optimal"], (), "paper", cache_dir=cache)
+    manifest["steps"]["solve_s"] = round(time.perf_counter() - t0, 1)
+
+    # 2. training, resumable run by run
+    runs_dir = out / "runs"
+    run_dirs = []
+    for algo, aid, steps in budget.runs:
+        for seed in budget.seeds:
+            settings = TrainSettings(algo=algo, aid=aid, seed=seed, timesteps=steps,
+                                     out=str(runs_dir), eval_freq=budget.eval_freq,
+                                     checkpoint_freq=budget.checkpoint_freq, resume=True)
+            state = "reused" if (settings.run_dir / "done.json").exists() else "trained"
+            try:
+                train(settings)
+                done = json.loads((settings.run_dir / "done.json").read_text())
+                log(f"{state:7s} {algo}+{aid} seed {seed}: {done['steps']} steps, "
+                    f"{done['wall_time_s']:.0f} s")
+            except UserError as exc:
+                log(f"FAILED  {algo}+{aid} seed {seed}: {exc}")
+            run_dirs.append(settings.run_dir)
+
+    # 3. evaluation of everything, 4. the report
+    t0 = time.perf_counter()
+    records = evaluate(BUILTIN_POLICIES, run_dirs, "paper", cache_dir=cache,
+                       trajectories_dir=out / "trajectories")
+    write_records(records, out / "metrics.json", out / "metrics.csv")
+    manifest["steps"]["evaluate_s"] = round(time.perf_counter() - t0, 1)
+    print_table(records)
+    trained = [json.loads((d / "done.json").read_text()) for d in run_dirs if (d / "done.json").exists()]
+    notes = (f"`tfbench run --budget {budget_name}` on {manifest['machine']}: "
+             f"{len(budget.seeds)} seeds per learned policy; training steps "
+             + ", ".join(f"{a}+{aid} {n:,}" for a, aid, n in budget.runs)
+             + f"; total training wall time {sum(d['wall_time_s'] for d in trained) / 60:.1f} min."
+             + "\n\n" + _closing_note(records))
+    path = build_report(out, out, run_dirs, title=f"tfenv benchmark ({budget_name})", notes=notes)
+    write_json(manifest_path, manifest)
+    log(f"wrote {path}, {path.with_suffix('.html')} and {out / 'metrics.json'}")
+    return path
+
+
+def add_parser(subparsers):
+    parser = subparsers.add_parser(
+        "run", help="the main job: solve, train, evaluate, report",
+        description="Solve the optimum, train PPO and SAC (several seeds, plain and residual), "
+                    "evaluate every policy on the paper cases and build the report. Resumable.")
+    parser.add_argument("--budget", default="quick", help=f"one of {', '.join(BUDGETS)}")
+    parser.add_argument("--out", default="benchmark", help="output directory")
+    parser.set_defaults(func=main)
+    return parser
+
+
+def main(args) -> int:
+    run_benchmark(args.budget, args.out)
+    return 0
