@@ -106,7 +106,7 @@ def run_paper(args) -> int:
     figures = paper_figures(results, os.path.join(args.out, "figures"))
     header = ("Reference optima of the paper cases, `tfbench paper` (phi = 0.5 and ell = 1 ft for "
               "TF, SPEC section 5). Each case is solved piecewise-linear first, then bang-bang "
-              "with the detected structure (`throttle=auto`); both rows are shown.\n\n")
+              "with the detected structure (`throttle=auto`); both rows are shown, and the bang-bang row's solve time and iterations include the piecewise-linear stage.\n\n")
     _atomic_write(os.path.join(args.out, "paper_results.md"),
                   lambda handle: handle.write(header + table), binary=False)
     print(table)
