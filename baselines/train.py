@@ -369,6 +369,29 @@ def _write_curve(path: Path, curve: list[dict]) -> None:
 
 
 # ---------------------------------------------------------------- training
+def _learn_and_save(model, settings, state, params, total, resuming) -> None:
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    run_dir = settings.run_dir
+    callback = _make_callback(settings, state, params)
+    remaining = total - int(state["steps"])
+    if remaining > 0:
+        model.learn(remaining, callback=callback, reset_num_timesteps=not resuming,
+                    progress_bar=settings.progress_bar, tb_log_name="run")
+    state["steps"] = int(model.num_timesteps)
+    state["wall_time_s"] = round(callback.wall(), 2)
+    if not state["curve"] or state["curve"][-1]["steps"] != state["steps"]:
+        callback.evaluate()
+    buffer = io.BytesIO()
+    model.save(buffer)
+    _write_bytes(run_dir / "model.zip", buffer.getvalue())
+    if isinstance(model.get_env(), VecNormalize):
+        _write_bytes(run_dir / "vecnormalize.pkl", pickle.dumps(model.get_env()))
+    _write_curve(run_dir / "learning_curve.csv", state["curve"])
+    write_json(run_dir / "learning_curve.json", state["curve"])
+    write_json(run_dir / "done.json", {"steps": state["steps"], "wall_time_s": state["wall_time_s"]})
+
+
 def train(settings: TrainSettings) -> Path:
     """Train (or resume) one run; return its directory."""
     import torch
@@ -411,24 +434,10 @@ def train(settings: TrainSettings) -> Path:
                               monitor_dir=run_dir / "monitor" / "from0")
         model = algo_cls(params.get("policy", "MlpPolicy"), venv, seed=settings.seed, device="cpu",
                          tensorboard_log=str(run_dir / "tb"), verbose=0, **_algo_kwargs(params))
-    callback = _make_callback(settings, state, params)
-    remaining = total - int(state["steps"])
-    if remaining > 0:
-        model.learn(remaining, callback=callback, reset_num_timesteps=not resuming,
-                    progress_bar=settings.progress_bar, tb_log_name="run")
-    state["steps"] = int(model.num_timesteps)
-    state["wall_time_s"] = round(callback.wall(), 2)
-    if not state["curve"] or state["curve"][-1]["steps"] != state["steps"]:
-        callback.evaluate()
-    buffer = io.BytesIO()
-    model.save(buffer)
-    _write_bytes(run_dir / "model.zip", buffer.getvalue())
-    if isinstance(model.get_env(), VecNormalize):
-        _write_bytes(run_dir / "vecnormalize.pkl", pickle.dumps(model.get_env()))
-    _write_curve(run_dir / "learning_curve.csv", state["curve"])
-    write_json(run_dir / "learning_curve.json", state["curve"])
-    write_json(run_dir / "done.json", {"steps": state["steps"], "wall_time_s": state["wall_time_s"]})
-    venv.close()
+    try:
+        _learn_and_save(model, settings, state, params, total, resuming)
+    finally:
+        venv.close()
     return run_dir
 
 

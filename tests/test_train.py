@@ -1,0 +1,158 @@
+"""Training: zoo-format hyperparameters, smoke runs through the CLI, determinism, resume, errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+pytest.importorskip("stable_baselines3")
+
+from baselines import train as train_mod  # noqa: E402
+from baselines.cli import UserError, main  # noqa: E402
+from baselines.train import TrainSettings, load_hyperparams, load_run_policy, train  # noqa: E402
+
+pytestmark = [
+    pytest.mark.filterwarnings("ignore::DeprecationWarning"),
+    pytest.mark.filterwarnings("ignore:.*GPU.*:UserWarning"),
+]
+
+SMALL = {"ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 2},
+         "sac": {"n_envs": 2, "learning_starts": 50, "batch_size": 32, "buffer_size": 2000}}
+
+
+def small_hyperparams(tmp_path: Path, algo: str) -> Path:
+    """The shipped file with rollouts small enough for a few hundred steps."""
+    table = yaml.safe_load((train_mod.HYPERPARAMS_DIR / f"{algo}.yml").read_text())
+    for key in table:
+        table[key].update(SMALL[algo])
+    path = tmp_path / f"{algo}-small.yml"
+    path.write_text(yaml.safe_dump(table))
+    return path
+
+
+def test_hyperparams_are_zoo_format():
+    for algo in ("ppo", "sac"):
+        params = load_hyperparams(algo, "TerrainFollow-v0")
+        assert params["policy"] == "MlpPolicy"
+        assert params["n_timesteps"] > 0 and params["n_envs"] >= 1
+        assert "baselines.aids.RandomStarts" in params["env_wrapper"]
+        kwargs = train_mod._algo_kwargs(params)
+        assert isinstance(kwargs["policy_kwargs"], dict)
+        residual = load_hyperparams(algo, "TerrainFollow-v0", aid="residual")
+        assert any(isinstance(e, dict) and "baselines.aids.ResidualClassical" in e
+                   for e in residual["env_wrapper"])
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_smoke_training_through_cli(tmp_path, algo, capsys):
+    code = main(["train", "--algo", algo, "--timesteps", "256", "--out", str(tmp_path),
+                 "--hyperparams", str(small_hyperparams(tmp_path, algo)),
+                 "--eval-freq", "128", "--checkpoint-freq", "128"])
+    assert code == 0
+    run_dir = tmp_path / f"{algo}-none-seed0"
+    for name in ("done.json", "model.zip", "vecnormalize.pkl", "learning_curve.csv",
+                 "settings.json", "checkpoint/state.json"):
+        assert (run_dir / name).exists(), name
+    assert any((run_dir / "tb").iterdir())
+    assert json.loads((run_dir / "done.json").read_text())["steps"] >= 256
+    curve = json.loads((run_dir / "learning_curve.json").read_text())
+    assert [row["steps"] for row in curve][0] >= 128
+    assert "paper-1" in capsys.readouterr().out
+    policy = load_run_policy(run_dir)
+    import gymnasium as gym
+
+    env = gym.make("TerrainFollow-v0")
+    obs, _ = env.reset(seed=0)
+    action, _ = policy.predict(obs)
+    assert env.action_space.contains(action.astype("float32"))
+
+
+def _settings(tmp_path, name, **kw):
+    base = dict(algo="ppo", seed=3, timesteps=256, out=str(tmp_path), name=name,
+                hyperparams=str(small_hyperparams(tmp_path, kw.get("algo", "ppo"))),
+                eval_freq=128, checkpoint_freq=128)
+    base.update(kw)
+    return TrainSettings(**base)
+
+
+def test_twin_runs_give_identical_numbers(tmp_path):
+    curves = []
+    for name in ("a", "b"):
+        run_dir = train(_settings(tmp_path, name, aid="residual"))
+        curves.append(json.loads((run_dir / "learning_curve.json").read_text()))
+    strip = [[{k: v for k, v in row.items() if k != "wall_time_s"} for row in c] for c in curves]
+    assert strip[0] == strip[1]
+
+
+def test_resume_after_a_killed_run(tmp_path, monkeypatch):
+    original = train_mod.write_checkpoint
+    calls = []
+
+    def write_then_die(directory, model, state):
+        original(directory, model, state)
+        calls.append(state["steps"])
+        raise KeyboardInterrupt  # killed right after the first checkpoint
+
+    monkeypatch.setattr(train_mod, "write_checkpoint", write_then_die)
+    settings = _settings(tmp_path, "killed", timesteps=512)
+    with pytest.raises(KeyboardInterrupt):
+        train(settings)
+    run_dir = settings.run_dir
+    assert not (run_dir / "done.json").exists()
+    saved = json.loads((run_dir / "checkpoint" / "state.json").read_text())
+    assert saved["steps"] == calls[0] >= 128
+    monkeypatch.setattr(train_mod, "write_checkpoint", original)
+    train(TrainSettings(**{**settings.__dict__, "resume": True}))
+    done = json.loads((run_dir / "done.json").read_text())
+    assert done["steps"] >= 512
+    steps = [row["steps"] for row in json.loads((run_dir / "learning_curve.json").read_text())]
+    assert steps == sorted(set(steps)) and steps[0] == saved["curve"][0]["steps"]
+    # a finished run is reused as is
+    train(TrainSettings(**{**settings.__dict__, "resume": True}))
+    assert json.loads((run_dir / "done.json").read_text()) == done
+
+
+def test_existing_run_needs_resume(tmp_path):
+    settings = _settings(tmp_path, "twice", timesteps=128, eval_freq=0)
+    train(settings)
+    with pytest.raises(UserError, match="--resume"):
+        train(settings)
+
+
+def test_corrupt_checkpoint_is_a_clear_error(tmp_path, capsys):
+    settings = _settings(tmp_path, "corrupt", timesteps=128, eval_freq=0)
+    run_dir = train(settings)
+    (run_dir / "done.json").unlink()
+    (run_dir / "checkpoint" / "model.zip").write_bytes(b"not a zip")
+    code = main(["train", "--algo", "ppo", "--seed", "3", "--timesteps", "256", "--out",
+                 str(tmp_path), "--name", "corrupt", "--resume",
+                 "--hyperparams", settings.hyperparams])
+    assert code == 2
+    assert "corrupt" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--algo", "dqn"], "unknown algo"),
+    (["--algo", "ppo", "--env", "CartPole-v1"], "unknown environment"),
+    (["--algo", "ppo", "--aid", "magic"], "unknown aid"),
+])
+def test_bad_input(tmp_path, capsys, argv, message):
+    assert main(["train", *argv, "--out", str(tmp_path)]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_rl_zoo_starts_with_our_hyperparams(tmp_path):
+    pytest.importorskip("rl_zoo3")
+    import subprocess
+    import sys
+
+    conf = small_hyperparams(tmp_path, "ppo")
+    result = subprocess.run(
+        [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "TerrainFollow-v0",
+         "--gym-packages", "tfenv", "--conf-file", str(conf), "-n", "256", "--log-folder",
+         str(tmp_path / "zoo"), "--eval-freq", "-1"],
+        capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
