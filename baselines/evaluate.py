@@ -153,10 +153,13 @@ def optimal_solution(env, cache_dir=None):
     base = env.unwrapped
     cm = base.cost_model
     key = solution_key(env)
-    if key in _SOLUTIONS:
-        return _SOLUTIONS[key]
     stem = None
-    result = None
+    result = _SOLUTIONS.get(key)
+    if result is not None:
+        if cache_dir is not None and not (Path(cache_dir) / f"optimal-{key}.npz").exists():
+            Path(cache_dir).mkdir(parents=True, exist_ok=True)
+            result.save(str(Path(cache_dir) / f"optimal-{key}"))
+        return result
     if cache_dir is not None:
         stem = Path(cache_dir) / f"optimal-{key}"
         if stem.with_suffix(".npz").exists():

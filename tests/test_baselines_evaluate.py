@@ -1,0 +1,75 @@
+"""Evaluation: metrics of the built-in policies, the optimum's score, missing runs, bad input."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from baselines.cli import main
+from baselines.evaluate import METRICS, evaluate, scenario_set, write_records
+
+pytestmark = [pytest.mark.filterwarnings("ignore::DeprecationWarning")]
+
+
+def test_classical_and_random_metrics(tmp_path):
+    records = evaluate(["classical", "random"], scenarios="paper", cache_dir=tmp_path / "cache",
+                       trajectories_dir=tmp_path / "traj")
+    ok = {(r["policy"], r["scenario"]): r for r in records}
+    classical = ok[("classical", "paper-1")]
+    assert classical["status"] == "ok" and classical["event"] == "arrived"
+    assert classical["cost"] == pytest.approx(31.70, abs=0.01)  # baselines/classical.py docstring
+    assert set(METRICS) <= set(classical)
+    assert classical["throttle_switches"] >= 1
+    assert 0 <= classical["throttle_saturation_fraction"] <= 1
+    random = ok[("random", "paper-1")]
+    assert not random["arrived"] and random["normalized_score"] in (0.0, None)
+    write_records(records, tmp_path / "m.json", tmp_path / "m.csv")
+    assert len(json.loads((tmp_path / "m.json").read_text())) == len(records)
+    assert (tmp_path / "m.csv").read_text().count("\n") == len(records) + 1
+    assert len(list((tmp_path / "traj").glob("*.npz"))) == len(records)
+
+
+def test_optimal_policy_scores_one_on_paper_1(tmp_path):
+    pytest.importorskip("optimal")
+    records = evaluate(["optimal"], scenarios="paper", cache_dir=tmp_path / "cache")
+    paper1 = next(r for r in records if r["scenario"] == "paper-1")
+    assert paper1["status"] == "ok", paper1.get("error")
+    assert paper1["normalized_score"] == pytest.approx(1.0, abs=0.005)
+    assert list((tmp_path / "cache").glob("optimal-*.npz"))  # cached by content hash
+
+
+def test_missing_and_corrupt_runs_are_reported(tmp_path):
+    missing = tmp_path / "runs" / "ppo-none-seed0"
+    missing.mkdir(parents=True)
+    settings = {"settings": {"algo": "ppo", "aid": "none", "seed": 0, "env_id": "TerrainFollow-v0"},
+                "hyperparams": {}}
+    (missing / "settings.json").write_text(json.dumps(settings))
+    corrupt = tmp_path / "runs" / "sac-none-seed1"
+    corrupt.mkdir()
+    settings["settings"].update(algo="sac", seed=1)
+    (corrupt / "settings.json").write_text(json.dumps(settings))
+    (corrupt / "done.json").write_text("{}")
+    (corrupt / "model.zip").write_bytes(b"garbage")
+    records = evaluate(["classical"], [missing, corrupt], scenarios="paper")
+    status = {(r["policy"], r["seed"]): r["status"] for r in records}
+    assert status[("ppo", 0)] == "missing"
+    assert status[("sac", 1)] == "broken"
+    assert "corrupt" in next(r["error"] for r in records if r["policy"] == "sac")
+    assert status[("classical", 0)] == "ok"
+
+
+def test_test_split_scenarios():
+    cases = scenario_set("test", 2)
+    assert [label for label, _ in cases] == ["test-000", "test-001"]
+    assert cases[0][1]["terrain"] != cases[1][1]["terrain"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--scenarios", "moon"], "unknown scenario set"),
+    (["--policies", "genius"], "unknown policy"),
+    (["--scenarios", "test", "--n-test", "0"], "--n-test"),
+])
+def test_bad_input(tmp_path, capsys, argv, message):
+    assert main(["evaluate", *argv, "--out", str(tmp_path)]) == 2
+    assert message in capsys.readouterr().err
