@@ -1,7 +1,9 @@
 """Environment and training throughput, side by side with Gymnasium's Pendulum-v1.
 
 Prints one table: env, mode, N, steps/s (median over ``--repeats`` timed windows, with the
-spread min-max), and the ratio to Pendulum-v1's single-env steps/s *of the same run*. Modes:
+spread min-max), and the ratio to Pendulum-v1's single-env steps/s *of the same run*; then the
+batched env's speed-up over ``SyncVectorEnv`` at the same N. The windows of all rows are timed
+round-robin, so that a change of load on the machine hits them alike. Modes:
 
 - ``single``: ``gym.make(env_id)`` with its default wrappers (TimeLimit, OrderEnforcing,
   PassiveEnvChecker), reset when an episode ends;
@@ -35,25 +37,16 @@ import numpy as np
 
 import tfenv  # noqa: F401  (registers the environments)
 
+__all__ = ["run", "format_table", "main"]
+
 PENDULUM = "Pendulum-v1"
 TF = "TerrainFollow-v0"
 TF_RANDOM = "TerrainFollowRandom-v0"
 
 
-def _windows(run_window, repeats: int) -> list[float]:
-    """steps/s of ``repeats`` timed windows; ``run_window()`` returns the steps it took."""
-    run_window()  # warm-up: JIT caches, first resets
-    rates = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        steps = run_window()
-        rates.append(steps / (time.perf_counter() - start))
-    return rates
-
-
-def single_rates(env_id: str, steps: int, repeats: int, seed: int) -> list[float]:
+def single_window(env_id: str, steps: int, seed: int):
+    """A function that steps ``gym.make(env_id)`` ``steps`` times (resetting) and returns steps."""
     env = gym.make(env_id)
-    env.action_space.seed(seed)
     actions = np.random.default_rng(seed).uniform(-1, 1, (steps, *env.action_space.shape))
     actions = actions.astype(env.action_space.dtype)
     env.reset(seed=seed)
@@ -65,17 +58,14 @@ def single_rates(env_id: str, steps: int, repeats: int, seed: int) -> list[float
                 env.reset()
         return steps
 
-    rates = _windows(window, repeats)
-    env.close()
-    return rates
+    return window
 
 
-def vector_rates(env_id: str, mode: str, n: int, steps: int, repeats: int, seed: int,
-                 **kwargs) -> list[float]:
+def vector_window(env_id: str, mode: str, n: int, steps: int, seed: int, **kwargs):
+    """A function that steps a vector env of n sub-environments about ``steps`` env-steps."""
     env = gym.make_vec(env_id, num_envs=n, vectorization_mode=mode, **kwargs)
-    shape = env.action_space.shape
     batches = max(4, steps // n)
-    actions = np.random.default_rng(seed).uniform(-1, 1, (min(batches, 64), *shape))
+    actions = np.random.default_rng(seed).uniform(-1, 1, (min(batches, 64), *env.action_space.shape))
     actions = actions.astype(env.action_space.dtype)
     env.reset(seed=seed)
 
@@ -84,13 +74,12 @@ def vector_rates(env_id: str, mode: str, n: int, steps: int, repeats: int, seed:
             env.step(actions[k % actions.shape[0]])
         return batches * n
 
-    rates = _windows(window, repeats)
-    env.close()
-    return rates
+    return window
 
 
-def ppo_rate(env_id: str, backend: str, n_envs: int, timesteps: int, seed: int) -> float:
-    """PPO frames/s: SB3's default PPO settings with n_steps=256 and batch_size=256."""
+def ppo_window(env_id: str, backend: str, n_envs: int, timesteps: int, seed: int):
+    """A function that trains PPO ``timesteps`` more steps (SB3 defaults, n_steps = 256 and
+    batch_size = 256, 4 epochs) on ``backend`` "dummy" (SB3 ``DummyVecEnv``) or "vector"."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
 
@@ -102,63 +91,80 @@ def ppo_rate(env_id: str, backend: str, n_envs: int, timesteps: int, seed: int) 
         env = make_vec_env(env_id, n_envs=n_envs, seed=seed)
     model = PPO("MlpPolicy", env, n_steps=256, batch_size=256, n_epochs=4, seed=seed,
                 device="cpu", verbose=0)
-    model.learn(n_envs * 256)  # warm-up: one rollout and update
-    start = time.perf_counter()
-    model.learn(timesteps, reset_num_timesteps=False)
-    elapsed = time.perf_counter() - start
-    env.close()
-    return timesteps / elapsed
+    timesteps = max(timesteps, n_envs * 256)
+
+    def window():
+        model.learn(timesteps, reset_num_timesteps=False)
+        return timesteps
+
+    return window
+
+
+def _measure(windows: dict[tuple[str, str, int], object], repeats: int) -> list[dict]:
+    """Warm every window up once, then time them round-robin ``repeats`` times, so that a load
+    change on the machine hits every row alike and the ratios of one run stay comparable."""
+    for window in windows.values():
+        window()
+    rates: dict[tuple[str, str, int], list[float]] = {key: [] for key in windows}
+    for _ in range(repeats):
+        for key, window in windows.items():
+            start = time.perf_counter()
+            steps = window()
+            rates[key].append(steps / (time.perf_counter() - start))
+    return [{"env": env_id, "mode": mode, "n": n, "steps_per_s": statistics.median(r),
+             "min": min(r), "max": max(r), "repeats": len(r)}
+            for (env_id, mode, n), r in rates.items()]
 
 
 def run(quick: bool = False, repeats: int = 3, seed: int = 0, ppo_steps: int | None = None,
         sizes: tuple[int, ...] | None = None) -> dict:
     """All measurements, as a dict with ``rows`` (one per table line) and ``machine``."""
-    steps = 20_000 if quick else 60_000
+    steps = 10_000 if quick else 30_000
     sizes = sizes or ((16, 1024) if quick else (1, 16, 256, 1024))
     sync_sizes = (16, 1024) if quick else (16, 256, 1024)
-    rows: list[dict] = []
-
-    def add(env_id, mode, n, rates):
-        rows.append({"env": env_id, "mode": mode, "n": n,
-                     "steps_per_s": statistics.median(rates),
-                     "min": min(rates), "max": max(rates), "repeats": len(rates)})
-
+    windows = {}
     for env_id in (PENDULUM, TF, TF_RANDOM):
-        add(env_id, "single", 1, single_rates(env_id, steps, repeats, seed))
+        windows[(env_id, "single", 1)] = single_window(env_id, steps, seed)
     for n in sync_sizes:
         for env_id in (PENDULUM, TF):
-            add(env_id, "sync", n, vector_rates(env_id, "sync", n, steps, repeats, seed))
+            windows[(env_id, "sync", n)] = vector_window(env_id, "sync", n, steps, seed)
     for n in sizes:
         for env_id in (TF, TF_RANDOM):
-            add(env_id, "vector", n,
-                vector_rates(env_id, "vector_entry_point", n, 8 * steps, repeats, seed))
-    add(TF, "vector-threads", sizes[-1],
-        vector_rates(TF, "vector_entry_point", sizes[-1], 8 * steps, repeats, seed,
-                     parallel=True))
-
+            windows[(env_id, "vector", n)] = vector_window(env_id, "vector_entry_point", n,
+                                                           min(n, 8) * steps, seed)
+    windows[(TF, "vector-threads", sizes[-1])] = vector_window(
+        TF, "vector_entry_point", sizes[-1], 8 * steps, seed, parallel=True)
+    rows = _measure(windows, repeats)
     base = next(r["steps_per_s"] for r in rows if r["env"] == PENDULUM and r["mode"] == "single")
     for r in rows:
         r["ratio_to_pendulum"] = r["steps_per_s"] / base
 
-    ppo_steps = ppo_steps or (8_192 if quick else 32_768)
-    ppo_rows = []
-    for env_id, backend in ((PENDULUM, "dummy"), (TF, "dummy"), (TF, "vector")):
-        rates = [ppo_rate(env_id, backend, 8, ppo_steps, seed + k) for k in range(repeats)]
-        ppo_rows.append({"env": env_id, "mode": f"ppo-{backend}", "n": 8,
-                         "steps_per_s": statistics.median(rates), "min": min(rates),
-                         "max": max(rates), "repeats": repeats})
-    ppo_base = ppo_rows[0]["steps_per_s"]
+    ppo_steps = ppo_steps or (4_096 if quick else 16_384)
+    ppo = {(env_id, f"ppo-{backend}", 8): ppo_window(env_id, backend, 8, ppo_steps, seed)
+           for env_id, backend in ((PENDULUM, "dummy"), (TF, "dummy"), (TF, "vector"))}
+    ppo_rows = _measure(ppo, repeats)
     for r in ppo_rows:
-        r["ratio_to_pendulum"] = r["steps_per_s"] / ppo_base
+        r["ratio_to_pendulum"] = r["steps_per_s"] / ppo_rows[0]["steps_per_s"]
     rows += ppo_rows
+
+    def rate(env_id, mode, n):
+        return next((r["steps_per_s"] for r in rows
+                     if (r["env"], r["mode"], r["n"]) == (env_id, mode, n)), None)
+
+    summary = {f"vector / sync, {TF}, N={n}": rate(TF, "vector", n) / rate(TF, "sync", n)
+               for n in sizes if rate(TF, "sync", n)}
+    n = sizes[-1]
+    summary[f"vector-threads / sync, {TF}, N={n}"] = (rate(TF, "vector-threads", n)
+                                                     / rate(TF, "sync", n))
 
     import numba
 
     machine = {"python": platform.python_version(), "numpy": np.__version__,
                "gymnasium": gym.__version__, "numba": numba.__version__,
                "cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
-               "processor": platform.processor() or platform.machine()}
-    return {"rows": rows, "machine": machine, "quick": quick, "seed": seed}
+               "processor": platform.processor() or platform.machine(),
+               "load_average": os.getloadavg()}
+    return {"rows": rows, "summary": summary, "machine": machine, "quick": quick, "seed": seed}
 
 
 def format_table(result: dict) -> str:
@@ -170,11 +176,15 @@ def format_table(result: dict) -> str:
         spread = f"({r['min']:,.0f} - {r['max']:,.0f})"
         lines.append(f"{r['env']:<24} {r['mode']:<15} {r['n']:>5} {r['steps_per_s']:>12,.0f} "
                      f"{spread:>23} {r['ratio_to_pendulum']:>10.2f}")
+    for label, value in result["summary"].items():
+        lines.append(f"{label}: {value:.1f}x")
     m = result["machine"]
-    lines.append(f"median of {result['rows'][0]['repeats']} timed windows each; x Pendulum: to "
-                 "Pendulum-v1 single (env rows) or PPO on Pendulum-v1 (ppo rows), same run")
+    lines.append(f"median of {result['rows'][0]['repeats']} timed windows each, round-robin; "
+                 "x Pendulum: to Pendulum-v1 single (env rows) or PPO on Pendulum-v1 (ppo rows), "
+                 "same run")
     lines.append(f"python {m['python']}, numpy {m['numpy']}, gymnasium {m['gymnasium']}, "
-                 f"numba {m['numba']} ({m['numba_threads']} threads), {m['cpus']} CPUs")
+                 f"numba {m['numba']} ({m['numba_threads']} threads), {m['cpus']} CPUs, "
+                 f"load average {m['load_average'][0]:.1f}")
     return "\n".join(lines)
 
 
