@@ -42,9 +42,9 @@ BUDGETS = {
     "smoke": Budget(seeds=(0, 1), runs=(("ppo", "none", 2048), ("sac", "none", 1000),
                                         ("ppo", "residual", 2048), ("sac", "residual", 1000)),
                     eval_freq=1024, checkpoint_freq=1024),
-    # The README's main command: about 15 minutes on 2 cores.
-    "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 600_000), ("sac", "none", 150_000),
-                                        ("ppo", "residual", 150_000), ("sac", "residual", 40_000)),
+    # The README's main command: under 20 minutes on 2 cores.
+    "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 400_000), ("sac", "none", 100_000),
+                                        ("ppo", "residual", 100_000), ("sac", "residual", 30_000)),
                     eval_freq=25_000, checkpoint_freq=50_000),
     # The benchmark of the README's table.
     "full": Budget(seeds=(0, 1, 2, 3, 4),

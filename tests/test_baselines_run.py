@@ -1,0 +1,62 @@
+"""The main job: a tiny budget end to end, then a second call that reuses the finished steps."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from baselines import run as run_mod
+from baselines.cli import main
+
+pytestmark = [pytest.mark.filterwarnings("ignore::DeprecationWarning")]
+
+
+def test_run_end_to_end_and_resume(tmp_path, monkeypatch):
+    from baselines.train import TrainSettings
+
+    tiny = run_mod.Budget(seeds=(0, 1), runs=(("ppo", "none", 128), ("sac", "residual", 64)),
+                          eval_freq=0, checkpoint_freq=0)
+    monkeypatch.setitem(run_mod.BUDGETS, "tiny", tiny)
+    small = {"ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1},
+             "sac": {"n_envs": 2, "learning_starts": 32, "batch_size": 16, "buffer_size": 500}}
+    import yaml
+
+    from baselines import train as train_mod
+
+    files = {}
+    for algo, overrides in small.items():
+        table = yaml.safe_load((train_mod.HYPERPARAMS_DIR / f"{algo}.yml").read_text())
+        for key in table:
+            table[key].update(overrides)
+        files[algo] = tmp_path / f"{algo}.yml"
+        files[algo].write_text(yaml.safe_dump(table))
+    original_init = TrainSettings.__init__
+
+    def with_small_files(self, *args, **kwargs):
+        original_init(self, *args, **kwargs)
+        self.hyperparams = str(files[self.algo])
+
+    monkeypatch.setattr(TrainSettings, "__init__", with_small_files)
+    lines = []
+    out = tmp_path / "bench"
+    run_mod.run_benchmark("tiny", out, log=lines.append)
+    for name in ("report.md", "report.html", "metrics.json", "metrics.csv", "run.json"):
+        assert (out / name).exists(), name
+    records = json.loads((out / "metrics.json").read_text())
+    for record in records:
+        assert {"policy", "scenario", "seed", "status"} <= set(record)
+        if record["status"] == "ok":
+            assert "normalized_score" in record and "rms_deviation_ft" in record
+    policies = {r["policy"] for r in records}
+    assert {"classical", "random", "ppo", "sac+residual"} <= policies
+    assert sum(line.startswith("trained") for line in lines) == 4
+    assert "Closing note" in (out / "report.md").read_text()
+    lines.clear()
+    run_mod.run_benchmark("tiny", out, log=lines.append)
+    assert sum(line.startswith("reused") for line in lines) == 4
+
+
+def test_unknown_budget(tmp_path, capsys):
+    assert main(["run", "--budget", "huge", "--out", str(tmp_path)]) == 2
+    assert "unknown budget" in capsys.readouterr().err
