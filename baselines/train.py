@@ -25,7 +25,6 @@ import importlib
 import io
 import json
 import math
-import os
 import pickle
 import shutil
 import time

@@ -9,7 +9,7 @@ import pytest
 
 from baselines.cli import main
 from baselines.evaluate import evaluate, write_records
-from baselines.report import build_report, iqm_intervals
+from baselines.report import iqm_intervals
 
 pytestmark = [pytest.mark.filterwarnings("ignore::DeprecationWarning")]
 
