@@ -157,7 +157,6 @@ def _overlay_figures(eval_dir: Path, records, fig_dir: Path) -> list[tuple[str, 
             continue  # crashes at once; it would only squash the axes
         with np.load(path) as data:
             by_scenario.setdefault(r["scenario"], {})[label] = {k: data[k] for k in data.files}
-    kinds = {"paper": None}
     for scenario, flights in sorted(by_scenario.items()):
         set_name = "paper" if scenario.startswith("paper") else "test"
         n_test = int(scenario.split("-")[1]) + 1 if set_name == "test" else 5
@@ -171,7 +170,6 @@ def _overlay_figures(eval_dir: Path, records, fig_dir: Path) -> list[tuple[str, 
                      "(solid) and throttle (dotted), alpha")
         env.close()
         out.append((scenario, path))
-    del kinds
     return out
 
 
