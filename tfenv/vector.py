@@ -72,6 +72,10 @@ _DEG = 180.0 / math.pi  # as tfenv.env, so that the info values agree bit for bi
 
 #: Event code that :func:`batch_step` writes for a sub-environment it reset instead of stepping.
 RESET = -2
+#: The per-step ``info`` keys of :class:`tfenv.env.TerrainFollowEnv`, in its order.
+INFO_KEYS = ("x_ft", "altitude_ft", "speed_fps", "mach", "flight_path_deg", "alpha_deg",
+             "throttle", "time_s", "reference_altitude_ft", "ground_ft", "deviation_ft", "cost",
+             "cost_time", "cost_deviation")
 #: What :func:`batch_step` does with a row.
 MODE_STEP = 0
 MODE_RESET = 1
@@ -404,39 +408,40 @@ class TerrainFollowVectorEnv(VectorEnv):
         return self._obs.copy(), rewards, terminations.copy(), truncations.copy(), infos
 
     def _infos(self, mask: np.ndarray | None) -> dict[str, np.ndarray]:
-        """The per-step info keys of the single environment, batched (rows of ``mask``, or all)."""
+        """The per-step info keys of the single environment, batched (rows of ``mask``, or all).
+
+        The same float64 operations as :meth:`TerrainFollowEnv._info`, so the values agree bit
+        for bit; each key is a row of one fresh (14, N) table.
+        """
         s = self._s
         out = self._out
-        y = s[:, S_Y]
-        v = s[:, S_V]
-        ground = out[:, stepper.O_GROUND]
-        reference = ground + self._clearance
-        cost_time = self._phi * s[:, S_T]
-        cost_deviation = s[:, S_DEV]
-        values = {
-            "x_ft": s[:, S_X],
-            "altitude_ft": y,
-            "speed_fps": v,
-            "mach": v / self._a0,
-            "flight_path_deg": s[:, S_GAMMA] * _DEG,
-            "alpha_deg": out[:, stepper.O_ALPHA] * _DEG,
-            "throttle": out[:, stepper.O_ETA],
-            "time_s": s[:, S_T],
-            "reference_altitude_ft": reference,
-            "ground_ft": ground,
-            "deviation_ft": y - reference,
-            "cost": cost_time + cost_deviation,
-            "cost_time": cost_time,
-            "cost_deviation": cost_deviation,
-        }
+        table = np.empty((len(INFO_KEYS), self.num_envs))
+        (x_ft, altitude, speed, mach, flight_path, alpha, throttle, time_s, reference, ground,
+         deviation, cost, cost_time, cost_deviation) = table
+        x_ft[:] = s[:, S_X]
+        altitude[:] = s[:, S_Y]
+        speed[:] = s[:, S_V]
+        np.divide(speed, self._a0, out=mach)
+        np.multiply(s[:, S_GAMMA], _DEG, out=flight_path)
+        np.multiply(out[:, stepper.O_ALPHA], _DEG, out=alpha)
+        throttle[:] = out[:, stepper.O_ETA]
+        time_s[:] = s[:, S_T]
+        ground[:] = out[:, stepper.O_GROUND]
+        np.add(ground, self._clearance, out=reference)
+        np.subtract(altitude, reference, out=deviation)
+        np.multiply(time_s, self._phi, out=cost_time)
+        cost_deviation[:] = s[:, S_DEV]
+        np.add(cost_time, cost_deviation, out=cost)
+        if mask is None:
+            masks = np.ones(table.shape, bool)
+        else:
+            table[:, ~mask] = 0.0
+            masks = np.empty(table.shape, bool)
+            masks[:] = mask
         infos: dict[str, np.ndarray] = {}
-        for key, value in values.items():
-            if mask is None:
-                infos[key] = np.array(value)
-                infos["_" + key] = np.ones(self.num_envs, bool)
-            else:
-                infos[key] = np.where(mask, value, 0.0)
-                infos["_" + key] = mask.copy()
+        for k, key in enumerate(INFO_KEYS):
+            infos[key] = table[k]
+            infos["_" + key] = masks[k]
         return infos
 
     # ------------------------------------------------------------------ helpers
