@@ -7,6 +7,9 @@ a policy class that reproduces the same mapping from observation to action outsi
 - :class:`RandomStarts`: a curriculum of start states, drawn at every reset from a box that
   contains the initial states of all three paper cases (height above F(0), Mach), so that one
   policy learns to fly paper-1, paper-2 and paper-3. The optimum of each start is unchanged.
+- :func:`pretrain_bc` (aid ``bc``): behaviour cloning of the classical controller from
+  :class:`RandomStarts` episodes before RL; the observation statistics of the normalization are
+  set from the demonstrations. The policy is an ordinary network at evaluation.
 - :class:`ResidualClassical`: the agent's action is a bounded correction added to the classical
   controller's action, ``clip(a_classical(obs) + scale * a, -1, 1)``; a zero action flies the
   classical controller exactly. :class:`ResidualPolicy` is the same mapping at evaluation.
@@ -21,12 +24,14 @@ import numpy as np
 
 from baselines.classical import ClassicalController
 
-__all__ = ["RandomStarts", "ResidualClassical", "ResidualPolicy", "AIDS"]
+__all__ = ["RandomStarts", "ResidualClassical", "ResidualPolicy", "AIDS", "pretrain_bc"]
 
 # Aid name -> env_wrapper entries appended to the hyperparameter file's (zoo format).
 AIDS = {
     "none": [],
     "residual": [{"baselines.aids.ResidualClassical": {"scale": 0.3}}],
+    # Behaviour cloning of the classical controller before RL (no wrapper: see pretrain_bc).
+    "bc": [],
 }
 
 
@@ -125,3 +130,61 @@ class ResidualPolicy:
             return residual_action(self.controller, obs, action, self.scale), state
         return np.stack([residual_action(self.controller, o, a, self.scale)
                          for o, a in zip(obs, action)]), state
+
+
+def pretrain_bc(model, venv, env_id: str, params: dict, seed: int, episodes: int = 32,
+                epochs: int = 30, batch_size: int = 256, learning_rate: float = 1e-3) -> dict:
+    """Fit the policy's deterministic action to the classical controller's (MSE), in place.
+
+    Demonstrations: ``episodes`` episodes of the classical controller from :class:`RandomStarts`
+    in the training env's arguments. If ``venv`` is a VecNormalize its observation statistics
+    are set from the demonstrations first, so that the cloned policy sees what it will see in
+    training. Returns the final training loss and the number of samples.
+    """
+    import torch
+
+    base_kwargs = dict(params.get("env_kwargs") or {})
+    env = RandomStarts(gym.make(env_id, **base_kwargs), seed=seed)
+    controller = classical_for(env)
+    observations, actions = [], []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed * 10_000 + episode)
+        done = False
+        while not done:
+            action = controller.act(np.asarray(obs, dtype=np.float64))
+            observations.append(obs)
+            actions.append(action)
+            obs, _, terminated, truncated, _ = env.step(action)
+            done = terminated or truncated
+    env.close()
+    obs = np.asarray(observations, dtype=np.float64)
+    act = np.clip(np.asarray(actions, dtype=np.float32), -0.97, 0.97)
+    if hasattr(venv, "obs_rms"):
+        venv.obs_rms.mean = obs.mean(axis=0)
+        venv.obs_rms.var = obs.var(axis=0)
+        venv.obs_rms.count = float(len(obs))
+        obs = venv.normalize_obs(obs)
+    x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+    y = torch.as_tensor(act)
+    policy = model.policy
+    actor = getattr(policy, "actor", None)
+    parameters = list(actor.parameters()) if actor is not None else \
+        [p for name, p in policy.named_parameters() if not name.startswith(("value_net", "mlp_extractor.value"))]
+    optimizer = torch.optim.Adam(parameters, lr=learning_rate)
+    generator = torch.Generator().manual_seed(seed)
+    loss = torch.tensor(0.0)
+    policy.set_training_mode(True)
+    for _ in range(epochs):
+        order = torch.randperm(len(x), generator=generator)
+        for start in range(0, len(x), batch_size):
+            idx = order[start:start + batch_size]
+            if actor is not None:  # SAC: the squashed deterministic action
+                predicted = actor(x[idx], deterministic=True)
+            else:  # PPO: the Gaussian's mean
+                predicted = policy.get_distribution(x[idx]).distribution.mean
+            loss = torch.mean((predicted - y[idx]) ** 2)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    policy.set_training_mode(False)
+    return {"bc_loss": float(loss), "bc_samples": int(len(x))}

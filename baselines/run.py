@@ -1,7 +1,7 @@
 """``tfbench run``: the main job, solve -> train -> evaluate -> report, resumable.
 
 ``tfbench run --budget smoke|quick|full --out DIR`` trains PPO and SAC, plain and with the
-residual-action aid, for several seeds, evaluates them beside the optimum, the classical
+residual-action and behaviour-cloning aids (PPO), for several seeds, evaluates them beside the optimum, the classical
 controller and a random policy on the three paper cases, and writes ``DIR/report.md``,
 ``DIR/report.html`` and ``DIR/metrics.json``. A second call with the same ``DIR`` reuses the
 cached optimal solutions and finished training runs, and resumes unfinished ones from their
@@ -44,12 +44,14 @@ BUDGETS = {
                     eval_freq=1024, checkpoint_freq=1024),
     # The README's main command: under 20 minutes on 2 cores.
     "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 400_000), ("sac", "none", 100_000),
-                                        ("ppo", "residual", 100_000), ("sac", "residual", 30_000)),
+                                        ("ppo", "residual", 100_000), ("sac", "residual", 30_000),
+                                        ("ppo", "bc", 100_000)),
                     eval_freq=25_000, checkpoint_freq=50_000),
     # The benchmark of the README's table.
     "full": Budget(seeds=(0, 1, 2, 3, 4),
                    runs=(("ppo", "none", 3_000_000), ("sac", "none", 1_000_000),
-                         ("ppo", "residual", 1_000_000), ("sac", "residual", 300_000)),
+                         ("ppo", "residual", 1_000_000), ("sac", "residual", 300_000),
+                         ("ppo", "bc", 1_000_000)),
                    eval_freq=50_000, checkpoint_freq=100_000),
 }
 

@@ -142,7 +142,7 @@ def _normalize_kwargs(value) -> dict | None:
 
 def _algo_kwargs(params: dict) -> dict:
     skip = {"n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "env_wrapper",
-            "callback", "frame_stack", "vec_env_wrapper"}
+            "callback", "frame_stack", "vec_env_wrapper", "bc_episodes", "bc_epochs"}
     kwargs = {k: v for k, v in params.items() if k not in skip}
     if "policy_kwargs" in kwargs:
         kwargs["policy_kwargs"] = _eval_kwargs(kwargs["policy_kwargs"])
@@ -433,6 +433,12 @@ def train(settings: TrainSettings) -> Path:
                               monitor_dir=run_dir / "monitor" / "from0")
         model = algo_cls(params.get("policy", "MlpPolicy"), venv, seed=settings.seed, device="cpu",
                          tensorboard_log=str(run_dir / "tb"), verbose=0, **_algo_kwargs(params))
+        if settings.aid == "bc":
+            from baselines.aids import pretrain_bc
+
+            state["bc"] = pretrain_bc(model, venv, settings.env_id, params, settings.seed,
+                                      episodes=int(params.get("bc_episodes", 32)),
+                                      epochs=int(params.get("bc_epochs", 30)))
     try:
         _learn_and_save(model, settings, state, params, total, resuming)
     finally:

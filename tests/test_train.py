@@ -156,3 +156,14 @@ def test_rl_zoo_starts_with_our_hyperparams(tmp_path):
          str(tmp_path / "zoo"), "--eval-freq", "-1"],
         capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]
+
+
+def test_behaviour_cloning_aid(tmp_path):
+    path = small_hyperparams(tmp_path, "ppo")
+    table = yaml.safe_load(path.read_text())
+    table["TerrainFollow-v0/bc"].update(bc_episodes=2, bc_epochs=2)
+    path.write_text(yaml.safe_dump(table))
+    run_dir = train(TrainSettings(algo="ppo", aid="bc", seed=0, timesteps=128, out=str(tmp_path),
+                                  hyperparams=str(path), eval_freq=0, checkpoint_freq=0))
+    assert run_dir.name == "ppo-bc-seed0"
+    assert json.loads((run_dir / "learning_curve.json").read_text())[-1]["steps"] >= 128

@@ -30,3 +30,13 @@ TerrainFollow-v0/residual:
   <<: *ppo_defaults
   n_timesteps: !!float 3e5
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-2.0)"
+
+# Behaviour cloning of the classical controller (bc_episodes demonstrations, bc_epochs epochs)
+# before PPO; a small initial noise and learning rate keep PPO from unlearning it at once.
+TerrainFollow-v0/bc:
+  <<: *ppo_defaults
+  n_timesteps: !!float 3e5
+  learning_rate: !!float 1e-4
+  bc_episodes: 32
+  bc_epochs: 30
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-2.0)"

@@ -29,3 +29,12 @@ TerrainFollow-v0/residual:
   n_timesteps: !!float 1e5
   learning_starts: 2000
   policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-3.0)"
+
+TerrainFollow-v0/bc:
+  <<: *sac_defaults
+  n_timesteps: !!float 1e5
+  learning_starts: 2000
+  learning_rate: !!float 3e-4
+  bc_episodes: 32
+  bc_epochs: 30
+  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-3.0)"
