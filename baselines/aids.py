@@ -168,8 +168,9 @@ def pretrain_bc(model, venv, env_id: str, params: dict, seed: int, episodes: int
     y = torch.as_tensor(act)
     policy = model.policy
     actor = getattr(policy, "actor", None)
+    value_parts = ("value_net", "mlp_extractor.value")
     parameters = list(actor.parameters()) if actor is not None else \
-        [p for name, p in policy.named_parameters() if not name.startswith(("value_net", "mlp_extractor.value"))]
+        [p for name, p in policy.named_parameters() if not name.startswith(value_parts)]
     optimizer = torch.optim.Adam(parameters, lr=learning_rate)
     generator = torch.Generator().manual_seed(seed)
     loss = torch.tensor(0.0)
@@ -187,4 +188,4 @@ def pretrain_bc(model, venv, env_id: str, params: dict, seed: int, episodes: int
             loss.backward()
             optimizer.step()
     policy.set_training_mode(False)
-    return {"bc_loss": float(loss), "bc_samples": int(len(x))}
+    return {"bc_loss": float(loss.detach().item()), "bc_samples": int(len(x))}

@@ -1,8 +1,9 @@
 """``tfbench run``: the main job, solve -> train -> evaluate -> report, resumable.
 
-``tfbench run --budget smoke|quick|full --out DIR`` trains PPO and SAC, plain and with the
-residual-action and behaviour-cloning aids (PPO), for several seeds, evaluates them beside the optimum, the classical
-controller and a random policy on the three paper cases, and writes ``DIR/report.md``,
+``tfbench run --budget smoke|quick|full --out DIR`` trains PPO and SAC, plain and with
+the residual-action aid, and PPO with behaviour cloning, for several seeds, evaluates them
+beside the optimum, the classical controller and a random policy on the three paper cases,
+and writes ``DIR/report.md``,
 ``DIR/report.html`` and ``DIR/metrics.json``. A second call with the same ``DIR`` reuses the
 cached optimal solutions and finished training runs, and resumes unfinished ones from their
 last checkpoint.

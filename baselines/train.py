@@ -433,13 +433,13 @@ def train(settings: TrainSettings) -> Path:
                               monitor_dir=run_dir / "monitor" / "from0")
         model = algo_cls(params.get("policy", "MlpPolicy"), venv, seed=settings.seed, device="cpu",
                          tensorboard_log=str(run_dir / "tb"), verbose=0, **_algo_kwargs(params))
-        if settings.aid == "bc":
+    try:
+        if settings.aid == "bc" and not resuming:
             from baselines.aids import pretrain_bc
 
             state["bc"] = pretrain_bc(model, venv, settings.env_id, params, settings.seed,
                                       episodes=int(params.get("bc_episodes", 32)),
                                       epochs=int(params.get("bc_epochs", 30)))
-    try:
         _learn_and_save(model, settings, state, params, total, resuming)
     finally:
         venv.close()
