@@ -44,7 +44,7 @@ BUDGETS = {
                                         ("ppo", "residual", 2048), ("sac", "residual", 1000)),
                     eval_freq=1024, checkpoint_freq=1024),
     # The README's main command: under 20 minutes on 2 cores.
-    "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 400_000), ("sac", "none", 100_000),
+    "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 400_000), ("sac", "none", 60_000),
                                         ("ppo", "residual", 100_000), ("sac", "residual", 30_000),
                                         ("ppo", "bc", 100_000)),
                     eval_freq=25_000, checkpoint_freq=50_000),

@@ -1,8 +1,9 @@
 # SAC on TerrainFollow-v0, in rl-baselines3-zoo's format:
 #   python -m rl_zoo3.train --algo sac --env TerrainFollow-v0 --gym-packages tfenv \
 #       --conf-file baselines/hyperparams/sac.yml
-# Throughput: 8 envs, one update of 2 gradient steps per 8 transitions (a replay ratio of 1/4)
-# and small networks keep SAC near 1,500 steps/s on one CPU core.
+# Throughput: 8 envs, one gradient step per 8 transitions (a replay ratio of 1/8) and 64x64
+# networks keep SAC near 1,500 steps/s on one idle CPU core (2 steps and 128x128: ~250/s on a
+# loaded 2-core machine).
 # Training-only aids as in ppo.yml; "TerrainFollow-v0/<aid>" keys hold `--aid` variants.
 TerrainFollow-v0: &sac_defaults
   n_timesteps: !!float 3e5
@@ -20,15 +21,15 @@ TerrainFollow-v0: &sac_defaults
   gamma: 0.995
   tau: 0.02
   train_freq: 1
-  gradient_steps: 2
+  gradient_steps: 1
   ent_coef: 'auto'
-  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
 TerrainFollow-v0/residual:
   <<: *sac_defaults
   n_timesteps: !!float 1e5
   learning_starts: 2000
-  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-3.0)"
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-3.0)"
 
 TerrainFollow-v0/bc:
   <<: *sac_defaults
@@ -37,4 +38,4 @@ TerrainFollow-v0/bc:
   learning_rate: !!float 3e-4
   bc_episodes: 32
   bc_epochs: 30
-  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-3.0)"
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-3.0)"
