@@ -41,7 +41,7 @@ from tfenv.cost import running_cost_rate
 from tfenv.dynamics import derivatives
 from tfenv.terrain import terrain_eval
 
-__all__ = ["spline_eval", "solve_alpha", "fly_path", "fly_batch", "ALPHA_SEARCH_RAD"]
+__all__ = ["spline_eval", "solve_alpha", "chattering_mix", "fly_path", "fly_batch", "ALPHA_SEARCH_RAD"]
 
 #: Half-width of the bracket in which Eq. (37) is solved [rad] (80 deg).
 ALPHA_SEARCH_RAD = math.radians(80.0)
@@ -62,7 +62,9 @@ R_Z = 6  # altitude [ft]
 R_GAMMA = 7  # flight-path angle [rad]
 R_J = 8  # cost so far [s]
 R_D = 9  # deviation z - F [ft]
-N_RECORD = 10
+R_BRAKE = 10  # share b of the chattering load-factor brake [-]
+R_CHATTER_HIGH = 11  # fraction w of the chattering time spent at the upper alpha [-]
+N_RECORD = 12
 
 
 @njit
@@ -141,8 +143,39 @@ def _throttle_piece(tx, tv, k, x):
 
 
 @njit
-def _rates(ac, ta, knots, coeffs, phi, ell, x, v, eta, alpha_guess):
-    """(dV/dx, dt/dx, dJ/dx, alpha, z, gamma, d) at downrange x for speed v and throttle eta."""
+def chattering_mix(ac, y, v, gamma, eta, alpha):
+    """The load-factor chattering that flies the same mean flight-path rate as ``alpha``.
+
+    Alternating alpha fast between the admissible bounds (lo, hi) of
+    :func:`tfenv.aircraft.alpha_limits`, a fraction w of the time at hi, gives the mean normal
+    force w f(hi) + (1 - w) f(lo), f = T sin(alpha) + L(alpha) of Eq. (4); w is chosen so that it
+    equals f(alpha). Since the drag is convex in alpha, the mean drag is larger: a speed brake
+    (the relaxed control of the convexified velocity set, reached in the limit of fast switching).
+
+    Returns
+    -------
+    (w, lo [rad], hi [rad], mean dv/dt [ft/s^2])
+    """
+    p = ac[0]
+    lo, hi = alpha_limits(ac, y, v)
+    thrust = eta * max_thrust(ac, v / p[P_A0], y)
+    qs_cla = 0.5 * density(ac, y) * v * v * p[P_WING_AREA] * lift_slope(ac, v / p[P_A0])
+    f_lo = thrust * math.sin(lo) + qs_cla * lo
+    f_hi = thrust * math.sin(hi) + qs_cla * hi
+    f_a = thrust * math.sin(alpha) + qs_cla * alpha
+    w = (f_a - f_lo) / (f_hi - f_lo)
+    vdot_lo = derivatives(ac, y, v, gamma, lo, eta)[2]
+    vdot_hi = derivatives(ac, y, v, gamma, hi, eta)[2]
+    return w, lo, hi, w * vdot_hi + (1.0 - w) * vdot_lo
+
+
+@njit
+def _rates(ac, ta, knots, coeffs, phi, ell, x, v, eta, alpha_guess, brake):
+    """(dV/dx, dt/dx, dJ/dx, alpha, z, gamma, d, w) at downrange x for speed v, throttle eta.
+
+    ``brake`` in [0, 1] mixes the chattering speed brake (:func:`chattering_mix`) into the
+    mean dv/dt; alpha is always the mean (smooth) angle of attack that flies the path.
+    """
     d, d1, d2 = spline_eval(knots, coeffs, x)
     ground, g1, g2 = terrain_eval(ta, x)
     z = ground + ta[2] + d
@@ -154,13 +187,17 @@ def _rates(ac, ta, knots, coeffs, phi, ell, x, v, eta, alpha_guess):
     # Eq. (35): dgamma/dx = z'' cos^2(gamma), so dgamma/dt = v cos^3(gamma) z''.
     gamma_rate = vs * cg * cg * cg * zpp
     alpha, vdot = solve_alpha(ac, z, vs, gamma, eta, gamma_rate, alpha_guess)
+    w = 0.0
+    if brake > 0.0:
+        w, lo, hi, vdot_mix = chattering_mix(ac, z, vs, gamma, eta, alpha)
+        vdot = (1.0 - brake) * vdot + brake * vdot_mix
     xdot = vs * cg  # Eq. (2)
     dtdx = 1.0 / xdot
-    return vdot * dtdx, dtdx, running_cost_rate(d, phi, ell) * dtdx, alpha, z, gamma, d
+    return vdot * dtdx, dtdx, running_cost_rate(d, phi, ell) * dtdx, alpha, z, gamma, d, w
 
 
 @njit
-def fly_path(ac, ta, knots, coeffs, tx, tv, phi, ell, v0, xg, record):
+def fly_path(ac, ta, knots, coeffs, tx, tv, phi, ell, v0, xg, record, chatter=0.0):
     """Integrate V, t and J along the grid ``xg`` for the path (knots, coeffs) and throttle.
 
     Parameters
@@ -173,6 +210,9 @@ def fly_path(ac, ta, knots, coeffs, tx, tv, phi, ell, v0, xg, record):
     v0 : initial speed [ft/s]
     xg : (npts,) integration grid [ft], from 0 to Xf
     record : (npts, N_RECORD) output, one row per grid point (columns R_*)
+    chatter : float
+        Share of the chattering load-factor brake on the coasting part of the schedule:
+        brake b(x) = chatter * (1 - eta(x)) (:func:`chattering_mix`). Default 0: none.
 
     Returns
     -------
@@ -201,7 +241,7 @@ def fly_path(ac, ta, knots, coeffs, tx, tv, phi, ell, v0, xg, record):
             e1 = _throttle_piece(tx, tv, k, a)
             em = _throttle_piece(tx, tv, k, a + hh)
             e2 = _throttle_piece(tx, tv, k, b)
-            k1 = _rates(ac, ta, knots, coeffs, phi, ell, a, v, e1, alpha)
+            k1 = _rates(ac, ta, knots, coeffs, phi, ell, a, v, e1, alpha, chatter * (1.0 - e1))
             alpha = k1[3]
             if first:
                 lo, hi = alpha_limits(ac, k1[4], max(v, SPEED_FLOOR_FPS))
@@ -215,10 +255,15 @@ def fly_path(ac, ta, knots, coeffs, tx, tv, phi, ell, v0, xg, record):
                 record[i, R_GAMMA] = k1[5]
                 record[i, R_J] = cost
                 record[i, R_D] = k1[6]
+                record[i, R_BRAKE] = chatter * (1.0 - e1)
+                record[i, R_CHATTER_HIGH] = k1[7]
                 first = False
-            k2 = _rates(ac, ta, knots, coeffs, phi, ell, a + hh, v + hh * k1[0], em, alpha)
-            k3 = _rates(ac, ta, knots, coeffs, phi, ell, a + hh, v + hh * k2[0], em, k2[3])
-            k4 = _rates(ac, ta, knots, coeffs, phi, ell, b, v + h * k3[0], e2, k3[3])
+            k2 = _rates(ac, ta, knots, coeffs, phi, ell, a + hh, v + hh * k1[0], em, alpha,
+                        chatter * (1.0 - em))
+            k3 = _rates(ac, ta, knots, coeffs, phi, ell, a + hh, v + hh * k2[0], em, k2[3],
+                        chatter * (1.0 - em))
+            k4 = _rates(ac, ta, knots, coeffs, phi, ell, b, v + h * k3[0], e2, k3[3],
+                        chatter * (1.0 - e2))
             w = h / 6.0
             v += w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
             t += w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
@@ -229,7 +274,7 @@ def fly_path(ac, ta, knots, coeffs, tx, tv, phi, ell, v0, xg, record):
     while k < ntx - 2 and tx[k + 1] < xe:
         k += 1
     ee = _throttle_piece(tx, tv, k, xe)
-    ke = _rates(ac, ta, knots, coeffs, phi, ell, xe, v, ee, alpha)
+    ke = _rates(ac, ta, knots, coeffs, phi, ell, xe, v, ee, alpha, chatter * (1.0 - ee))
     lo, hi = alpha_limits(ac, ke[4], max(v, SPEED_FLOOR_FPS))
     j = npts - 1
     record[j, R_ALPHA] = ke[3]
@@ -242,11 +287,14 @@ def fly_path(ac, ta, knots, coeffs, tx, tv, phi, ell, v0, xg, record):
     record[j, R_GAMMA] = ke[5]
     record[j, R_J] = cost
     record[j, R_D] = ke[6]
+    record[j, R_BRAKE] = chatter * (1.0 - ee)
+    record[j, R_CHATTER_HIGH] = ke[7]
     return cost, t, v
 
 
 @_numba_njit(parallel=True, cache=True, nogil=True)
-def fly_batch(ac, ta, knots, coeffs_batch, tx_batch, tv_batch, phi, ell, v0, xg, scalars, records):
+def fly_batch(ac, ta, knots, coeffs_batch, tx_batch, tv_batch, phi, ell, v0, xg, scalars, records,
+              chatter):
     """:func:`fly_path` for a batch of paths and schedules, in parallel (finite differences).
 
     ``coeffs_batch`` (B, nseg, 4), ``tx_batch``/``tv_batch`` (B, ntx); outputs ``scalars``
@@ -255,7 +303,7 @@ def fly_batch(ac, ta, knots, coeffs_batch, tx_batch, tv_batch, phi, ell, v0, xg,
     batch = coeffs_batch.shape[0]
     for b in prange(batch):
         cost, tf, vf = fly_path(ac, ta, knots, coeffs_batch[b], tx_batch[b], tv_batch[b], phi, ell,
-                                v0, xg, records[b])
+                                v0, xg, records[b], chatter)
         scalars[b, 0] = cost
         scalars[b, 1] = tf
         scalars[b, 2] = vf

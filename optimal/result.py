@@ -30,6 +30,8 @@ ARRAY_FIELDS = (
     "alpha_min_deg",  # admissible alpha (bounds narrowed by the g-limits) [deg]
     "alpha_max_deg",
     "cost_so_far",  # J accumulated up to x [s]
+    "brake",  # share b of the chattering load-factor brake (0: none, 1: full) [-]
+    "chatter_high_fraction",  # while chattering, fraction of time at alpha_max_deg (else at min) [-]
 )
 #: Arrays that define the solution exactly (the optimization parameters, in public units).
 PARAMETER_FIELDS = (
@@ -177,7 +179,9 @@ def load_result(path) -> OptimalResult:
 
 def _from_parts(summary, stored, prefix):
     nested = summary.pop("piecewise_linear", None)
-    arrays = {name: stored[prefix + name] for name in ARRAY_FIELDS}
+    x = stored[prefix + "x_ft"]
+    # (results saved before the chattering brake existed have no brake arrays: none was used)
+    arrays = {name: stored.get(prefix + name, np.zeros_like(x)) for name in ARRAY_FIELDS}
     parameters = {name: stored[prefix + name] for name in PARAMETER_FIELDS}
     alt = _from_parts(nested, stored, "piecewise_linear/") if nested is not None else None
     fields = {name: summary[name] for name in SCALAR_FIELDS}

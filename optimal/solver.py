@@ -37,6 +37,8 @@ from optimal.inverse_dynamics import (
     R_ALPHA,
     R_ALPHA_HI,
     R_ALPHA_LO,
+    R_BRAKE,
+    R_CHATTER_HIGH,
     R_D,
     R_ETA,
     R_GAMMA,
@@ -91,8 +93,9 @@ class _Problem:
     """The nonlinear program for one scenario, objective and throttle parametrization."""
 
     def __init__(self, scenario: Scenario, phi, ell, min_time, nodes, step_ft, mode,
-                 throttle_nodes_ft=None, levels=None, dev_scale_ft=1.0):
+                 throttle_nodes_ft=None, levels=None, dev_scale_ft=1.0, chatter=False):
         self.scenario = scenario
+        self.chatter = 1.0 if chatter else 0.0
         self.ac = scenario.aircraft.arrays()
         self.ta = scenario.terrain.arrays()
         terrain = scenario.terrain
@@ -160,7 +163,7 @@ class _Problem:
         tx, tv = self.schedule(p)
         record = np.zeros((xg.size, N_RECORD))
         cost, tf, vf = fly_path(self.ac, self.ta, self.spline.nodes_ft, coeffs, tx, tv, self.phi,
-                                self.ell, self.v0, xg, record)
+                                self.ell, self.v0, xg, record, self.chatter)
         self.n_kernel += 1
         return cost, tf, vf, record
 
@@ -202,7 +205,7 @@ class _Problem:
         scalars = np.zeros((batch.shape[0], 3))
         records = np.zeros((batch.shape[0], self.xg.size, N_RECORD))
         fly_batch(self.ac, self.ta, self.spline.nodes_ft, coeffs, tx, tv, self.phi, self.ell,
-                  self.v0, self.xg, scalars, records)
+                  self.v0, self.xg, scalars, records, self.chatter)
         self.n_kernel += batch.shape[0]
         out = self._outputs(scalars, records, batch)
         if jacobian:
@@ -365,6 +368,7 @@ def solve(
     maxiter: int = 200,
     ftol: float = 1e-10,
     verify: bool = True,
+    chattering: bool | None = None,
 ) -> OptimalResult:
     """The optimal trajectory of a scenario by inverse dynamics and SQP (SPEC section 7).
 
@@ -422,8 +426,10 @@ def solve(
     nodes = node_grid(sc.terrain.x_ft, node_subdivisions)
     min_time = objective == "min-time"
     dev_scale = 100.0 if min_time else min(ell, 100.0)
+    if chattering is None:
+        chattering = min_time
     common = dict(scenario=sc, phi=phi_eff, ell=ell, min_time=min_time, nodes=nodes,
-                  step_ft=float(step_ft), dev_scale_ft=dev_scale)
+                  step_ft=float(step_ft), dev_scale_ft=dev_scale, chatter=bool(chattering))
     settings = dict(objective=objective, output_step_ft=float(output_step_ft), maxiter=maxiter,
                     ftol=ftol, verify=verify)
 
@@ -511,6 +517,8 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
         "alpha_min_deg": rec[:, R_ALPHA_LO] * _DEG,
         "alpha_max_deg": rec[:, R_ALPHA_HI] * _DEG,
         "cost_so_far": rec[:, R_J].copy(),
+        "brake": rec[:, R_BRAKE].copy(),
+        "chatter_high_fraction": rec[:, R_CHATTER_HIGH].copy(),
     }
     tx, tv = problem.schedule(p)
     node_dev = np.concatenate([[problem.spline.start_value_ft], problem.free_dev(p),

@@ -7,6 +7,11 @@ initial state. If the solution is right, the simulated altitude reproduces z(x) 
 meets the terminal conditions; the differences are reported and judged against
 :class:`optimal.solver.Tolerances`.
 
+Chattering arcs (the load-factor speed brake of :func:`optimal.inverse_dynamics.chattering_mix`,
+``arrays["brake"] > 0``) are flown as what they are, fast switching: each step is split into a
+part at the smooth alpha (share 1 - b), one at the upper admissible alpha (share b w) and one at
+the lower (share b (1 - w)), so the step's mean normal force is that of the path.
+
 Controls in time: alpha(t) is a cubic spline through the solution's fine-grid (t, alpha) points,
 one spline per constant-throttle piece (alpha jumps where the thrust does); eta(t) is the
 bang-bang level of the piece, or for a piecewise-linear schedule eta(x(t)). Each RK4 step holds
@@ -49,6 +54,10 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
     alpha = np.radians(arrays["alpha_deg"])
     eta = arrays["throttle"]
     tf = float(t[-1])
+    brake = arrays.get("brake", np.zeros_like(x))
+    chatter_high = arrays.get("chatter_high_fraction", np.zeros_like(x))
+    alpha_lo = np.radians(arrays["alpha_min_deg"])
+    alpha_hi = np.radians(arrays["alpha_max_deg"])
     path = CubicSpline(x, arrays["altitude_ft"])
     x_of_t = CubicSpline(t, x)
 
@@ -97,6 +106,25 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
         alpha_mid[:] = pieces[0](np.minimum(mids, tf))
         eta_mid[:] = np.interp(x_of_t(np.minimum(mids, tf)), x, eta)
 
+    t_mid = np.minimum(mids, tf)
+    brake_mid = np.interp(t_mid, t, brake) if np.any(brake > 0) else np.zeros(mids.size)
+    high_mid = np.interp(t_mid, t, chatter_high)
+    lo_mid = np.interp(t_mid, t, alpha_lo)
+    hi_mid = np.interp(t_mid, t, alpha_hi)
+
+    def step(y, xx, v, gamma, dev, i, h):
+        """One step of the flight, split into its chattering parts where the brake is on."""
+        a_i, e_i, b_i = float(alpha_mid[i]), float(eta_mid[i]), float(brake_mid[i])
+        if b_i <= 0.0:
+            return rk4_step(ac, ta, phi, ell, y, xx, v, gamma, dev, a_i, e_i, h)
+        w = min(max(float(high_mid[i]), 0.0), 1.0)
+        for share, a in ((0.5 * (1.0 - b_i), a_i), (b_i * w, float(hi_mid[i])),
+                         (b_i * (1.0 - w), float(lo_mid[i])), (0.5 * (1.0 - b_i), a_i)):
+            if share > 0.0:
+                y, xx, v, gamma, dev = rk4_step(ac, ta, phi, ell, y, xx, v, gamma, dev, a, e_i,
+                                                share * h)
+        return y, xx, v, gamma, dev
+
     y = scenario.initial_altitude_ft
     xx = 0.0
     v = scenario.initial_speed_fps
@@ -108,18 +136,16 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
     arrived = False
     for i in range(mids.size):
         h = times[i + 1] - times[i]
-        a_i, e_i = float(alpha_mid[i]), float(eta_mid[i])
-        y1, x1, v1, g1, d1 = rk4_step(ac, ta, phi, ell, y, xx, v, gamma, dev, a_i, e_i, h)
+        y1, x1, v1, g1, d1 = step(y, xx, v, gamma, dev, i, h)
         if x1 >= xf:
-            step = h * (xf - xx) / (x1 - xx)
+            dt_end = h * (xf - xx) / (x1 - xx)
             for _ in range(_ARRIVAL_ITERATIONS):
-                y1, x1, v1, g1, d1 = rk4_step(ac, ta, phi, ell, y, xx, v, gamma, dev, a_i, e_i,
-                                              step)
+                y1, x1, v1, g1, d1 = step(y, xx, v, gamma, dev, i, dt_end)
                 miss = xf - x1
                 if abs(miss) < 1e-9:
                     break
-                step += miss / (v1 * math.cos(g1))
-            time_s += step
+                dt_end += miss / (v1 * math.cos(g1))
+            time_s += dt_end
             y, xx, v, gamma, dev = y1, x1, v1, g1, d1
             xs.append(xx)
             ys.append(y)
