@@ -112,7 +112,7 @@ class TerrainFollowEnv(gym.Env):
     | phi                         | float               | 0.5        | time weight of J, in [0, 1]                   |
     | length_scale_ft             | float               | 30.0       | deviation scale ell [ft] (1 ft: the paper)    |
     | dt                          | float               | 0.1        | agent step [s]                                |
-    | substeps                    | int                 | 2          | RK4 sub-steps per agent step                  |
+    | substeps                    | int                 | 1          | RK4 sub-steps per agent step (see Notes)      |
     | preview_points              | int                 | 8          | number of preview samples of F                |
     | preview_spacing_ft          | float               | 500.0      | spacing of the preview samples [ft]           |
     | max_deviation_ft            | float, None         | None       | corridor half-width [ft]; None: no corridor   |
@@ -131,6 +131,11 @@ class TerrainFollowEnv(gym.Env):
     ``ground_ft`` (G), ``deviation_ft``, ``cost`` (J so far, in the optimizer's units),
     ``cost_time``, ``cost_deviation``; on the last step also ``event`` and ``terminal_penalty``.
 
+    ## Notes
+    One RK4 step per 0.1 s agent step is accurate: replaying the classical controller's
+    paper-1 actions with 1, 2 and 32 sub-steps changes J by 1e-6 relative and the final altitude
+    by 2e-4 ft (``benchmarks/integration_accuracy.py``). Raise ``substeps`` for larger ``dt``.
+
     ## Version History
     - v0: initial release.
     """
@@ -147,7 +152,7 @@ class TerrainFollowEnv(gym.Env):
         phi: float = 0.5,
         length_scale_ft: float = 30.0,
         dt: float = 0.1,
-        substeps: int = 2,
+        substeps: int = 1,
         preview_points: int = 8,
         preview_spacing_ft: float = 500.0,
         max_deviation_ft: float | None = None,
