@@ -391,6 +391,19 @@ def _learn_and_save(model, settings, state, params, total, resuming) -> None:
     write_json(run_dir / "done.json", {"steps": state["steps"], "wall_time_s": state["wall_time_s"]})
 
 
+def _zero_action_layer(model) -> None:
+    """Zero the last layer of the policy's mean action: a residual policy starts as the
+    classical controller exactly (its deterministic correction is 0)."""
+    import torch
+
+    layer = getattr(getattr(model, "actor", None), "mu", None) or \
+        getattr(model.policy, "action_net", None)
+    if isinstance(layer, torch.nn.Linear):
+        with torch.no_grad():
+            layer.weight.zero_()
+            layer.bias.zero_()
+
+
 def train(settings: TrainSettings) -> Path:
     """Train (or resume) one run; return its directory."""
     import torch
@@ -433,6 +446,8 @@ def train(settings: TrainSettings) -> Path:
                               monitor_dir=run_dir / "monitor" / "from0")
         model = algo_cls(params.get("policy", "MlpPolicy"), venv, seed=settings.seed, device="cpu",
                          tensorboard_log=str(run_dir / "tb"), verbose=0, **_algo_kwargs(params))
+    if settings.aid == "residual" and not resuming:
+        _zero_action_layer(model)
     try:
         if settings.aid == "bc" and not resuming:
             from baselines.aids import pretrain_bc

@@ -29,6 +29,8 @@ TerrainFollow-v0/residual:
   <<: *sac_defaults
   n_timesteps: !!float 1e5
   learning_starts: 2000
+  learning_rate: !!float 3e-4
+  ent_coef: 0.001
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-3.0)"
 
 TerrainFollow-v0/bc:
