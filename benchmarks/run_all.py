@@ -2,12 +2,13 @@
 
 - ``benchmarks/env_throughput.py``: environment and PPO throughput next to Pendulum-v1;
 - ``benchmarks/solver.py``: the reference optimizer's benchmark (skipped, with a note, if the file
-  is not there).
+  is not there);
+- ``benchmarks/learning.py`` (training runs, long) only with ``--learning``.
 
 Each runs in its own process (so that one's JIT warm-up or threads do not bias another) with this
 Python. Usage::
 
-    python benchmarks/run_all.py [--quick] [--json]
+    python benchmarks/run_all.py [--quick] [--json] [--learning]
 
 With ``--json`` each benchmark's JSON output is collected into one object keyed by benchmark.
 """
@@ -36,10 +37,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="pass --quick where supported")
     parser.add_argument("--json", action="store_true", help="pass --json and print one object")
+    parser.add_argument("--learning", action="store_true", help="also run learning.py (long)")
     args = parser.parse_args(argv)
     collected: dict[str, object] = {}
     failures = 0
-    for name in BENCHMARKS:
+    for name in BENCHMARKS + (("learning.py",) if args.learning else ()):
         script = HERE / name
         if not script.exists():
             message = f"{name}: not present, skipped"
