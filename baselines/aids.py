@@ -64,11 +64,11 @@ class RandomStarts(gym.Wrapper):
         options = dict(options or {})
         if not options:
             base = self.env.unwrapped
-            reference0 = base.reference_altitude_ft(0.0)
-            options = {
-                "initial_altitude_ft": reference0 + float(self._rng.uniform(*self.height_above_reference_ft)),
-                "initial_mach": float(self._rng.uniform(*self.mach)),
-            }
+            height = float(self._rng.uniform(*self.height_above_reference_ft))
+            options = {"initial_mach": float(self._rng.uniform(*self.mach))}
+            # A random-terrain env draws its terrain inside reset: keep its own F(0) start there.
+            if not getattr(base, "random_terrain", False):
+                options["initial_altitude_ft"] = base.reference_altitude_ft(0.0) + height
         return self.env.reset(seed=seed, options=options)
 
 
