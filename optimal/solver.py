@@ -71,6 +71,12 @@ _STALL_MACH = 0.2  # the environment's stall limit [-]
 _SPEED_CONSTRAINT_STRIDE = 4  # the speed floor is checked on every 4th grid point
 _FD_STEP = 1e-7  # forward-difference step in scaled parameters
 _UNREACHABLE_MAXITER = 30  # SQP iterations when vf looks out of reach
+# Gain of the min-time objective t_f / t_f0 (SLSQP starts from an identity Hessian). The time's
+# curvature in the deviation parameters (100 ft units) is ~1e-3 of t_f, so without the gain the
+# BFGS update needs hundreds of iterations to learn the step length (paper-1: 400 iterations,
+# not converged; with 3000: ~50, converged). TF/PTF need none: the deviation term dominates.
+_MIN_TIME_OBJECTIVE_GAIN = 3000.0
+_STRUCTURE_FTOL = 1e-7  # ftol of the piecewise-linear stage of "auto" (it only finds the structure)
 
 
 class Tolerances:
@@ -127,6 +133,7 @@ class _Problem:
             self.n_thr = self.levels.size - 1
         self.n = self.n_dev + self.n_thr
         self.j_scale = 1.0
+        self.objective_gain = _MIN_TIME_OBJECTIVE_GAIN if min_time else 1.0
         self.n_kernel = 0
         self._cache = {}
 
@@ -236,7 +243,7 @@ class _Problem:
         return self.evaluate(p, True)[1][2:].copy()
 
     def run_slsqp(self, p0, maxiter, ftol):
-        self.j_scale = max(abs(self.fly(p0)[0]), 1e-3)
+        self.j_scale = max(abs(self.fly(p0)[0]), 1e-3) / self.objective_gain
         self._cache.clear()
         return minimize(
             self.objective, p0, jac=self.objective_grad, method="SLSQP", bounds=self.bounds(),
@@ -449,7 +456,10 @@ def solve(
         pl = _Problem(mode="piecewise-linear", throttle_nodes_ft=tnodes, **common)
         spacing = tnodes[1] - tnodes[0]
         eta0 = np.clip((s0 - tnodes) / spacing + 0.5, 0.0, 1.0)
-        pl_result, pl_p = _run(pl, pl.pack(dev0, eta0), started, **settings)
+        pl_settings = dict(settings)
+        if throttle == "auto":
+            pl_settings["ftol"] = max(ftol, _STRUCTURE_FTOL)
+        pl_result, pl_p = _run(pl, pl.pack(dev0, eta0), started, **pl_settings)
         pl_result.nfev += probe.n_kernel
         if throttle == "piecewise-linear":
             return pl_result
