@@ -104,6 +104,25 @@ def test_bang_bang_not_worse_than_piecewise_linear(fixture, request):
     assert r.theorem["interior_throttle_intervals_ft"] == []
 
 
+def test_paper1_min_time_flight_time():
+    # SPEC section 6: paper case 1 min-time 61.1 s (Lu & Pierson 1995, reproduced on our terrain by
+    # a 200-interval direct collocation); an independent trapezoidal collocation of tfenv's model
+    # (python -m optimal.collocation) gives 61.08 s, with the same load-factor chattering after
+    # the throttle cut that the solver represents as a relaxed speed brake.
+    r = optimal.solve("paper-1", "min-time", throttle="bang-bang")
+    assert r.success, r.message
+    assert r.nit < 100
+    assert abs(r.time_of_flight_s - 61.1) < PAPER_TOLERANCE_S
+    assert r.switch_levels == [1.0, 0.0] and r.theorem["n_switches"] == 1  # single full-to-zero
+    assert r.min_deviation_ft > -optimal.Tolerances.min_deviation_ft
+    after_peak = r.x_ft > 43_903.0  # the highest ground (SPEC section 6)
+    assert r.deviation_ft[after_peak].max() > 20.0  # overshoots above F after the highest point
+    coast = r.x_ft > r.switch_points_ft[0]
+    assert np.all(r.throttle[coast] == 0.0) and np.all(r.brake[coast] == 1.0)
+    assert -3.0 - 1e-6 <= r.load_factor_g.min() and r.load_factor_g.max() <= 9.0 + 1e-6
+    assert r.verification["agrees"]
+
+
 def test_min_time_faster_than_tf_and_stays_above_f(paper1_tf):
     r = optimal.solve("paper-1", "min-time", throttle="bang-bang", maxiter=40)
     assert r.time_of_flight_s < paper1_tf.time_of_flight_s
