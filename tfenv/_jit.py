@@ -1,19 +1,67 @@
 """Just-in-time compilation of the physics kernels.
 
-The kernels of :mod:`tfenv.aircraft`, :mod:`tfenv.terrain`, :mod:`tfenv.dynamics` and
-:mod:`tfenv.cost` are plain Python on floats and small numpy arrays, written so that Numba can
-compile them. Compiled, one environment step costs a few microseconds instead of a hundred; the
-same source serves the single environment, the batched vector environment and the optimizer.
+The kernels of :mod:`tfenv.aircraft`, :mod:`tfenv.terrain`, :mod:`tfenv.dynamics`,
+:mod:`tfenv.cost`, :mod:`tfenv.observation`, :mod:`tfenv.stepper`, :mod:`tfenv.vector` and the
+optimizer's :mod:`optimal.inverse_dynamics` are plain Python on floats and small numpy arrays,
+written so that Numba can compile them. Compiled, one environment step costs a few microseconds
+instead of a few hundred; the same source serves the single environment, the batched vector
+environment and the optimizer.
 
 Set ``NUMBA_DISABLE_JIT=1`` to run the very same source as plain Python (slow, but steppable in
 a debugger).
+
+Numba's on-disk cache keys a compiled function on its own file only: a kernel that calls a
+kernel of another module keeps the stale machine code when only the callee's file changes.
+:func:`_drop_stale_cache` therefore fingerprints the source of every module that holds kernels
+and clears the cached machine code of all of them when any one changed.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+from pathlib import Path
+
 from numba import njit as _numba_njit
 
 __all__ = ["njit"]
+
+_ROOT = Path(__file__).resolve().parent.parent
+_KERNEL_PACKAGES = ("tfenv", "optimal")
+_STAMP = "numba_sources.sha256"
+
+
+def _drop_stale_cache() -> None:
+    """Delete the cached kernels (``*.nbi``, ``*.nbc``) if any kernel source file changed."""
+    sources = sorted(p for pkg in _KERNEL_PACKAGES if (_ROOT / pkg).is_dir()
+                     for p in (_ROOT / pkg).glob("*.py"))
+    digest = hashlib.sha256()
+    for path in sources:
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    fingerprint = digest.hexdigest()
+    stamp = _ROOT / "tfenv" / "__pycache__" / _STAMP
+    try:
+        if stamp.read_text() == fingerprint:
+            return
+    except OSError:
+        pass
+    try:
+        for pkg in _KERNEL_PACKAGES:
+            for cached in (_ROOT / pkg / "__pycache__").glob("*.nb[ic]"):
+                try:
+                    cached.unlink()
+                except FileNotFoundError:  # another process got there first
+                    pass
+        stamp.parent.mkdir(exist_ok=True)
+        tmp = stamp.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(fingerprint)
+        os.replace(tmp, stamp)
+    except OSError:  # a read-only installation: numba then caches elsewhere or not at all
+        pass
+
+
+_drop_stale_cache()
 
 
 def njit(*args, **kwargs):
