@@ -1,0 +1,162 @@
+"""Independent check of the min-time optimum: trapezoidal direct collocation of tfenv's model.
+
+Not used by :func:`optimal.solve`. Downrange x is the independent variable (Eqs. (33)-(35)); the
+nodes carry the state (y, v, gamma) and the controls (alpha, eta); the defects are trapezoidal,
+the rates come from :func:`tfenv.dynamics.derivatives` and the load factor from
+:func:`tfenv.aircraft.aero_forces`, with y >= F(x), alpha within (44) and n in [n_min, n_max] at
+every node, and the objective t_f. SLSQP (dense), started from the TF optimum.
+
+Its solution after the throttle cut alternates alpha node to node between the two g-limits
+(-3 / +9 g): the trapezoidal rule averages the lift of neighbouring nodes, so the path stays
+smooth while the drag adds up -- the chattering speed brake that :func:`optimal.solve` models as
+a relaxed control on coasting arcs (:func:`optimal.inverse_dynamics.chattering_mix`).
+
+    python -m optimal.collocation --scenario paper-1 --intervals 100 --maxiter 300
+
+(paper-1, 100 intervals, 300 iterations, ~12 min on 2 cores: t_f 61.08 s, one switch at 48.6 kft,
+n alternating between -3 and +9 g after it.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+from numba import njit
+from scipy.optimize import minimize
+
+from tfenv.aircraft import aero_forces
+from tfenv.dynamics import derivatives
+from tfenv.scenarios import PAPER_CASES, get_scenario
+
+__all__ = ["solve_collocation"]
+
+_VAR_SCALE = np.array([100.0, 1000.0, 0.1, 0.1, 1.0])  # y [ft], v [ft/s], gamma, alpha [rad], eta
+_DEFECT_SCALE = np.array([100.0, 1000.0, 0.1])
+_TIME_SCALE_S = 60.0
+_LOAD_SCALE_G = 10.0
+
+
+@njit(cache=True)
+def _node_rates(ac, weight, z):
+    """(dy/dx, dv/dx, dgamma/dx, dt/dx, n) at nodes z (n, 5) = (y, v, gamma, alpha, eta)."""
+    out = np.empty((z.shape[0], 5))
+    for i in range(z.shape[0]):
+        d = derivatives(ac, z[i, 0], z[i, 1], z[i, 2], z[i, 3], z[i, 4])
+        out[i, 0] = d[0] / d[1]  # Eq. (33), dh/dX = tan(gamma)
+        out[i, 1] = d[2] / d[1]  # Eq. (34)
+        out[i, 2] = d[3] / d[1]  # Eq. (35)
+        out[i, 3] = 1.0 / d[1]
+        out[i, 4] = aero_forces(ac, z[i, 0], z[i, 1], z[i, 3])[0] / weight
+    return out
+
+
+def solve_collocation(scenario="paper-1", intervals=100, maxiter=300, initial=None):
+    """Min-time by trapezoidal collocation; returns a dict (t_f, x, state/control arrays, n)."""
+    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    ac = sc.aircraft.arrays()
+    weight = sc.aircraft.weight_lb
+    n_min, n_max = sc.aircraft.load_factor_min_g, sc.aircraft.load_factor_max_g
+    npts = intervals + 1
+    x = np.linspace(0.0, sc.final_downrange_ft, npts)
+    h = x[1] - x[0]
+    ref = sc.terrain.reference(x)
+    nv = 5 * npts
+    weights = np.full(npts, h)
+    weights[[0, -1]] = h / 2
+
+    def evaluate(p):
+        z = p.reshape(npts, 5) * _VAR_SCALE
+        f0 = _node_rates(ac, weight, z)
+        jac = np.empty((npts, 5, 5))
+        for j in range(5):  # central differences in the scaled variables
+            zp, zm = z.copy(), z.copy()
+            zp[:, j] += 1e-6 * _VAR_SCALE[j]
+            zm[:, j] -= 1e-6 * _VAR_SCALE[j]
+            jac[:, :, j] = (_node_rates(ac, weight, zp) - _node_rates(ac, weight, zm)) / 2e-6
+        obj = weights @ f0[:, 3] / _TIME_SCALE_S
+        grad = (weights[:, None] * jac[:, 3, :] / _TIME_SCALE_S).ravel()
+        ceq = np.empty((intervals, 3))
+        jeq = np.zeros((intervals, 3, nv))
+        k = np.arange(intervals)
+        for s in range(3):
+            ceq[:, s] = (z[1:, s] - z[:-1, s] - h / 2 * (f0[1:, s] + f0[:-1, s])) / _DEFECT_SCALE[s]
+            for c in range(5):
+                jeq[k, s, 5 * k + c] = -h / 2 * jac[:-1, s, c] / _DEFECT_SCALE[s]
+                jeq[k, s, 5 * (k + 1) + c] = -h / 2 * jac[1:, s, c] / _DEFECT_SCALE[s]
+            jeq[k, s, 5 * (k + 1) + s] += _VAR_SCALE[s] / _DEFECT_SCALE[s]
+            jeq[k, s, 5 * k + s] -= _VAR_SCALE[s] / _DEFECT_SCALE[s]
+        load = f0[:, 4]
+        jload = np.zeros((npts, nv))
+        for c in range(5):
+            jload[np.arange(npts), 5 * np.arange(npts) + c] = jac[:, 4, c]
+        cin = np.concatenate([n_max - load, load - n_min]) / _LOAD_SCALE_G
+        jin = np.concatenate([-jload, jload]) / _LOAD_SCALE_G
+        return obj, grad, ceq.ravel(), jeq.reshape(3 * intervals, nv), cin, jin, load
+
+    cache = {}
+
+    def get(p, i):
+        key = p.tobytes()
+        if key not in cache:
+            cache.clear()
+            cache[key] = evaluate(p)
+        return cache[key][i]
+
+    lo = np.zeros((npts, 5))
+    hi = np.zeros((npts, 5))
+    a0 = sc.aircraft.speed_of_sound_fps
+    lo[:, 0], hi[:, 0] = ref, ref + 3000.0  # y >= F, Eq. (17)
+    lo[:, 1], hi[:, 1] = 0.2 * a0, 2.0 * a0
+    lo[:, 2], hi[:, 2] = -1.0, 1.0
+    lo[:, 3], hi[:, 3] = math.radians(sc.aircraft.alpha_min_deg), math.radians(sc.aircraft.alpha_max_deg)
+    lo[:, 4], hi[:, 4] = 0.0, 1.0
+    lo[0, :3] = hi[0, :3] = (sc.initial_altitude_ft, sc.initial_speed_fps,
+                             math.radians(sc.initial_flight_path_deg))
+    lo[-1, :3] = hi[-1, :3] = (ref[-1], sc.final_speed_fps, math.radians(sc.final_flight_path_deg))
+    if initial is None:
+        import optimal
+
+        initial = optimal.solve(sc, "tf", length_scale_ft=1.0, verify=False)
+    a = initial.arrays
+    z0 = np.stack([np.interp(x, a["x_ft"], a["altitude_ft"]), np.interp(x, a["x_ft"], a["speed_fps"]),
+                   np.radians(np.interp(x, a["x_ft"], a["flight_path_deg"])),
+                   np.radians(np.interp(x, a["x_ft"], a["alpha_deg"])),
+                   np.interp(x, a["x_ft"], a["throttle"])], axis=1)
+    p0 = (np.clip(z0, lo, hi) / _VAR_SCALE).ravel()
+    res = minimize(lambda p: get(p, 0), p0, jac=lambda p: get(p, 1), method="SLSQP",
+                   bounds=list(zip((lo / _VAR_SCALE).ravel(), (hi / _VAR_SCALE).ravel())),
+                   constraints=[{"type": "eq", "fun": lambda p: get(p, 2), "jac": lambda p: get(p, 3)},
+                                {"type": "ineq", "fun": lambda p: get(p, 4), "jac": lambda p: get(p, 5)}],
+                   options={"maxiter": maxiter, "ftol": 1e-9})
+    z = res.x.reshape(npts, 5) * _VAR_SCALE
+    out = evaluate(res.x)
+    return {"success": bool(res.success), "message": str(res.message), "nit": int(res.nit),
+            "time_of_flight_s": float(out[0] * _TIME_SCALE_S),
+            "max_defect": float(np.abs(out[2]).max()), "x_ft": x, "altitude_ft": z[:, 0],
+            "speed_fps": z[:, 1], "flight_path_rad": z[:, 2], "alpha_rad": z[:, 3],
+            "throttle": z[:, 4], "load_factor_g": out[6], "reference_altitude_ft": ref}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="paper-1", choices=PAPER_CASES)
+    parser.add_argument("--intervals", type=int, default=100)
+    parser.add_argument("--maxiter", type=int, default=300)
+    args = parser.parse_args(argv)
+    r = solve_collocation(args.scenario, args.intervals, args.maxiter)
+    on = r["throttle"] > 0.5
+    switches = r["x_ft"][1:][np.diff(on.astype(int)) != 0]
+    print(f"{args.scenario} min-time collocation, {args.intervals} intervals: t_f = "
+          f"{r['time_of_flight_s']:.3f} s after {r['nit']} iterations ({r['message']}), max defect "
+          f"{r['max_defect']:.1e}; throttle switches at {np.round(switches).tolist()} ft; "
+          f"n in [{r['load_factor_g'].min():.2f}, {r['load_factor_g'].max():.2f}] g")
+    for i in range(0, r["x_ft"].size, max(1, r["x_ft"].size // 50)):
+        print(f"x {r['x_ft'][i]:8.0f} ft  y-F {r['altitude_ft'][i] - r['reference_altitude_ft'][i]:7.1f} ft"
+              f"  M {r['speed_fps'][i] / 1114.9:.3f}  eta {r['throttle'][i]:.2f}  n {r['load_factor_g'][i]:6.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
