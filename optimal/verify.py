@@ -9,8 +9,10 @@ meets the terminal conditions; the differences are reported and judged against
 
 Chattering arcs (the load-factor speed brake of :func:`optimal.inverse_dynamics.chattering_mix`,
 ``arrays["brake"] > 0``) are flown as what they are, fast switching: each step is split into a
-part at the smooth alpha (share 1 - b), one at the upper admissible alpha (share b w) and one at
-the lower (share b (1 - w)), so the step's mean normal force is that of the path.
+part at the smooth alpha (share 1 - b), one at the upper admissible alpha (share b w) and the
+lower one (share b (1 - w)) split in halves around it (symmetric, second order), so the step's
+mean normal force is that of the path; the chattering data are interpolated within each
+constant-throttle piece.
 
 Controls in time: alpha(t) is a cubic spline through the solution's fine-grid (t, alpha) points,
 one spline per constant-throttle piece (alpha jumps where the thrust does); eta(t) is the
@@ -65,10 +67,12 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
         switch_times = [float(np.interp(s, x, t)) for s in switch_points_ft]
         edges_x = [-np.inf] + list(switch_points_ft) + [np.inf]
         pieces = []
+        piece_points = []
         for k in range(len(switch_levels)):
             sel = (x > edges_x[k]) & (x < edges_x[k + 1])
             if k == 0:
                 sel |= x <= x[0]
+            piece_points.append(sel)
             if np.count_nonzero(sel) >= 4:
                 pieces.append(CubicSpline(t[sel], alpha[sel]))
             elif np.count_nonzero(sel) >= 1:
@@ -111,6 +115,19 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
     high_mid = np.interp(t_mid, t, chatter_high)
     lo_mid = np.interp(t_mid, t, alpha_lo)
     hi_mid = np.interp(t_mid, t, alpha_hi)
+    if mode == "bang-bang":
+        # the chattering data jump at a switch with the throttle (b and w are 0 on a powered
+        # piece): interpolate them within each piece only, like alpha. Interpolating across the
+        # switch gave the steps between the last powered and the first coasting grid point a
+        # wrong share w at the upper alpha, hence a wrong mean normal force: a flight-path error
+        # that grew into a 4.4 ft altitude gap at Xf in paper-3 min-time (now 0.01 ft)
+        for k, sel in enumerate(piece_points):
+            steps = piece_of_step == k
+            if np.count_nonzero(sel) == 0 or not np.any(steps):
+                continue
+            for target, source in ((brake_mid, brake), (high_mid, chatter_high),
+                                   (lo_mid, alpha_lo), (hi_mid, alpha_hi)):
+                target[steps] = np.interp(t_mid[steps], t[sel], source[sel])
 
     def step(y, xx, v, gamma, dev, i, h):
         """One step of the flight, split into its chattering parts where the brake is on."""
@@ -118,8 +135,13 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
         if b_i <= 0.0:
             return rk4_step(ac, ta, phi, ell, y, xx, v, gamma, dev, a_i, e_i, h)
         w = min(max(float(high_mid[i]), 0.0), 1.0)
-        for share, a in ((0.5 * (1.0 - b_i), a_i), (b_i * w, float(hi_mid[i])),
-                         (b_i * (1.0 - w), float(lo_mid[i])), (0.5 * (1.0 - b_i), a_i)):
+        # symmetric (Strang) order: smooth/2, lower/2, upper, lower/2, smooth/2. An asymmetric
+        # order (upper then lower) leaves a flight-path bias of O(h) per step that adds up to a
+        # drift in altitude (the split is then second order in the step)
+        lo_share = 0.5 * b_i * (1.0 - w)
+        for share, a in ((0.5 * (1.0 - b_i), a_i), (lo_share, float(lo_mid[i])),
+                         (b_i * w, float(hi_mid[i])), (lo_share, float(lo_mid[i])),
+                         (0.5 * (1.0 - b_i), a_i)):
             if share > 0.0:
                 y, xx, v, gamma, dev = rk4_step(ac, ta, phi, ell, y, xx, v, gamma, dev, a, e_i,
                                                 share * h)
@@ -192,6 +214,7 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
     if abs(out["time_of_flight_gap_s"]) > tol.resim_time_of_flight_s:
         reasons.append(f"time-of-flight gap {out['time_of_flight_gap_s']:.3f} s")
     out["agrees"] = not reasons
+
     if reasons:
         out["disagreement"] = ", ".join(reasons)
     return out
