@@ -76,6 +76,12 @@ _UNREACHABLE_MAXITER = 30  # SQP iterations when vf looks out of reach
 # BFGS update needs hundreds of iterations to learn the step length (paper-1: 400 iterations,
 # not converged; with 3000: ~50, converged). TF/PTF need none: the deviation term dominates.
 _MIN_TIME_OBJECTIVE_GAIN = 3000.0
+_CURVATURE_STEP = 1e-3  # second-difference step of curvature_scaling, in scaled parameters
+_CURVATURE_FLOOR = 1e-4  # curvatures below this share of the largest count as this share
+_SCALE_MIN, _SCALE_MAX = 1e-3, 1e3  # range of the diagonal parameter scaling
+_STALL_FEASIBILITY = 1e-6  # constraint violation of a feasible iterate (scaled rows)
+_STALL_RTOL = 1e-8  # relative objective improvement ...
+_STALL_WINDOW = 10  # ... over this many iterations below which SLSQP is stopped (_Stagnation)
 _STRUCTURE_FTOL = 1e-7  # ftol of the piecewise-linear stage of "auto" (it only finds the structure)
 
 
@@ -99,7 +105,8 @@ class _Problem:
     """The nonlinear program for one scenario, objective and throttle parametrization."""
 
     def __init__(self, scenario: Scenario, phi, ell, min_time, nodes, step_ft, mode,
-                 throttle_nodes_ft=None, levels=None, dev_scale_ft=1.0, chatter=False):
+                 throttle_nodes_ft=None, levels=None, dev_scale_ft=1.0, chatter=False,
+                 scaled=False):
         self.scenario = scenario
         self.chatter = 1.0 if chatter else 0.0
         self.ac = scenario.aircraft.arrays()
@@ -133,7 +140,9 @@ class _Problem:
             self.n_thr = self.levels.size - 1
         self.n = self.n_dev + self.n_thr
         self.j_scale = 1.0
-        self.objective_gain = _MIN_TIME_OBJECTIVE_GAIN if min_time else 1.0
+        self.scaled = bool(scaled)
+        self.objective_gain = 1.0 if scaled else (_MIN_TIME_OBJECTIVE_GAIN if min_time else 1.0)
+        self.parameter_scale = np.ones(self.n)
         self.n_kernel = 0
         self._cache = {}
 
@@ -190,6 +199,20 @@ class _Problem:
             parts.append(np.diff(p_batch[:, self.n_dev:], axis=1) * 100.0)
         return np.concatenate(parts, axis=1)
 
+    def _batch_outputs(self, batch, coeffs=None):
+        """Output rows (B, 2 + m) of a batch of parameter vectors, in one parallel kernel call."""
+        if coeffs is None:
+            coeffs = np.ascontiguousarray([self.spline.coefficients(self.free_dev(q)) for q in batch])
+        schedules = [self.schedule(q) for q in batch]
+        tx = np.ascontiguousarray([s[0] for s in schedules])
+        tv = np.ascontiguousarray([s[1] for s in schedules])
+        scalars = np.zeros((batch.shape[0], 3))
+        records = np.zeros((batch.shape[0], self.xg.size, N_RECORD))
+        fly_batch(self.ac, self.ta, self.spline.nodes_ft, coeffs, tx, tv, self.phi, self.ell,
+                  self.v0, self.xg, scalars, records, self.chatter)
+        self.n_kernel += batch.shape[0]
+        return self._outputs(scalars, records, batch)
+
     def evaluate(self, p, jacobian):
         p = np.array(p, dtype=float)
         key = (p.tobytes(), jacobian)
@@ -206,21 +229,38 @@ class _Problem:
         coeffs = np.repeat(base[None], batch.shape[0], axis=0)
         if jacobian:
             coeffs[1: 1 + self.n_dev] += (_FD_STEP * self.dev_scale) * self.spline.basis
-        schedules = [self.schedule(q) for q in batch]
-        tx = np.ascontiguousarray([s[0] for s in schedules])
-        tv = np.ascontiguousarray([s[1] for s in schedules])
-        scalars = np.zeros((batch.shape[0], 3))
-        records = np.zeros((batch.shape[0], self.xg.size, N_RECORD))
-        fly_batch(self.ac, self.ta, self.spline.nodes_ft, coeffs, tx, tv, self.phi, self.ell,
-                  self.v0, self.xg, scalars, records, self.chatter)
-        self.n_kernel += batch.shape[0]
-        out = self._outputs(scalars, records, batch)
+        out = self._batch_outputs(batch, coeffs)
         if jacobian:
             value = (out[0], (out[1:] - out[0]).T / _FD_STEP)
         else:
             value = (out[0], None)
         self._cache[key] = value
         return value
+
+    def curvature_scaling(self, p0):
+        """Diagonal parameter scaling D = |H_ii|^(-1/2) from the Lagrangian's curvature at p0.
+
+        H_ii is the second difference of L = f - lambda h (objective and the v(Xf) equality,
+        lambda their least-squares multiplier at p0) along each parameter, 3 n path flights in
+        one batch. SLSQP starts from an identity Hessian; in the variables u = p / D the
+        Lagrangian's diagonal is ~1, so its BFGS update starts on the right scale. The stencil
+        is moved inside [0, 1] for the bounded throttle parameters (where the schedule clips).
+        """
+        n = self.n
+        h = _CURVATURE_STEP
+        centre = np.repeat(np.asarray(p0, dtype=float)[None], n, axis=0)
+        thr = np.arange(self.n_dev, n)
+        centre[thr, thr] = np.clip(centre[thr, thr], h, 1.0 - h)
+        eye = h * np.eye(n)
+        out = self._batch_outputs(np.concatenate([centre - eye, centre, centre + eye]))
+        f = out[:, 0].reshape(3, n)
+        c = out[:, 1].reshape(3, n)
+        _, jac = self.evaluate(p0, True)
+        g, a = jac[0], jac[1]
+        lam = float(g @ a / max(a @ a, 1e-300))
+        curv = np.abs((f[0] - 2 * f[1] + f[2]) - lam * (c[0] - 2 * c[1] + c[2])) / (h * h)
+        floor = max(curv.max() * _CURVATURE_FLOOR, 1e-12)
+        return np.clip(1.0 / np.sqrt(np.maximum(curv, floor)), _SCALE_MIN, _SCALE_MAX)
 
     # scipy callbacks
     def objective(self, p):
@@ -243,14 +283,71 @@ class _Problem:
         return self.evaluate(p, True)[1][2:].copy()
 
     def run_slsqp(self, p0, maxiter, ftol):
+        """SLSQP from p0 in the variables u = p / D (:meth:`curvature_scaling` if ``scaled``).
+
+        Besides SLSQP's own test, stops on stagnation (:class:`_Stagnation`) and returns the
+        best feasible iterate then.
+        """
         self.j_scale = max(abs(self.fly(p0)[0]), 1e-3) / self.objective_gain
         self._cache.clear()
-        return minimize(
-            self.objective, p0, jac=self.objective_grad, method="SLSQP", bounds=self.bounds(),
-            constraints=[{"type": "eq", "fun": self.eq, "jac": self.eq_jac},
-                         {"type": "ineq", "fun": self.ineq, "jac": self.ineq_jac}],
-            options={"maxiter": maxiter, "ftol": ftol},
+        p0 = np.asarray(p0, dtype=float)
+        scale = self.curvature_scaling(p0) if self.scaled else np.ones(self.n)
+        self.parameter_scale = scale
+        lo, hi = np.array(self.bounds(), dtype=float).T
+        monitor = _Stagnation(self, scale)
+        res = minimize(
+            lambda u: self.objective(u * scale), p0 / scale,
+            jac=lambda u: self.objective_grad(u * scale) * scale, method="SLSQP",
+            bounds=list(zip(lo / scale, hi / scale)),
+            constraints=[{"type": "eq", "fun": lambda u: self.eq(u * scale),
+                          "jac": lambda u: self.eq_jac(u * scale) * scale},
+                         {"type": "ineq", "fun": lambda u: self.ineq(u * scale),
+                          "jac": lambda u: self.ineq_jac(u * scale) * scale}],
+            options={"maxiter": maxiter, "ftol": ftol}, callback=monitor,
         )
+        res.x = np.asarray(res.x, dtype=float) * scale
+        if monitor.stalled:
+            res.x = monitor.best_p
+            res.success = True
+            res.status = 0
+            res.message = (f"converged: the objective of the feasible iterates changed by less "
+                           f"than {_STALL_RTOL:g} (relative) over {_STALL_WINDOW} iterations")
+        return res
+
+
+class _Stagnation:
+    """SLSQP callback: stop when the feasible iterates' objective no longer improves.
+
+    SLSQP's own test needs |f - f_prev| < ftol *and* the constraint violation < ftol at one
+    iterate. On min-time the iterates creep along a flat valley of the y >= F constraints with
+    line-search steps that now and then leave the equality by 1e-3..1e-2 (paper-3 at M 1.45:
+    t_f settled to 1e-6 s by iteration ~60, but no iterate met both tests within 200; paper-1
+    needed ~130). An iterate is feasible when every constraint row holds within
+    ``_STALL_FEASIBILITY`` (scaled units: 1e-5 ft/s of v(Xf), 1e-7 rad of alpha, 1e-5 ft of
+    y - F); the run stops when the best feasible objective has improved by less than
+    ``_STALL_RTOL`` of itself over the last ``_STALL_WINDOW`` iterations.
+    """
+
+    def __init__(self, problem, scale):
+        self.problem = problem
+        self.scale = scale
+        self.best_f = math.inf
+        self.best_p = None
+        self.history = []
+        self.stalled = False
+
+    def __call__(self, intermediate_result):
+        p = np.asarray(intermediate_result.x, dtype=float) * self.scale
+        out = self.problem.evaluate(p, False)[0]
+        violation = max(abs(out[1]), -min(out[2:].min(), 0.0))
+        if violation <= _STALL_FEASIBILITY and out[0] < self.best_f:
+            self.best_f = float(out[0])
+            self.best_p = p.copy()
+        self.history.append(self.best_f)
+        if len(self.history) > _STALL_WINDOW and math.isfinite(self.history[-1 - _STALL_WINDOW]):
+            if self.history[-1 - _STALL_WINDOW] - self.best_f <= _STALL_RTOL * abs(self.best_f):
+                self.stalled = True
+                raise StopIteration
 
 
 # ---------------------------------------------------------------------- helpers
@@ -436,7 +533,8 @@ def solve(
     if chattering is None:
         chattering = min_time
     common = dict(scenario=sc, phi=phi_eff, ell=ell, min_time=min_time, nodes=nodes,
-                  step_ft=float(step_ft), dev_scale_ft=dev_scale, chatter=bool(chattering))
+                  step_ft=float(step_ft), dev_scale_ft=dev_scale, chatter=bool(chattering),
+                  scaled=__import__('os').environ.get('TF_SCALED', '0') == '1')
     settings = dict(objective=objective, output_step_ft=float(output_step_ft), maxiter=maxiter,
                     ftol=ftol, verify=verify)
 
