@@ -64,17 +64,27 @@ def _drop_stale_cache() -> None:
 _drop_stale_cache()
 
 
-def njit(*args, **kwargs):
+def njit(*args, nrt: bool = True, **kwargs):
     """``numba.njit`` with the project's defaults (cached to disk, fastmath off, no GIL needed).
 
     ``fastmath`` stays off so that results are bit-for-bit reproducible and IEEE-conformant.
     ``error_model="numpy"``: a division by zero gives inf or nan as in numpy instead of raising,
     which spares a branch per division on the hot path; the kernels never divide by zero on
     admissible states (speeds are > 0: the flight ends at the stall limit).
+
+    ``nrt=False`` compiles without Numba's reference-counted runtime (Numba's ``_nrt`` flag).
+    The environment's kernels (:mod:`tfenv.aircraft`, :mod:`tfenv.terrain`,
+    :mod:`tfenv.dynamics`, :mod:`tfenv.observation`, :mod:`tfenv.stepper`, :mod:`tfenv.vector`)
+    use it: they only read and write arrays that their caller owns and never allocate one, so
+    reference counts buy nothing there, and with them every call of a kernel that takes arrays
+    (an ``ac`` tuple alone is six) did an atomic increment and decrement per array, about 40% of
+    the environment step (docs/performance.md). A kernel that allocates or returns a new array
+    needs the runtime (Numba refuses to compile it with ``nrt=False``).
     """
     kwargs.setdefault("cache", True)
     kwargs.setdefault("nogil", True)
     kwargs.setdefault("error_model", "numpy")
+    kwargs.setdefault("_nrt", bool(nrt))
     if args and callable(args[0]) and len(args) == 1:
         return _numba_njit(**kwargs)(args[0])
     return _numba_njit(*args, **kwargs)

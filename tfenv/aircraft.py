@@ -210,7 +210,7 @@ class Aircraft:
 # --------------------------------------------------------------------------------------------
 
 
-@njit
+@njit(nrt=False)
 def _polyval(coeffs, x):
     """Horner evaluation of sum_i coeffs[i] x**i."""
     result = 0.0
@@ -219,26 +219,26 @@ def _polyval(coeffs, x):
     return result
 
 
-@njit
+@njit(nrt=False)
 def density(ac, y):
     """Air density rho(y) = rho0 exp(-y / beta) [slug/ft^3], SPEC section 2."""
     p = ac[0]
     return p[P_RHO0] * math.exp(-y / p[P_BETA])
 
 
-@njit
+@njit(nrt=False)
 def lift_slope(ac, mach):
     """Lift-curve slope CLa(M) [1/rad], Eq. (42)."""
     return _polyval(ac[1], mach)
 
 
-@njit
+@njit(nrt=False)
 def zero_lift_drag(ac, mach):
     """Zero-lift drag coefficient CD0(M) [-], Eq. (43)."""
     return _polyval(ac[2], mach)
 
 
-@njit
+@njit(nrt=False)
 def _bracket(grid, value):
     """Index i and weight w in [0, 1] with value ~ grid[i] (1 - w) + grid[i + 1] w, clamped."""
     n = grid.shape[0]
@@ -257,7 +257,7 @@ def _bracket(grid, value):
     return lo, (value - grid[lo]) / (grid[lo + 1] - grid[lo])
 
 
-@njit
+@njit(nrt=False)
 def max_thrust(ac, mach, y):
     """Scaled maximum thrust k Tmax(M, y) [lbf], Eq. (6): bilinear, clamped at the table edges."""
     i, wm = _bracket(ac[3], mach)
@@ -268,7 +268,7 @@ def max_thrust(ac, mach, y):
     return ac[0][P_THRUST_SCALE] * (low * (1.0 - wm) + high * wm)
 
 
-@njit
+@njit(nrt=False)
 def aero_forces(ac, y, v, alpha):
     """Lift and drag [lbf] at altitude y [ft], speed v [ft/s], angle of attack alpha [rad].
 
@@ -283,7 +283,7 @@ def aero_forces(ac, y, v, alpha):
     return lift, drag
 
 
-@njit
+@njit(nrt=False)
 def alpha_limits(ac, y, v):
     """Admissible angle of attack [rad] at (y, v): the alpha bounds narrowed by the g-limits.
 

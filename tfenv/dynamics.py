@@ -49,7 +49,7 @@ _ARRIVAL_TOLERANCE_FT = 1e-9
 _ARRIVAL_ITERATIONS = 12
 
 
-@njit
+@njit(nrt=False)
 def derivatives(ac, y, v, gamma, alpha, eta):
     """Time derivatives of (y, x, v, gamma), Eqs. (1)-(4).
 
@@ -80,14 +80,14 @@ def derivatives(ac, y, v, gamma, alpha, eta):
     )
 
 
-@njit
+@njit(nrt=False)
 def _rates(ac, ta, phi, ell, y, x, v, gamma, alpha, eta):
     dy, dx, dv, dgamma = derivatives(ac, y, v, gamma, alpha, eta)
     ground = terrain_eval(ta, x)[0]
     return dy, dx, dv, dgamma, deviation_rate(y - (ground + ta[2]), phi, ell)
 
 
-@njit
+@njit(nrt=False)
 def rk4_step(ac, ta, phi, ell, y, x, v, gamma, dev, alpha, eta, h):
     """One classical fourth-order Runge-Kutta step of length h [s] with the controls held.
 
@@ -112,7 +112,7 @@ def rk4_step(ac, ta, phi, ell, y, x, v, gamma, dev, alpha, eta, h):
     )
 
 
-@njit
+@njit(nrt=False)
 def flight_event(ac, ta, x, y, v, gamma, x_final, stall_mach, gamma_max, ceiling_ft,
                  max_deviation_ft):
     """The event code of a state: a crash first, then arrival, else EVENT_NONE."""
@@ -131,7 +131,7 @@ def flight_event(ac, ta, x, y, v, gamma, x_final, stall_mach, gamma_max, ceiling
     return EVENT_NONE
 
 
-@njit
+@njit(nrt=False)
 def advance(ac, ta, phi, ell, s, alpha, eta, dt, substeps, x_final, stall_mach, gamma_max,
             ceiling_ft, max_deviation_ft):
     """Fly the state vector ``s`` (in place) for dt [s] in ``substeps`` RK4 steps.

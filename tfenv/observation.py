@@ -78,7 +78,7 @@ def observation_bounds(preview_points: int) -> tuple[np.ndarray, np.ndarray]:
     return low, high
 
 
-@njit
+@njit(nrt=False)
 def observe(ac, ta, s, previous_action, x_final, final_speed_fps, final_altitude_ft,
             preview_spacing_ft, low, high, obs):
     """Write the observation of state ``s`` into the float32 array ``obs`` (see module table)."""

@@ -57,7 +57,7 @@ N_OUT = 6
 INVALID_ACTION = -1
 
 
-@njit
+@njit(nrt=False)
 def action_to_controls(ac, a_alpha, a_throttle):
     """Map clipped actions in [-1, 1] linearly to alpha in [alpha_min, alpha_max] [rad] and eta."""
     p = ac[0]
@@ -66,7 +66,7 @@ def action_to_controls(ac, a_alpha, a_throttle):
     return lo + 0.5 * (a_alpha + 1.0) * (hi - lo), 0.5 * (a_throttle + 1.0)
 
 
-@njit
+@njit(nrt=False)
 def controls_to_action(ac, alpha, eta):
     """Inverse of :func:`action_to_controls`."""
     p = ac[0]
@@ -75,7 +75,7 @@ def controls_to_action(ac, alpha, eta):
     return 2.0 * (alpha - lo) / (hi - lo) - 1.0, 2.0 * eta - 1.0
 
 
-@njit
+@njit(nrt=False)
 def reset_state(s, previous_action, y0, v0, gamma0):
     """Start a flight at x = 0, t = 0 with zero cost; the 'previous action' is neutral."""
     s[S_T] = 0.0
@@ -88,13 +88,13 @@ def reset_state(s, previous_action, y0, v0, gamma0):
     previous_action[1] = 0.0
 
 
-@njit
+@njit(nrt=False)
 def write_observation(ac, ta, ep, s, previous_action, low, high, obs):
     observe(ac, ta, s, previous_action, ep[E_XF], ep[E_VF], ep[E_YF], ep[E_PREVIEW_SPACING],
             low, high, obs)
 
 
-@njit
+@njit(nrt=False)
 def env_step(ac, ta, cp, ep, s, previous_action, action, low, high, obs, out):
     """Advance one agent step. Returns the event code, or INVALID_ACTION.
 

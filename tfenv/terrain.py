@@ -43,7 +43,7 @@ class TerrainArrays(NamedTuple):
     clearance_ft: float  # F - G [ft]
 
 
-@njit
+@njit(nrt=False)
 def terrain_eval(ta, x):
     """Ground G(x) [ft], slope G'(x) [-] and curvature G''(x) [1/ft] at downrange x [ft].
 

@@ -115,10 +115,10 @@ def _batch_step(ac, cp, knots, coeffs, n_knots, clearance, ep, s, previous_actio
 
 
 #: The batch kernel, a plain loop over the rows (the default).
-batch_step = njit(_batch_step)
+batch_step = njit(nrt=False)(_batch_step)
 #: The same source compiled with ``parallel=True``: ``prange`` spreads the rows over Numba's
 #: threads. Opt-in (``parallel=True``): see docs/performance.md for when it pays.
-batch_step_parallel = njit(parallel=True)(_batch_step)
+batch_step_parallel = njit(parallel=True, nrt=False)(_batch_step)
 
 
 class _Episode(NamedTuple):
