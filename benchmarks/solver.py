@@ -27,6 +27,7 @@ CASES = {
     "paper-3/tf": dict(scenario="paper-3", objective="tf", length_scale_ft=1.0),
     "paper-1/ptf": dict(scenario="paper-1", objective="ptf", length_scale_ft=1.0),
     "paper-1/min-time": dict(scenario="paper-1", objective="min-time"),
+    "paper-3/min-time": dict(scenario="paper-3", objective="min-time"),
 }
 
 
@@ -39,7 +40,8 @@ def main(argv=None) -> int:
     names = args.case or list(CASES)
     print(f"# optimal.solve benchmark: {args.runs} runs per case, median; "
           f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, "
-          f"Python {platform.python_version()}")
+          f"Python {platform.python_version()}; load average at start "
+          f"{', '.join(f'{v:.2f}' for v in os.getloadavg())}")
     print("| case | median solve time (s) | min-max (s) | iterations | J (s) | t_f (s) | success |")
     print("|---|---|---|---|---|---|---|")
     for name in names:
@@ -55,6 +57,7 @@ def main(argv=None) -> int:
         print(f"| {name} | {statistics.median(times):.3f} | {min(times):.3f}-{max(times):.3f} "
               f"| {statistics.median(iterations):.0f} | {result.cost:.4f} "
               f"| {result.time_of_flight_s:.3f} | {result.success} |", flush=True)
+    print(f"# load average at end {', '.join(f'{v:.2f}' for v in os.getloadavg())}")
     return 0
 
 

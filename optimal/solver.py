@@ -3,9 +3,11 @@
 :func:`solve` minimizes J of Eq. (16) over the altitude profile z(x) (a clamped cubic spline with
 the boundary conditions built in, :mod:`optimal.spline`) and the throttle schedule eta(x), with
 alpha, V, t and J following by inverse dynamics (:mod:`optimal.inverse_dynamics`), by scipy's
-SLSQP. Gradients are forward differences of the compiled kernel, all parameters at once in one
-parallel batch call (:func:`optimal.inverse_dynamics.fly_batch`); at a few microseconds per
-integration step a full Jacobian costs a few milliseconds.
+SLSQP (min-time in curvature-scaled variables, :meth:`_Problem.curvature_scaling`; every run
+also stops on stagnation of the feasible objective, :class:`_Stagnation`). Gradients are
+forward differences of the compiled kernel, all parameters at once in one parallel batch call
+(:func:`optimal.inverse_dynamics.fly_batch`); at a few microseconds per integration step a full
+Jacobian costs a few milliseconds.
 
 Constraints of the nonlinear program, all on the integration grid:
 
@@ -71,18 +73,19 @@ _STALL_MACH = 0.2  # the environment's stall limit [-]
 _SPEED_CONSTRAINT_STRIDE = 4  # the speed floor is checked on every 4th grid point
 _FD_STEP = 1e-7  # forward-difference step in scaled parameters
 _UNREACHABLE_MAXITER = 30  # SQP iterations when vf looks out of reach
-# Gain of the min-time objective t_f / t_f0 (SLSQP starts from an identity Hessian). The time's
-# curvature in the deviation parameters (100 ft units) is ~1e-3 of t_f, so without the gain the
-# BFGS update needs hundreds of iterations to learn the step length (paper-1: 400 iterations,
-# not converged; with 3000: ~50, converged). TF/PTF need none: the deviation term dominates.
-_MIN_TIME_OBJECTIVE_GAIN = 3000.0
+# Min-time is solved in curvature-scaled variables (_Problem.curvature_scaling). SLSQP starts
+# from an identity Hessian; the time's curvature in the deviation parameters (100 ft units) is
+# ~1e-3 of t_f while in the switch point it is ~1, so unscaled the BFGS update needs hundreds of
+# iterations (paper-1: 400, not converged). The previous fix, a fixed objective gain of 3000,
+# was tuned on paper-1 and failed on paper-3. TF/PTF need none: the deviation term dominates.
 _CURVATURE_STEP = 1e-3  # second-difference step of curvature_scaling, in scaled parameters
 _CURVATURE_FLOOR = 1e-4  # curvatures below this share of the largest count as this share
 _SCALE_MIN, _SCALE_MAX = 1e-3, 1e3  # range of the diagonal parameter scaling
-_STALL_FEASIBILITY = 1e-6  # constraint violation of a feasible iterate (scaled rows)
-_STALL_RTOL = 1e-8  # relative objective improvement ...
+_STALL_FEASIBILITY = 1e-4  # constraint violation of a feasible iterate (scaled rows)
+_STALL_RTOL = 1e-6  # relative objective improvement ...
 _STALL_WINDOW = 10  # ... over this many iterations below which SLSQP is stopped (_Stagnation)
 _STRUCTURE_FTOL = 1e-7  # ftol of the piecewise-linear stage of "auto" (it only finds the structure)
+_STRUCTURE_STALL_RTOL = 1e-5  # and its stagnation tolerance (paper-1 min-time: 96 -> ~30 its)
 
 
 class Tolerances:
@@ -141,7 +144,6 @@ class _Problem:
         self.n = self.n_dev + self.n_thr
         self.j_scale = 1.0
         self.scaled = bool(scaled)
-        self.objective_gain = 1.0 if scaled else (_MIN_TIME_OBJECTIVE_GAIN if min_time else 1.0)
         self.parameter_scale = np.ones(self.n)
         self.n_kernel = 0
         self._cache = {}
@@ -282,19 +284,20 @@ class _Problem:
     def ineq_jac(self, p):
         return self.evaluate(p, True)[1][2:].copy()
 
-    def run_slsqp(self, p0, maxiter, ftol):
+    def run_slsqp(self, p0, maxiter, ftol, stall_rtol=None):
         """SLSQP from p0 in the variables u = p / D (:meth:`curvature_scaling` if ``scaled``).
 
         Besides SLSQP's own test, stops on stagnation (:class:`_Stagnation`) and returns the
         best feasible iterate then.
         """
-        self.j_scale = max(abs(self.fly(p0)[0]), 1e-3) / self.objective_gain
+        self.j_scale = max(abs(self.fly(p0)[0]), 1e-3)
         self._cache.clear()
         p0 = np.asarray(p0, dtype=float)
         scale = self.curvature_scaling(p0) if self.scaled else np.ones(self.n)
         self.parameter_scale = scale
         lo, hi = np.array(self.bounds(), dtype=float).T
-        monitor = _Stagnation(self, scale)
+        stall_rtol = _STALL_RTOL if stall_rtol is None else stall_rtol
+        monitor = _Stagnation(self, scale, stall_rtol)
         res = minimize(
             lambda u: self.objective(u * scale), p0 / scale,
             jac=lambda u: self.objective_grad(u * scale) * scale, method="SLSQP",
@@ -311,7 +314,7 @@ class _Problem:
             res.success = True
             res.status = 0
             res.message = (f"converged: the objective of the feasible iterates changed by less "
-                           f"than {_STALL_RTOL:g} (relative) over {_STALL_WINDOW} iterations")
+                           f"than {stall_rtol:g} (relative) over {_STALL_WINDOW} iterations")
         return res
 
 
@@ -323,13 +326,14 @@ class _Stagnation:
     line-search steps that now and then leave the equality by 1e-3..1e-2 (paper-3 at M 1.45:
     t_f settled to 1e-6 s by iteration ~60, but no iterate met both tests within 200; paper-1
     needed ~130). An iterate is feasible when every constraint row holds within
-    ``_STALL_FEASIBILITY`` (scaled units: 1e-5 ft/s of v(Xf), 1e-7 rad of alpha, 1e-5 ft of
-    y - F); the run stops when the best feasible objective has improved by less than
+    ``_STALL_FEASIBILITY`` (scaled rows: 1e-3 ft/s of v(Xf), 1e-5 rad of alpha, 1e-3 ft of
+    y - F, far inside :class:`Tolerances`); the run stops when the best feasible objective has improved by less than
     ``_STALL_RTOL`` of itself over the last ``_STALL_WINDOW`` iterations.
     """
 
-    def __init__(self, problem, scale):
+    def __init__(self, problem, scale, rtol):
         self.problem = problem
+        self.rtol = rtol
         self.scale = scale
         self.best_f = math.inf
         self.best_p = None
@@ -345,7 +349,7 @@ class _Stagnation:
             self.best_p = p.copy()
         self.history.append(self.best_f)
         if len(self.history) > _STALL_WINDOW and math.isfinite(self.history[-1 - _STALL_WINDOW]):
-            if self.history[-1 - _STALL_WINDOW] - self.best_f <= _STALL_RTOL * abs(self.best_f):
+            if self.history[-1 - _STALL_WINDOW] - self.best_f <= self.rtol * abs(self.best_f):
                 self.stalled = True
                 raise StopIteration
 
@@ -534,7 +538,7 @@ def solve(
         chattering = min_time
     common = dict(scenario=sc, phi=phi_eff, ell=ell, min_time=min_time, nodes=nodes,
                   step_ft=float(step_ft), dev_scale_ft=dev_scale, chatter=bool(chattering),
-                  scaled=__import__('os').environ.get('TF_SCALED', '0') == '1')
+                  scaled=min_time)
     settings = dict(objective=objective, output_step_ft=float(output_step_ft), maxiter=maxiter,
                     ftol=ftol, verify=verify)
 
@@ -557,6 +561,7 @@ def solve(
         pl_settings = dict(settings)
         if throttle == "auto":
             pl_settings["ftol"] = max(ftol, _STRUCTURE_FTOL)
+            pl_settings["stall_rtol"] = _STRUCTURE_STALL_RTOL
         pl_result, pl_p = _run(pl, pl.pack(dev0, eta0), started, **pl_settings)
         pl_result.nfev += probe.n_kernel
         if throttle == "piecewise-linear":
@@ -590,8 +595,9 @@ def solve(
     return bb_result
 
 
-def _run(problem: _Problem, p0, started, objective, output_step_ft, maxiter, ftol, verify):
-    res = problem.run_slsqp(p0, maxiter, ftol)
+def _run(problem: _Problem, p0, started, objective, output_step_ft, maxiter, ftol, verify,
+         stall_rtol=None):
+    res = problem.run_slsqp(p0, maxiter, ftol, stall_rtol)
     p = np.asarray(res.x, dtype=float)
     result = _build_result(problem, p, res, objective, output_step_ft, started, verify)
     return result, p
@@ -667,6 +673,8 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
     }
     status = 0
     message = "optimal: SLSQP converged, constraints hold"
+    if str(getattr(res, "message", "")).startswith("converged: the objective"):
+        message = "optimal: SLSQP stopped on stagnation (objective settled), constraints hold"
     problems = []
     tol = Tolerances
     if excess[worst] > tol.alpha_deg:

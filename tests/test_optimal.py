@@ -123,6 +123,22 @@ def test_paper1_min_time_flight_time():
     assert r.verification["agrees"]
 
 
+def test_paper3_min_time_converges():
+    # Regression (issue 3): paper-3 min-time (supersonic start, M 1.45) failed (400 iterations,
+    # success=False). Causes: (1) a fixed objective gain (3000, tuned on paper-1) left SLSQP's
+    # identity start Hessian far off in the switch point; the iterates crept along the y >= F
+    # valley and never met SLSQP's joint |df| < ftol and violation < ftol test; (2) the
+    # re-simulation interpolated the chattering share w across the throttle switch (4.4 ft
+    # altitude gap at Xf). Fixed by curvature-scaled variables, a stagnation stop and per-piece
+    # interpolation. 43.185 s is this solver's own converged value (no paper reference exists).
+    r = optimal.solve("paper-3", "min-time", throttle="bang-bang")
+    assert r.success, r.message
+    assert r.nit < 100
+    assert abs(r.time_of_flight_s - 43.185) < 0.05
+    assert r.switch_levels == [1.0, 0.0]
+    assert r.verification["max_altitude_gap_ft"] < 0.5
+
+
 def test_min_time_faster_than_tf_and_stays_above_f(paper1_tf):
     r = optimal.solve("paper-1", "min-time", throttle="bang-bang", maxiter=40)
     assert r.time_of_flight_s < paper1_tf.time_of_flight_s
