@@ -71,24 +71,42 @@ def run_solve(args) -> int:
 
 
 def paper_table(results) -> str:
-    """Markdown table of (case, objective, flight time, cost, switches, solve time, iterations)."""
+    """Markdown table of (case, objective, flight time, cost, switches, solve time, iterations).
+
+    One row per result; for ``throttle="auto"`` the iterations are given as total (piecewise-linear
+    + bang-bang) and the solve time covers both stages. Failed solves are listed below the table.
+    """
     lines = [
-        "| case | objective | throttle | flight time (s) | J (s) | switches (ft) | solve time (s) "
-        "| iterations | success |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| case | objective | flight time (s) | cost J (s) | switches (ft) | solve time (s) "
+        "| iterations |",
+        "|---|---|---|---|---|---|---|",
     ]
+    failures = []
     for r in results:
         switches = ", ".join(f"{s:,.0f}" for s in r.switch_points_ft) or "none"
+        iterations = str(r.nit)
+        if r.piecewise_linear is not None:
+            pl = r.piecewise_linear.nit
+            iterations = f"{r.nit} ({pl} + {r.nit - pl})"
+        mark = "" if r.success else " (failed)"
         lines.append(
-            f"| {r.scenario} | {r.objective} | {r.throttle_mode} | {r.time_of_flight_s:.2f} "
-            f"| {r.cost:.4g} | {switches} | {r.solve_time_s:.2f} | {r.nit} | "
-            f"{'yes' if r.success else 'no: ' + r.message.split(':')[0]} |")
-    return "\n".join(lines) + "\n"
+            f"| {r.scenario} | {r.objective}{mark} | {r.time_of_flight_s:.3f} | {r.cost:.6g} "
+            f"| {switches} | {r.solve_time_s:.2f} | {iterations} |")
+        if not r.success:
+            failures.append(f"- {r.scenario} {r.objective}: {r.message}")
+    text = "\n".join(lines) + "\n"
+    if failures:
+        text += "\nFailed solves:\n\n" + "\n".join(failures) + "\n"
+    else:
+        text += "\nEvery solve succeeded (SLSQP converged, constraints hold, re-simulation agrees).\n"
+    return text
 
 
 def run_paper(args) -> int:
     from optimal.plots import paper_figures
 
+    # untimed warm-up: Numba's compilation or cache load would otherwise be timed in the first row
+    solve(PAPER_RUNS[0][0], PAPER_RUNS[0][1], length_scale_ft=PAPER_LENGTH_SCALE_FT, verify=False)
     results = {}
     for case, objective in PAPER_RUNS:
         r = solve(case, objective, length_scale_ft=PAPER_LENGTH_SCALE_FT)
@@ -96,17 +114,15 @@ def run_paper(args) -> int:
         if not args.quiet:
             print(r, flush=True)
     ordered = [results[key] for key in PAPER_RUNS]
-    rows = []
-    for r in ordered:
-        if r.piecewise_linear is not None:
-            rows.append(r.piecewise_linear)
-        rows.append(r)
-    table = paper_table(rows)
+    table = paper_table(ordered)
     os.makedirs(args.out, exist_ok=True)
     figures = paper_figures(results, os.path.join(args.out, "figures"))
-    header = ("Reference optima of the paper cases, `tfbench paper` (phi = 0.5 and ell = 1 ft for "
-              "TF, SPEC section 5). Each case is solved piecewise-linear first, then bang-bang "
-              "with the detected structure (`throttle=auto`); both rows are shown, and the bang-bang row's solve time and iterations include the piecewise-linear stage.\n\n")
+    header = ("# Reference optima of the paper cases\n\n"
+              "Produced by `tfbench paper --out docs` (phi = 0.5; ell = 1 ft for TF and PTF, "
+              "SPEC section 5; `throttle=auto`: piecewise-linear to find the switching "
+              "structure, then bang-bang, the row shows the bang-bang result; iterations are "
+              "total (piecewise-linear + bang-bang), solve time covers both; "
+              f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the end).\n\n")
     _atomic_write(os.path.join(args.out, "paper_results.md"),
                   lambda handle: handle.write(header + table), binary=False)
     print(table)
