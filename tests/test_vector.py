@@ -191,3 +191,61 @@ def test_sb3_vec_env_trains_with_ppo():
     model = PPO("MlpPolicy", env, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
     model.learn(128)
     assert model.num_timesteps >= 128
+
+
+# ---------------------------------------------------------------------- the kernels' fast paths
+def test_terrain_search_from_a_hint_gives_terrain_eval_bit_for_bit():
+    from tfenv.scenarios import paper_terrain
+    from tfenv.terrain import TerrainGenerator, terrain_eval, terrain_eval_from, terrain_piece
+
+    for terrain in (paper_terrain(), TerrainGenerator().sample("train", 3)):
+        ta = terrain.arrays()
+        knots = ta.knots_ft
+        n = knots.size
+        xs = np.concatenate([knots, np.nextafter(knots, -np.inf), np.nextafter(knots, np.inf),
+                             np.linspace(knots[0] - 2000.0, knots[-1] + 2000.0, 157)])
+        for x in xs:
+            want = terrain_eval(ta, x)
+            piece = terrain_piece(ta, x)
+            assert 0 <= piece <= n - 2
+            for hint in range(n - 1):
+                g, g1, g2, got_piece = terrain_eval_from(ta, x, hint)
+                assert (g, g1, g2) == want, (x, hint)
+                assert got_piece == piece, (x, hint)
+
+
+def test_internal_kernels_agree_with_the_public_ones_bit_for_bit():
+    from tfenv import stepper
+    from tfenv.dynamics import _derivatives, advance, advance_with_ground, derivatives
+    from tfenv.observation import observe, observe_at
+    from tfenv.terrain import terrain_eval_from, terrain_piece
+
+    env = gym.make("TerrainFollow-v0").unwrapped
+    env.reset(seed=0)
+    setup = env.episode_setup()
+    ac, ta, cp, ep = setup.ac, setup.ta, setup.cp, setup.ep
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        y, v, gamma = rng.uniform(100, 3000), rng.uniform(300, 1500), rng.uniform(-0.5, 0.5)
+        alpha, eta = rng.uniform(-0.17, 0.35), rng.uniform(0, 1)
+        assert derivatives(ac, y, v, gamma, alpha, eta) == _derivatives(
+            ac, y, v, gamma, alpha, np.cos(alpha), np.sin(alpha), eta)
+        s = np.array([0.0, rng.uniform(0, 60_000), y, v, gamma, 0.0])
+        s1, s2 = s.copy(), s.copy()
+        args = (alpha, eta, ep[stepper.E_DT], 3, ep[stepper.E_XF], ep[stepper.E_STALL_MACH],
+                ep[stepper.E_GAMMA_MAX], ep[stepper.E_CEILING], ep[stepper.E_MAX_DEVIATION])
+        event = advance(ac, ta, cp[0], cp[1], s1, *args)
+        event2, ground, slope, curvature, piece = advance_with_ground(ac, ta, cp[0], cp[1], s2,
+                                                                      *args)
+        assert event == event2 and np.array_equal(s1, s2)
+        assert (ground, slope, curvature, piece) == terrain_eval_from(
+            ta, s2[1], terrain_piece(ta, s2[1]))
+        prev = rng.uniform(-1, 1, 2)
+        o1 = np.zeros(env.observation_space.shape, np.float32)
+        o2 = o1.copy()
+        observe(ac, ta, s2, prev, ep[stepper.E_XF], ep[stepper.E_VF], ep[stepper.E_YF],
+                ep[stepper.E_PREVIEW_SPACING], setup.low, setup.high, o1)
+        observe_at(ac, ta, s2, prev, ep[stepper.E_XF], ep[stepper.E_VF], ep[stepper.E_YF],
+                   ep[stepper.E_PREVIEW_SPACING], setup.low, setup.high, ground, slope,
+                   curvature, piece, o2)
+        assert np.array_equal(o1, o2)

@@ -17,12 +17,13 @@ import math
 from tfenv._jit import njit
 from tfenv.aircraft import P_A0, P_GRAVITY, P_MACH_MAX, P_MASS, aero_forces, max_thrust
 from tfenv.cost import deviation_rate
-from tfenv.terrain import terrain_eval
+from tfenv.terrain import terrain_eval, terrain_eval_from, terrain_piece
 
 __all__ = [
     "derivatives",
     "rk4_step",
     "advance",
+    "advance_with_ground",
     "EVENT_NAMES",
     "EVENT_NONE",
     "EVENT_ARRIVED",
@@ -65,6 +66,12 @@ def derivatives(ac, y, v, gamma, alpha, eta):
     -------
     (dy/dt [ft/s], dx/dt [ft/s], dv/dt [ft/s^2], dgamma/dt [rad/s])
     """
+    return _derivatives(ac, y, v, gamma, alpha, math.cos(alpha), math.sin(alpha), eta)
+
+
+@njit(nrt=False)
+def _derivatives(ac, y, v, gamma, alpha, cos_alpha, sin_alpha, eta):
+    """:func:`derivatives` with cos(alpha) and sin(alpha) given (alpha is held over a step)."""
     p = ac[0]
     m = p[P_MASS]
     g = p[P_GRAVITY]
@@ -75,16 +82,17 @@ def derivatives(ac, y, v, gamma, alpha, eta):
     return (
         v * sg,  # (1) dy/dt = v sin(gamma)
         v * cg,  # (2) dx/dt = v cos(gamma)
-        (thrust * math.cos(alpha) - drag) / m - g * sg,  # (3) dv/dt
-        (thrust * math.sin(alpha) + lift) / (m * v) - g * cg / v,  # (4) dgamma/dt
+        (thrust * cos_alpha - drag) / m - g * sg,  # (3) dv/dt
+        (thrust * sin_alpha + lift) / (m * v) - g * cg / v,  # (4) dgamma/dt
     )
 
 
 @njit(nrt=False)
-def _rates(ac, ta, phi, ell, y, x, v, gamma, alpha, eta):
-    dy, dx, dv, dgamma = derivatives(ac, y, v, gamma, alpha, eta)
-    ground = terrain_eval(ta, x)[0]
-    return dy, dx, dv, dgamma, deviation_rate(y - (ground + ta[2]), phi, ell)
+def _rates(ac, ta, phi, ell, y, x, v, gamma, alpha, cos_alpha, sin_alpha, eta, piece):
+    """The rates of (y, x, v, gamma, dev) and the terrain piece of x (search from ``piece``)."""
+    dy, dx, dv, dgamma = _derivatives(ac, y, v, gamma, alpha, cos_alpha, sin_alpha, eta)
+    ground, _, _, piece = terrain_eval_from(ta, x, piece)
+    return dy, dx, dv, dgamma, deviation_rate(y - (ground + ta[2]), phi, ell), piece
 
 
 @njit(nrt=False)
@@ -94,14 +102,23 @@ def rk4_step(ac, ta, phi, ell, y, x, v, gamma, dev, alpha, eta, h):
     Integrates (1)-(4) and, alongside, the deviation cost of Eq. (16) for the reference
     F = G + clearance of the terrain ``ta``. Returns the new (y, x, v, gamma, dev).
     """
-    k1 = _rates(ac, ta, phi, ell, y, x, v, gamma, alpha, eta)
+    y, x, v, gamma, dev, _ = _rk4(ac, ta, phi, ell, y, x, v, gamma, dev, alpha, math.cos(alpha),
+                                  math.sin(alpha), eta, h, terrain_piece(ta, x))
+    return y, x, v, gamma, dev
+
+
+@njit(nrt=False)
+def _rk4(ac, ta, phi, ell, y, x, v, gamma, dev, alpha, cos_alpha, sin_alpha, eta, h, piece):
+    """:func:`rk4_step` with cos/sin(alpha) given and a terrain piece to search from; also
+    returns the piece of the last stage."""
+    k1 = _rates(ac, ta, phi, ell, y, x, v, gamma, alpha, cos_alpha, sin_alpha, eta, piece)
     hh = 0.5 * h
     k2 = _rates(ac, ta, phi, ell, y + hh * k1[0], x + hh * k1[1], v + hh * k1[2],
-                gamma + hh * k1[3], alpha, eta)
+                gamma + hh * k1[3], alpha, cos_alpha, sin_alpha, eta, k1[5])
     k3 = _rates(ac, ta, phi, ell, y + hh * k2[0], x + hh * k2[1], v + hh * k2[2],
-                gamma + hh * k2[3], alpha, eta)
+                gamma + hh * k2[3], alpha, cos_alpha, sin_alpha, eta, k2[5])
     k4 = _rates(ac, ta, phi, ell, y + h * k3[0], x + h * k3[1], v + h * k3[2],
-                gamma + h * k3[3], alpha, eta)
+                gamma + h * k3[3], alpha, cos_alpha, sin_alpha, eta, k3[5])
     w = h / 6.0
     return (
         y + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
@@ -109,6 +126,7 @@ def rk4_step(ac, ta, phi, ell, y, x, v, gamma, dev, alpha, eta, h):
         v + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
         gamma + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
         dev + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+        k4[5],
     )
 
 
@@ -117,6 +135,14 @@ def flight_event(ac, ta, x, y, v, gamma, x_final, stall_mach, gamma_max, ceiling
                  max_deviation_ft):
     """The event code of a state: a crash first, then arrival, else EVENT_NONE."""
     ground = terrain_eval(ta, x)[0]
+    return _event(ac, ta[2], ground, x, y, v, gamma, x_final, stall_mach, gamma_max, ceiling_ft,
+                  max_deviation_ft)
+
+
+@njit(nrt=False)
+def _event(ac, clearance, ground, x, y, v, gamma, x_final, stall_mach, gamma_max, ceiling_ft,
+           max_deviation_ft):
+    """:func:`flight_event` with the ground G(x) given."""
     mach = v / ac[0][P_A0]
     if y < ground:
         return EVENT_GROUND_STRIKE
@@ -124,7 +150,7 @@ def flight_event(ac, ta, x, y, v, gamma, x_final, stall_mach, gamma_max, ceiling
         return EVENT_STALL
     if abs(gamma) > gamma_max or y > ceiling_ft or mach > ac[0][P_MACH_MAX]:
         return EVENT_ENVELOPE
-    if max_deviation_ft > 0.0 and abs(y - ground - ta[2]) > max_deviation_ft:
+    if max_deviation_ft > 0.0 and abs(y - ground - clearance) > max_deviation_ft:
         return EVENT_CORRIDOR
     if x >= x_final:
         return EVENT_ARRIVED
@@ -141,20 +167,39 @@ def advance(ac, ta, phi, ell, s, alpha, eta, dt, substeps, x_final, stall_mach, 
     method on its length, so that it ends at x = Xf to within 1e-9 ft and the time of flight is
     exact. Returns the event code (EVENT_NONE while the flight goes on).
     """
+    return advance_with_ground(ac, ta, phi, ell, s, alpha, eta, dt, substeps, x_final,
+                               stall_mach, gamma_max, ceiling_ft, max_deviation_ft)[0]
+
+
+@njit(nrt=False)
+def advance_with_ground(ac, ta, phi, ell, s, alpha, eta, dt, substeps, x_final, stall_mach,
+                        gamma_max, ceiling_ft, max_deviation_ft):
+    """:func:`advance`, also returning the terrain where the flight stopped.
+
+    Returns (event, G, G', G'', piece) at the final x (:func:`tfenv.terrain.terrain_eval_from`):
+    the event check evaluates the terrain there anyway, and the step's pricing and observation
+    reuse it.
+    """
     h = dt / substeps
+    cos_alpha = math.cos(alpha)
+    sin_alpha = math.sin(alpha)
+    piece = terrain_piece(ta, s[S_X])
+    ground = slope = curvature = 0.0
+    event = EVENT_NONE
     for _ in range(substeps):
         y0 = s[S_Y]
         x0 = s[S_X]
         v0 = s[S_V]
         g0 = s[S_GAMMA]
         d0 = s[S_DEV]
-        y, x, v, gamma, dev = rk4_step(ac, ta, phi, ell, y0, x0, v0, g0, d0, alpha, eta, h)
+        y, x, v, gamma, dev, last = _rk4(ac, ta, phi, ell, y0, x0, v0, g0, d0, alpha, cos_alpha,
+                                         sin_alpha, eta, h, piece)
         step = h
         if x >= x_final and x > x0:
             step = h * (x_final - x0) / (x - x0)
             for _ in range(_ARRIVAL_ITERATIONS):
-                y, x, v, gamma, dev = rk4_step(ac, ta, phi, ell, y0, x0, v0, g0, d0, alpha, eta,
-                                               step)
+                y, x, v, gamma, dev, last = _rk4(ac, ta, phi, ell, y0, x0, v0, g0, d0, alpha,
+                                                 cos_alpha, sin_alpha, eta, step, piece)
                 miss = x_final - x
                 if abs(miss) <= _ARRIVAL_TOLERANCE_FT:
                     break
@@ -166,8 +211,9 @@ def advance(ac, ta, phi, ell, s, alpha, eta, dt, substeps, x_final, stall_mach, 
         s[S_V] = v
         s[S_GAMMA] = gamma
         s[S_DEV] = dev
-        event = flight_event(ac, ta, x, y, v, gamma, x_final, stall_mach, gamma_max, ceiling_ft,
-                             max_deviation_ft)
+        ground, slope, curvature, piece = terrain_eval_from(ta, x, last)
+        event = _event(ac, ta[2], ground, x, y, v, gamma, x_final, stall_mach, gamma_max,
+                       ceiling_ft, max_deviation_ft)
         if event != EVENT_NONE:
-            return event
-    return EVENT_NONE
+            break
+    return event, ground, slope, curvature, piece

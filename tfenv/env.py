@@ -4,23 +4,41 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from tfenv import stepper
-from tfenv.aircraft import Aircraft, alpha_limits
+from tfenv.aircraft import Aircraft, AircraftArrays, alpha_limits
 from tfenv.cost import CostModel
 from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, S_DEV, S_GAMMA, S_T, S_V, S_X, S_Y
 from tfenv.observation import observation_bounds, observation_names
 from tfenv.scenarios import PAPER_CASES, Scenario, get_scenario
-from tfenv.terrain import Terrain, TerrainGenerator, terrain_eval
+from tfenv.terrain import Terrain, TerrainArrays, TerrainGenerator, terrain_eval
 
-__all__ = ["TerrainFollowEnv"]
+__all__ = ["TerrainFollowEnv", "EpisodeSetup"]
 
 _DEG = 180.0 / math.pi
+
+
+class EpisodeSetup(NamedTuple):
+    """An episode packed for the compiled step :func:`tfenv.stepper.env_step`.
+
+    ``env_step(setup.ac, setup.ta, setup.cp, setup.ep, s, previous_action, action, setup.low,
+    setup.high, obs, out)`` flies the episode exactly as :meth:`TerrainFollowEnv.step` does
+    (:class:`tfenv.vector.TerrainFollowVectorEnv` does so for every row of its batch). Returned by
+    :meth:`TerrainFollowEnv.episode_setup`; the arrays are the caller's own copies.
+    """
+
+    scenario: Scenario  # the scenario as flown (the env's ``aircraft`` override applied)
+    ac: AircraftArrays  # the aircraft, packed (Aircraft.arrays)
+    ta: TerrainArrays  # the terrain, packed (Terrain.arrays)
+    cp: np.ndarray  # the cost model, packed (CostModel.arrays)
+    ep: np.ndarray  # (N_EPISODE,) episode vector, slots tfenv.stepper.E_*
+    low: np.ndarray  # float32 lower bounds of the observation
+    high: np.ndarray  # float32 upper bounds of the observation
 
 
 class TerrainFollowEnv(gym.Env):
@@ -234,23 +252,47 @@ class TerrainFollowEnv(gym.Env):
         self._figure = None
 
     # ------------------------------------------------------------------ set-up
-    def _set_scenario(self, scenario: Scenario) -> None:
+    def episode_setup(self, scenario: Scenario | None = None) -> EpisodeSetup:
+        """The packed set-up with which this environment flies ``scenario`` (None: the current).
+
+        Parameters
+        ----------
+        scenario : Scenario, optional
+            Another scenario (for instance ``get_scenario(env.scenario_name, terrain=...)``),
+            flown with this environment's settings (dt, sub-steps, limits, cost, observation,
+            ``aircraft`` override, ceiling rule). The environment itself is left unchanged.
+
+        Returns
+        -------
+        EpisodeSetup
+            Fresh copies of the aircraft, terrain, cost and episode arrays and of the
+            observation bounds.
+        """
+        if scenario is None:
+            return EpisodeSetup(self.scenario, self._ac, self._ta, self._cp.copy(),
+                                self._ep.copy(), self._low.copy(), self._high.copy())
         if self._aircraft_override is not None:
             scenario = scenario.replace(aircraft=self._aircraft_override)
-        self.scenario = scenario
-        self.terrain = scenario.terrain
-        self.aircraft = scenario.aircraft
-        self._ac = scenario.aircraft.arrays()
-        self._ta = scenario.terrain.arrays()
-        ep = self._ep
+        ep = self._ep.copy()
         ep[stepper.E_XF] = scenario.final_downrange_ft
         ep[stepper.E_VF] = scenario.final_speed_fps
         ep[stepper.E_GAMMA_F] = math.radians(scenario.final_flight_path_deg)
         ep[stepper.E_YF] = scenario.final_altitude_ft
         if self._ceiling_ft is None:
-            ep[stepper.E_CEILING] = self.terrain.highest_ground_ft + 5000.0
+            ep[stepper.E_CEILING] = scenario.terrain.highest_ground_ft + 5000.0
         else:
             ep[stepper.E_CEILING] = float(self._ceiling_ft)
+        return EpisodeSetup(scenario, scenario.aircraft.arrays(), scenario.terrain.arrays(),
+                            self._cp.copy(), ep, self._low.copy(), self._high.copy())
+
+    def _set_scenario(self, scenario: Scenario) -> None:
+        setup = self.episode_setup(scenario)
+        self.scenario = setup.scenario
+        self.terrain = setup.scenario.terrain
+        self.aircraft = setup.scenario.aircraft
+        self._ac = setup.ac
+        self._ta = setup.ta
+        self._ep[:] = setup.ep
 
     @property
     def ceiling_ft(self) -> float:

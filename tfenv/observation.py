@@ -36,9 +36,9 @@ import numpy as np
 from tfenv._jit import njit
 from tfenv.aircraft import P_A0, P_GRAVITY
 from tfenv.dynamics import S_GAMMA, S_V, S_X, S_Y
-from tfenv.terrain import terrain_eval
+from tfenv.terrain import terrain_eval_from, terrain_piece
 
-__all__ = ["FEATURES", "observation_names", "observation_bounds", "observe"]
+__all__ = ["FEATURES", "observation_names", "observation_bounds", "observe", "observe_at"]
 
 DEVIATION_SCALE_FT = 50.0  # scale of the asinh height features [ft]
 HEIGHT_SCALE_FT = 500.0  # scale of the height above ground [ft]
@@ -82,6 +82,17 @@ def observation_bounds(preview_points: int) -> tuple[np.ndarray, np.ndarray]:
 def observe(ac, ta, s, previous_action, x_final, final_speed_fps, final_altitude_ft,
             preview_spacing_ft, low, high, obs):
     """Write the observation of state ``s`` into the float32 array ``obs`` (see module table)."""
+    x = s[S_X]
+    ground, slope, curvature, piece = terrain_eval_from(ta, x, terrain_piece(ta, x))
+    observe_at(ac, ta, s, previous_action, x_final, final_speed_fps, final_altitude_ft,
+               preview_spacing_ft, low, high, ground, slope, curvature, piece, obs)
+
+
+@njit(nrt=False)
+def observe_at(ac, ta, s, previous_action, x_final, final_speed_fps, final_altitude_ft,
+               preview_spacing_ft, low, high, ground, slope, curvature, piece, obs):
+    """:func:`observe` with the terrain at x given: (G, G', G'', piece) of
+    :func:`tfenv.terrain.terrain_eval_from` (the step has just evaluated it)."""
     p = ac[0]
     x = s[S_X]
     y = s[S_Y]
@@ -89,7 +100,6 @@ def observe(ac, ta, s, previous_action, x_final, final_speed_fps, final_altitude
     gamma = s[S_GAMMA]
     a0 = p[P_A0]
     clearance = ta[2]
-    ground, slope, curvature = terrain_eval(ta, x)
     obs[0] = math.asinh((y - ground - clearance) / DEVIATION_SCALE_FT)
     obs[1] = math.asinh((y - ground) / HEIGHT_SCALE_FT)
     obs[2] = v / a0
@@ -104,8 +114,9 @@ def observe(ac, ta, s, previous_action, x_final, final_speed_fps, final_altitude
     obs[11] = previous_action[1]
     obs[12] = math.asinh(y / ALTITUDE_SCALE_FT)
     n = obs.shape[0]
-    for k in range(n - N_FIXED):
-        ahead = terrain_eval(ta, min(x + (k + 1) * preview_spacing_ft, x_final))[0]
+    for k in range(n - N_FIXED):  # the preview points are in increasing x: search from the last
+        ahead, _, _, piece = terrain_eval_from(ta, min(x + (k + 1) * preview_spacing_ft, x_final),
+                                               piece)
         obs[N_FIXED + k] = math.asinh((ahead + clearance - y) / DEVIATION_SCALE_FT)
     for i in range(n):
         value = obs[i]

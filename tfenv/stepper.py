@@ -25,10 +25,9 @@ from tfenv.dynamics import (
     S_V,
     S_X,
     S_Y,
-    advance,
+    advance_with_ground,
 )
-from tfenv.observation import N_FIXED, observe
-from tfenv.terrain import terrain_eval
+from tfenv.observation import N_FIXED, observe, observe_at
 
 # Slots of the packed episode vector ``ep``.
 E_DT = 0  # agent step [s]
@@ -112,10 +111,10 @@ def env_step(ac, ta, cp, ep, s, previous_action, action, low, high, obs, out):
     alpha = min(max(alpha_cmd, lo), hi)
     phi = cp[C_PHI]
     cost_before = phi * s[S_T] + s[S_DEV]
-    event = advance(ac, ta, phi, cp[C_ELL], s, alpha, eta, ep[E_DT], int(ep[E_SUBSTEPS]), ep[E_XF],
-                    ep[E_STALL_MACH], ep[E_GAMMA_MAX], ep[E_CEILING], ep[E_MAX_DEVIATION])
+    event, ground, slope, curvature, piece = advance_with_ground(
+        ac, ta, phi, cp[C_ELL], s, alpha, eta, ep[E_DT], int(ep[E_SUBSTEPS]), ep[E_XF],
+        ep[E_STALL_MACH], ep[E_GAMMA_MAX], ep[E_CEILING], ep[E_MAX_DEVIATION])
     penalty = 0.0
-    ground = terrain_eval(ta, s[S_X])[0]
     if event == EVENT_ARRIVED:
         penalty = terminal_penalty(cp, (s[S_V] - ep[E_VF]) / ac[0][P_A0],
                                    s[S_GAMMA] - ep[E_GAMMA_F], s[S_Y] - ep[E_YF])
@@ -129,7 +128,8 @@ def env_step(ac, ta, cp, ep, s, previous_action, action, low, high, obs, out):
     out[O_GROUND] = ground
     previous_action[0] = a_alpha
     previous_action[1] = a_throttle
-    write_observation(ac, ta, ep, s, previous_action, low, high, obs)
+    observe_at(ac, ta, s, previous_action, ep[E_XF], ep[E_VF], ep[E_YF], ep[E_PREVIEW_SPACING],
+               low, high, ground, slope, curvature, piece, obs)
     return event
 
 

@@ -30,6 +30,8 @@ __all__ = [
     "TerrainArrays",
     "TerrainGenerator",
     "terrain_eval",
+    "terrain_eval_from",
+    "terrain_piece",
     "flyability_bounds",
     "SPLITS",
 ]
@@ -51,6 +53,76 @@ def terrain_eval(ta, x):
     looks past the final downrange stays defined.
     """
     knots = ta[0]
+    n = knots.shape[0]
+    if x < knots[0] or x > knots[n - 1]:
+        return _eval_piece(ta, x, 0)
+    return _eval_piece(ta, x, _find_piece(knots, x, 0, n - 1))
+
+
+@njit(nrt=False)
+def terrain_eval_from(ta, x, hint):
+    """:func:`terrain_eval` searching the spline piece from ``hint``; also returns the piece.
+
+    Returns (G, G', G'', i), bit for bit the values of :func:`terrain_eval`, where i is the
+    piece that holds x (0 before the first knot, n - 2 after the last). Feeding a call's i to
+    the next call as ``hint`` makes a sweep in increasing (or slowly varying) x cheap: the
+    piece of ``hint`` and the next one are tried first, then a binary search on the side of x.
+    Any ``hint`` in [0, n - 2] gives the same result.
+    """
+    knots = ta[0]
+    n = knots.shape[0]
+    if x < knots[0]:
+        return _with_piece(_eval_piece(ta, x, 0), 0)
+    if x > knots[n - 1]:
+        return _with_piece(_eval_piece(ta, x, 0), n - 2)
+    lo = hint
+    if knots[lo] <= x:
+        if lo == n - 2 or x < knots[lo + 1]:
+            return _with_piece(_eval_piece(ta, x, lo), lo)
+        lo += 1  # knots[lo] <= x
+        if lo == n - 2 or x < knots[lo + 1]:
+            return _with_piece(_eval_piece(ta, x, lo), lo)
+        i = _find_piece(knots, x, lo + 1, n - 1)
+    else:
+        i = _find_piece(knots, x, 0, lo)
+    return _with_piece(_eval_piece(ta, x, i), i)
+
+
+@njit(nrt=False)
+def terrain_piece(ta, x):
+    """The spline piece i in [0, n - 2] that holds x (0 before the first knot, n - 2 after the
+    last), by binary search: a ``hint`` for :func:`terrain_eval_from`."""
+    knots = ta[0]
+    n = knots.shape[0]
+    if x < knots[0]:
+        return 0
+    if x > knots[n - 1]:
+        return n - 2
+    return _find_piece(knots, x, 0, n - 1)
+
+
+@njit(nrt=False)
+def _with_piece(values, i):
+    return values[0], values[1], values[2], i
+
+
+@njit(nrt=False)
+def _find_piece(knots, x, lo, hi):
+    """The largest i in [lo, hi - 1] with knots[i] <= x, for knots[lo] <= x <= knots[-1] and
+    x < knots[hi] or hi = n - 1 (binary search): the piece of x."""
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if knots[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@njit(nrt=False)
+def _eval_piece(ta, x, lo):
+    """G, G', G'' at x on piece ``lo`` (for x inside the knots), or the end tangents beyond."""
+    knots = ta[0]
     c = ta[1]
     n = knots.shape[0]
     if x < knots[0]:
@@ -62,14 +134,6 @@ def terrain_eval(ta, x):
         g_end = c[i, 0] + h * (c[i, 1] + h * (c[i, 2] + h * c[i, 3]))
         slope_end = c[i, 1] + h * (2.0 * c[i, 2] + 3.0 * h * c[i, 3])
         return g_end + slope_end * (x - knots[n - 1]), slope_end, 0.0
-    lo = 0
-    hi = n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) >> 1
-        if knots[mid] <= x:
-            lo = mid
-        else:
-            hi = mid
     s = x - knots[lo]
     c0 = c[lo, 0]
     c1 = c[lo, 1]

@@ -61,6 +61,7 @@ from numba import prange
 
 from tfenv import stepper
 from tfenv._jit import njit
+from tfenv.cost import C_PHI
 from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, N_STATE, S_DEV, S_GAMMA, S_T, S_V, S_X, S_Y
 from tfenv.env import TerrainFollowEnv
 from tfenv.scenarios import get_scenario
@@ -195,11 +196,12 @@ class TerrainFollowVectorEnv(VectorEnv):
         self.observation_names = t.observation_names
         self.random_terrain = t.random_terrain
 
-        self._ac = t._ac
-        self._cp = t._cp
-        self._phi = float(t._cp[0])
-        self._a0 = t.aircraft.speed_of_sound_fps
-        self._low, self._high = t._low, t._high
+        setup = t.episode_setup()
+        self._ac = setup.ac
+        self._cp = setup.cp
+        self._phi = float(setup.cp[C_PHI])
+        self._a0 = setup.scenario.aircraft.speed_of_sound_fps
+        self._low, self._high = setup.low, setup.high
         obs_dim = t.observation_space.shape[0]
         self._s = np.zeros((n, N_STATE))
         self._prev = np.zeros((n, 2))
@@ -232,10 +234,9 @@ class TerrainFollowVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ set-up
     def _episode_of(self, scenario) -> _Episode:
-        t = self._template
-        t._set_scenario(scenario)
-        sc = t.scenario
-        return _Episode(sc.terrain, t._ep.copy(), sc.initial_altitude_ft, sc.initial_mach,
+        setup = self._template.episode_setup(scenario)
+        sc = setup.scenario
+        return _Episode(sc.terrain, setup.ep, sc.initial_altitude_ft, sc.initial_mach,
                         math.radians(sc.initial_flight_path_deg), float(sc.terrain.ground(0.0)))
 
     def _random_episode(self, rng: np.random.Generator) -> _Episode:
