@@ -309,12 +309,20 @@ def fly_batch(ac, ta, knots, coeffs_batch, tx_batch, tv_batch, phi, ell, v0, xg,
         scalars[b, 2] = vf
 
 
-def integration_grid(nodes_ft, step_ft: float) -> np.ndarray:
-    """A grid that contains every spline node, each interval cut into equal steps <= step_ft."""
+def integration_grid(nodes_ft, step_ft: float, fine_until_ft: float = 0.0,
+                     fine_step_ft: float | None = None) -> np.ndarray:
+    """A grid that contains every spline node, each interval cut into equal steps <= step_ft.
+
+    Intervals that start before ``fine_until_ft`` use steps <= ``fine_step_ft`` instead (the
+    departure zone, where alpha may ride its bounds and the constraints need a finer grid).
+    """
     nodes = np.asarray(nodes_ft, dtype=float)
     parts = []
     for a, b in zip(nodes[:-1], nodes[1:]):
-        n = max(1, int(math.ceil((b - a) / step_ft - 1e-9)))
+        h = step_ft
+        if fine_step_ft is not None and a < fine_until_ft:
+            h = min(step_ft, fine_step_ft)
+        n = max(1, int(math.ceil((b - a) / h - 1e-9)))
         parts.append(np.linspace(a, b, n + 1)[:-1])
     parts.append(nodes[-1:])
     return np.ascontiguousarray(np.concatenate(parts))

@@ -58,7 +58,8 @@ from tfenv.aircraft import aero_forces
 from tfenv.cost import validate_length_scale, validate_phi
 from tfenv.scenarios import Scenario, get_scenario
 
-__all__ = ["solve", "OBJECTIVES", "THROTTLE_MODES", "Tolerances", "detect_switching"]
+__all__ = ["solve", "OBJECTIVES", "THROTTLE_MODES", "Tolerances", "detect_switching",
+           "departure_zone_ft"]
 
 OBJECTIVES = ("tf", "min-time", "ptf")
 THROTTLE_MODES = ("auto", "piecewise-linear", "bang-bang")
@@ -109,7 +110,7 @@ class _Problem:
 
     def __init__(self, scenario: Scenario, phi, ell, min_time, nodes, step_ft, mode,
                  throttle_nodes_ft=None, levels=None, dev_scale_ft=1.0, chatter=False,
-                 scaled=False):
+                 scaled=False, fine_until_ft=0.0, fine_step_ft=None):
         self.scenario = scenario
         self.chatter = 1.0 if chatter else 0.0
         self.ac = scenario.aircraft.arrays()
@@ -132,7 +133,9 @@ class _Problem:
             - float(terrain.reference(self.xf, 1)),
         )
         self.step_ft = step_ft
-        self.xg = integration_grid(self.spline.nodes_ft, step_ft)
+        self.fine_until_ft = float(fine_until_ft)
+        self.fine_step_ft = fine_step_ft
+        self.xg = integration_grid(self.spline.nodes_ft, step_ft, self.fine_until_ft, fine_step_ft)
         self.dev_scale = dev_scale_ft
         self.n_dev = self.spline.n_free
         if mode == "piecewise-linear":
@@ -355,6 +358,49 @@ class _Stagnation:
 
 
 # ---------------------------------------------------------------------- helpers
+_DEPARTURE_MIN_FT = 1.0  # |y0 - F(0)| (or its slope equivalent) below which there is no zone
+_DEPARTURE_ZONE_FACTOR = 2.0  # zone length / the fastest rest-to-rest altitude change
+_DEPARTURE_STEP_PER_NODE = 4  # integration steps per dense node interval in the zone
+# output (and re-simulation) points per dense node interval: alpha swings between its bounds
+# within a few hundred feet there, and the re-simulation's alpha(t) spline through the output
+# points must resolve that (paper-2, 183 ft node spacing: 25 ft output step, altitude gap
+# 3.9 ft at Xf from the dive's alpha error; 10 ft: 0.70 ft; 5 ft: 0.19 ft)
+_DEPARTURE_OUTPUT_PER_NODE = 32
+
+
+def departure_zone_ft(scenario: Scenario) -> float:
+    """Length [ft] of the departure zone: where the optimum may leave F fast (0 if none).
+
+    A start off F (|y0 - F(0)| or the flight-path mismatch) makes the TF optimum close the gap
+    as fast as the aircraft can: alpha at its (g-limited) lower bound, then at its upper bound
+    (paper-2: 300 ft above F in ~1,800 ft). The spline's subdivision nodes are far too sparse
+    for that (paper-2: 1,663 ft apart; J 108.0 s against 96.2 s converged). The estimate: the
+    fastest rest-to-rest change h of the deviation with vertical accelerations a_push =
+    g (1 - n_lo), a_pull = g (n_hi - 1) (n_lo, n_hi the load factors at the admissible alpha
+    bounds at the start) takes t = sqrt(2 h (1/a_push + 1/a_pull)); the zone is
+    ``_DEPARTURE_ZONE_FACTOR`` times the distance v0 t flown meanwhile (room for the overshoot).
+    """
+    from tfenv.aircraft import alpha_limits
+
+    terrain = scenario.terrain
+    ac = scenario.aircraft.arrays()
+    y0, v0 = scenario.initial_altitude_ft, scenario.initial_speed_fps
+    g = scenario.aircraft.gravity_fps2
+    w = scenario.aircraft.weight_lb
+    lo, hi = alpha_limits(ac, y0, v0)
+    n_lo = aero_forces(ac, y0, v0, lo)[0] / w
+    n_hi = aero_forces(ac, y0, v0, hi)[0] / w
+    a_push, a_pull = g * max(1.0 - n_lo, 0.1), g * max(n_hi - 1.0, 0.1)
+    height = abs(y0 - float(terrain.reference(0.0)))
+    slope = math.tan(math.radians(scenario.initial_flight_path_deg)) - float(terrain.reference(0.0, 1))
+    # a vertical-speed mismatch v0 * slope costs the altitude it takes to stop it
+    height += (v0 * slope) ** 2 / (2.0 * min(a_push, a_pull))
+    if height < _DEPARTURE_MIN_FT:
+        return 0.0
+    t = math.sqrt(2.0 * height * (1.0 / a_push + 1.0 / a_pull))
+    return min(_DEPARTURE_ZONE_FACTOR * v0 * t, 0.5 * scenario.final_downrange_ft)
+
+
 def _initial_deviation(spline: DeviationSpline, taper_ft: float) -> np.ndarray:
     """Start the path at y0 and join F smoothly (a cosine taper over ``taper_ft``)."""
     x = spline.nodes_ft
@@ -469,6 +515,7 @@ def solve(
     length_scale_ft: float = 30.0,
     throttle: str = "auto",
     node_subdivisions: int = 2,
+    departure_nodes: int = 20,
     throttle_nodes: int = 16,
     switch_levels=None,
     step_ft: float = 200.0,
@@ -499,6 +546,11 @@ def solve(
     node_subdivisions : int
         Altitude spline intervals per terrain interval (nodes at the terrain knots and evenly
         between them). Default 2.
+    departure_nodes : int
+        Altitude nodes, evenly spaced, in the departure zone [0, :func:`departure_zone_ft`]
+        when the start is off F (y0 != F(0)): there the optimum closes the gap with alpha at
+        its bounds, far faster than the subdivision nodes resolve; the integration step there is
+        a quarter of their spacing. The terrain knots stay nodes. 0 turns the zone off. Default 20.
     throttle_nodes : int
         Nodes of the piecewise-linear throttle, evenly spaced in x. Default 16.
     switch_levels : sequence of 0/1, optional
@@ -527,18 +579,22 @@ def solve(
     phi_eff, ell = _objective_weights(objective, phi, length_scale_ft)
     if throttle not in THROTTLE_MODES:
         raise ValueError(f"unknown throttle mode {throttle!r}; choose one of {', '.join(THROTTLE_MODES)}")
+    if int(departure_nodes) != departure_nodes or departure_nodes < 0:
+        raise ValueError(f"departure_nodes must be an integer >= 0, got {departure_nodes!r}")
     if int(throttle_nodes) != throttle_nodes or throttle_nodes < 2:
         raise ValueError(f"throttle_nodes must be an integer >= 2, got {throttle_nodes!r}")
     if not (step_ft > 0 and output_step_ft > 0):
         raise ValueError("step_ft and output_step_ft must be > 0")
-    nodes = node_grid(sc.terrain.x_ft, node_subdivisions)
+    zone = departure_zone_ft(sc) if departure_nodes else 0.0
+    nodes = node_grid(sc.terrain.x_ft, node_subdivisions, zone, int(departure_nodes))
+    fine_step = zone / max(int(departure_nodes), 1) / _DEPARTURE_STEP_PER_NODE if zone else None
     min_time = objective == "min-time"
     dev_scale = 100.0 if min_time else min(ell, 100.0)
     if chattering is None:
         chattering = min_time
     common = dict(scenario=sc, phi=phi_eff, ell=ell, min_time=min_time, nodes=nodes,
                   step_ft=float(step_ft), dev_scale_ft=dev_scale, chatter=bool(chattering),
-                  scaled=min_time)
+                  scaled=min_time, fine_until_ft=zone, fine_step_ft=fine_step)
     settings = dict(objective=objective, output_step_ft=float(output_step_ft), maxiter=maxiter,
                     ftol=ftol, verify=verify)
 
@@ -607,7 +663,10 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
     sc = problem.scenario
     terrain = sc.terrain
     ac = problem.ac
-    xg = integration_grid(problem.spline.nodes_ft, output_step_ft)
+    fine_out = None
+    if problem.fine_step_ft is not None:
+        fine_out = (problem.fine_step_ft * _DEPARTURE_STEP_PER_NODE / _DEPARTURE_OUTPUT_PER_NODE)
+    xg = integration_grid(problem.spline.nodes_ft, output_step_ft, problem.fine_until_ft, fine_out)
     cost, tf, vf, rec = problem.fly(p, xg)
     alpha = rec[:, R_ALPHA]
     v = rec[:, R_V]

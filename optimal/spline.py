@@ -26,8 +26,14 @@ from scipy.interpolate import CubicSpline
 __all__ = ["DeviationSpline", "node_grid"]
 
 
-def node_grid(terrain_knots_ft, subdivisions: int = 2) -> np.ndarray:
+def node_grid(terrain_knots_ft, subdivisions: int = 2, dense_until_ft: float = 0.0,
+              dense_nodes: int = 0) -> np.ndarray:
     """Spline nodes: the terrain knots, each interval split into ``subdivisions`` equal parts.
+
+    With ``dense_until_ft > 0`` and ``dense_nodes > 0`` the interval [0, dense_until_ft] (the
+    departure zone, where the path may leave F fast: a start off F) gets ``dense_nodes`` evenly
+    spaced nodes instead of the subdivision nodes; the terrain knots in it are kept (so z = F
+    stays exactly representable) and a dense node closer than half a spacing to a knot is dropped.
 
     Parameters
     ----------
@@ -42,7 +48,16 @@ def node_grid(terrain_knots_ft, subdivisions: int = 2) -> np.ndarray:
     if subdivisions < 1:
         raise ValueError(f"node subdivisions must be >= 1, got {subdivisions}")
     parts = [np.linspace(a, b, subdivisions + 1)[:-1] for a, b in zip(knots[:-1], knots[1:])]
-    return np.concatenate(parts + [knots[-1:]])
+    nodes = np.concatenate(parts + [knots[-1:]])
+    zone = min(float(dense_until_ft), float(knots[-1]))
+    if zone <= 0.0 or int(dense_nodes) < 1:
+        return nodes
+    spacing = zone / int(dense_nodes)
+    dense = np.linspace(0.0, zone, int(dense_nodes) + 1)[1:]
+    near_knot = np.min(np.abs(dense[:, None] - knots[None, :]), axis=1) < 0.5 * spacing
+    outside = nodes[(nodes > zone + 0.5 * spacing) | (nodes == 0.0)]
+    inside_knots = knots[(knots > 0.0) & (knots <= zone + 0.5 * spacing)]
+    return np.unique(np.concatenate([outside, inside_knots, dense[~near_knot]]))
 
 
 class DeviationSpline:

@@ -180,7 +180,8 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
         if not (math.isfinite(y) and math.isfinite(v) and v > 0):
             break
     xs = np.minimum(np.array(xs), xf)
-    gap = float(np.max(np.abs(np.array(ys) - path(xs))))
+    gaps = np.abs(np.array(ys) - path(xs))
+    gap = float(np.max(gaps))
     resim_cost = phi * time_s + dev
     tol = Tolerances
     out = {
@@ -188,6 +189,7 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
         "step_s": step_s,
         "arrived": arrived,
         "max_altitude_gap_ft": float(gap),
+        "max_altitude_gap_at_ft": float(xs[int(np.argmax(gaps))]),
         "terminal_speed_error_fps": float(v - scenario.final_speed_fps),
         "terminal_flight_path_deg": float(math.degrees(gamma) - scenario.final_flight_path_deg),
         "terminal_altitude_error_ft": float(y - scenario.final_altitude_ft),
