@@ -594,7 +594,7 @@ def solve(
         chattering = min_time
     common = dict(scenario=sc, phi=phi_eff, ell=ell, min_time=min_time, nodes=nodes,
                   step_ft=float(step_ft), dev_scale_ft=dev_scale, chatter=bool(chattering),
-                  scaled=min_time, fine_until_ft=zone, fine_step_ft=fine_step)
+                  scaled=min_time or zone > 0.0, fine_until_ft=zone, fine_step_ft=fine_step)
     settings = dict(objective=objective, output_step_ft=float(output_step_ft), maxiter=maxiter,
                     ftol=ftol, verify=verify)
 
