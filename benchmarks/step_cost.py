@@ -12,9 +12,12 @@ median of ``--repeats`` windows, timed round-robin (a load change hits every par
 - ``derivatives x4``: four evaluations of :func:`tfenv.dynamics.derivatives` (one RK4 step's);
 - ``terrain_eval``: one terrain evaluation.
 
+``--parallel`` instead times ``env.step`` of the batched env with ``parallel=False`` and
+``parallel=True`` in alternating windows (steps/s, median, best and worst).
+
 Usage::
 
-    python benchmarks/step_cost.py [--n 1024] [--repeats 15]
+    python benchmarks/step_cost.py [--n 1024] [--repeats 15] [--parallel]
 """
 
 from __future__ import annotations
@@ -155,13 +158,41 @@ def run(n: int = 1024, repeats: int = 15, seed: int = 0, warm_steps: int = 20,
             for name, t in times.items()}
 
 
+def compare_parallel(n: int = 1024, repeats: int = 15, seed: int = 0) -> dict[bool, list[float]]:
+    """Steps/s of ``env.step`` windows for parallel=False and True, alternating."""
+    envs = {p: gym.make_vec("TerrainFollow-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                            parallel=p) for p in (False, True)}
+    actions = np.random.default_rng(seed).uniform(-1, 1, (64, n, 2)).astype(np.float32)
+    for env in envs.values():
+        env.reset(seed=seed)
+        for k in range(64):
+            env.step(actions[k])
+    steps = max(20, 40_000 // n)
+    rates: dict[bool, list[float]] = {p: [] for p in envs}
+    for _ in range(repeats):
+        for p, env in envs.items():
+            start = time.perf_counter()
+            for k in range(steps):
+                env.step(actions[k % 64])
+            rates[p].append(steps * n / (time.perf_counter() - start))
+    return rates
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=1024)
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--parallel", action="store_true",
+                        help="compare parallel=False and parallel=True instead")
     args = parser.parse_args(argv)
     load = os.getloadavg()[0]
+    if args.parallel:
+        for p, r in compare_parallel(args.n, args.repeats, args.seed).items():
+            print(f"parallel={p!s:<5}  median {statistics.median(r):>11,.0f}  best {max(r):>11,.0f}"
+                  f"  worst {min(r):>11,.0f} steps/s (N = {args.n})")
+        print(f"load average {load:.1f} before, {os.getloadavg()[0]:.1f} after")
+        return 0
     result = run(n=args.n, repeats=args.repeats, seed=args.seed)
     print(f"{'part':<16} {'best ns':>9} {'median ns':>10}   (per aircraft-step, N = {args.n})")
     for name, r in result.items():
