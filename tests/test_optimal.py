@@ -167,8 +167,8 @@ def test_refinement_changes_cost_little(paper1_tf):
 
 
 # ---------------------------------------------------------------------- the policy
-def test_optimal_policy_return_matches_optimum():
-    r = optimal.solve("paper-1", "tf", phi=0.5, length_scale_ft=30.0)  # the env's defaults
+def test_optimal_policy_return_matches_optimum(env_default_solutions):
+    r = env_default_solutions["paper-1"]  # the env's defaults: phi 0.5, ell 30 ft
     env = gym.make("TerrainFollow-v0")
     out = fly_in_env(OptimalPolicy(r), env)
     env.close()
@@ -261,3 +261,44 @@ def test_cli_solve_failure_exits_nonzero(tmp_path, capsys):
     assert args.func(args) != 0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "infeasible" in err[0]
+
+
+# ---------------------------------------------------------------------- env defaults, all cases
+# Regression (issue 3): on paper-2 (start 300 ft above F) the 25-node spline could not represent
+# the optimum's fast dive to F (~1,800 ft, alpha at its bounds; nodes 0 / 1,663 / 3,326 ft):
+# J* 108.01 s at ell = 30 ft, and OptimalPolicy re-flew it at 107.47 s, "beating the optimum".
+# With the departure zone of dense nodes J* = 96.22 s (doubled nodes: 96.18 s).
+PAPER_CASES = ("paper-1", "paper-2", "paper-3")
+ENV_ELL_FT = 30.0  # TerrainFollow-v0's default length scale (phi 0.5 is the solver's default)
+
+
+@pytest.fixture(scope="module")
+def env_default_solutions():
+    return {case: optimal.solve(case, "tf", length_scale_ft=ENV_ELL_FT) for case in PAPER_CASES}
+
+
+def test_departure_zone_nodes():
+    sc = get_scenario("paper-2")
+    zone = optimal.solver.departure_zone_ft(sc)
+    assert 2_000.0 < zone < 6_000.0  # ~2 x the ~1,800 ft of the fastest 300-ft dive
+    nodes = node_grid(sc.terrain.x_ft, 2, zone, 20)
+    assert np.all(np.isin(sc.terrain.x_ft, nodes))  # z = F stays exactly representable
+    assert np.count_nonzero(nodes <= zone) >= 20
+    assert optimal.solver.departure_zone_ft(get_scenario("paper-1")) == 0.0  # starts on F
+
+
+@pytest.mark.parametrize("case", PAPER_CASES)
+def test_env_default_optimum_refined_and_not_beaten(case, env_default_solutions):
+    r = env_default_solutions[case]
+    assert r.success, r.message
+    # refinement: doubled altitude nodes (subdivisions and departure zone) change J by < 0.5 %
+    fine = optimal.solve(case, "tf", length_scale_ft=ENV_ELL_FT, throttle="bang-bang",
+                         switch_levels=r.switch_levels, node_subdivisions=4, departure_nodes=40,
+                         verify=False)
+    assert abs(fine.cost - r.cost) / r.cost < 0.005
+    # the tracker of the optimum flies it within 0.5 % and does not beat it beyond noise
+    env = gym.make("TerrainFollow-v0", scenario=case)
+    out = fly_in_env(OptimalPolicy(r), env)
+    env.close()
+    assert out["info"]["event"] == "arrived"
+    assert -r.cost * (1 + 0.005) <= out["return"] <= -r.cost * (1 - 0.002)
