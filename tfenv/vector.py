@@ -378,7 +378,8 @@ class TerrainFollowVectorEnv(VectorEnv):
                 "autoreset_mode=DISABLED reset them with reset(options={'reset_mask': ...})"
             )
         stepping = ~resetting
-        if not np.isfinite(actions[stepping]).all():
+        # (the actions of the sub-environments being reset are ignored and may be anything)
+        if not np.isfinite(actions).all() and not np.isfinite(actions[stepping]).all():
             bad = int(np.flatnonzero(stepping & ~np.isfinite(actions).all(axis=1))[0])
             raise ValueError(f"action must be finite, got {actions[bad].tolist()} "
                              f"for sub-environment {bad}")
