@@ -24,6 +24,7 @@ CASES = {
     "paper-1/tf/bang-bang": dict(scenario="paper-1", objective="tf", length_scale_ft=1.0,
                                  throttle="bang-bang"),
     "paper-2/tf": dict(scenario="paper-2", objective="tf", length_scale_ft=1.0),
+    "paper-2/tf/ell=30": dict(scenario="paper-2", objective="tf", length_scale_ft=30.0),
     "paper-3/tf": dict(scenario="paper-3", objective="tf", length_scale_ft=1.0),
     "paper-1/ptf": dict(scenario="paper-1", objective="ptf", length_scale_ft=1.0),
     "paper-1/min-time": dict(scenario="paper-1", objective="min-time"),
