@@ -35,6 +35,7 @@ __all__ = [
     "zero_lift_drag",
     "max_thrust",
     "aero_forces",
+    "aero_forces_at_mach",
     "alpha_limits",
 ]
 
@@ -274,8 +275,13 @@ def aero_forces(ac, y, v, alpha):
 
     Eqs. (5), (40), (41): L = q S CLa alpha, D = q S (CD0 + CLa alpha^2).
     """
+    return aero_forces_at_mach(ac, y, v, v / ac[0][P_A0], alpha)
+
+
+@njit(nrt=False)
+def aero_forces_at_mach(ac, y, v, mach, alpha):
+    """:func:`aero_forces` with the Mach number v / a0 given (the dynamics need it anyway)."""
     p = ac[0]
-    mach = v / p[P_A0]
     qs = 0.5 * density(ac, y) * v * v * p[P_WING_AREA]
     cla = lift_slope(ac, mach)
     lift = qs * cla * alpha

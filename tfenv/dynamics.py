@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 from tfenv._jit import njit
-from tfenv.aircraft import P_A0, P_GRAVITY, P_MACH_MAX, P_MASS, aero_forces, max_thrust
+from tfenv.aircraft import P_A0, P_GRAVITY, P_MACH_MAX, P_MASS, aero_forces_at_mach, max_thrust
 from tfenv.cost import deviation_rate
 from tfenv.terrain import terrain_eval, terrain_eval_from, terrain_piece
 
@@ -75,8 +75,9 @@ def _derivatives(ac, y, v, gamma, alpha, cos_alpha, sin_alpha, eta):
     p = ac[0]
     m = p[P_MASS]
     g = p[P_GRAVITY]
-    thrust = eta * max_thrust(ac, v / p[P_A0], y)  # Eq. (6)
-    lift, drag = aero_forces(ac, y, v, alpha)  # Eqs. (5), (40)-(41)
+    mach = v / p[P_A0]
+    thrust = eta * max_thrust(ac, mach, y)  # Eq. (6)
+    lift, drag = aero_forces_at_mach(ac, y, v, mach, alpha)  # Eqs. (5), (40)-(41)
     sg = math.sin(gamma)
     cg = math.cos(gamma)
     return (
