@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from pathlib import Path
 
@@ -144,8 +145,11 @@ def test_bad_input(tmp_path, capsys, argv, message):
     assert message in capsys.readouterr().err
 
 
+@pytest.mark.skipif(importlib.util.find_spec("rl_zoo3") is None,
+                    reason="rl_zoo3 is not installed (pip install -e '.[zoo]')")
 def test_rl_zoo_starts_with_our_hyperparams(tmp_path):
-    pytest.importorskip("rl_zoo3")
+    # find_spec, not importorskip: importing rl_zoo3 here would patch gymnasium in this process
+    # (it adds TimeLimit.truncated infos) and change what later tests see.
     import subprocess
     import sys
 
