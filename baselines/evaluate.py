@@ -131,7 +131,8 @@ def solution_key(env) -> str:
     cm = base.cost_model
     text = json.dumps([base.terrain.fingerprint(), base.scenario.name,
                        base.scenario.initial_altitude_ft, base.scenario.initial_speed_fps,
-                       float(cm.phi), float(cm.length_scale_ft)])
+                       float(cm.phi), float(cm.length_scale_ft),
+                       _optimal_module().solver_fingerprint()])
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
@@ -141,8 +142,9 @@ _SOLUTIONS: dict[str, object] = {}
 def optimal_solution(env, cache_dir=None):
     """The optimizer's solution for ``env``'s scenario, phi and ell; cached by content hash.
 
-    The key hashes the terrain's fingerprint, the scenario (name and initial state), phi and
-    ell; solutions live in ``cache_dir/optimal-<key>.npz/.json`` and in memory.
+    The key hashes the terrain's fingerprint, the scenario (name and initial state), phi, ell
+    and :func:`optimal.solver_fingerprint` (so a changed solver or model solves again);
+    solutions live in ``cache_dir/optimal-<key>.npz/.json`` and in memory.
 
     Raises
     ------

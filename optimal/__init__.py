@@ -8,11 +8,31 @@ Eq. (37)) and SQP over the spline nodes and the throttle schedule, on the very m
 
 from __future__ import annotations
 
+import functools
+import hashlib
+from pathlib import Path
+
 from optimal.result import OptimalResult, load_result
 from optimal.solver import OBJECTIVES, THROTTLE_MODES, Tolerances, solve
 
 __all__ = ["solve", "OptimalResult", "load_result", "OptimalPolicy", "OBJECTIVES",
-           "THROTTLE_MODES", "Tolerances"]
+           "THROTTLE_MODES", "Tolerances", "solver_fingerprint"]
+
+
+@functools.lru_cache(maxsize=1)
+def solver_fingerprint() -> str:
+    """SHA-256 of the solver's and the model's source files.
+
+    A cache of solutions keyed on it is invalidated by any change to the optimizer or to the
+    tfenv model it solves, so a stale optimum is never scored against.
+    """
+    digest = hashlib.sha256()
+    for package in ("optimal", "tfenv"):
+        root = Path(__file__).resolve().parent.parent / package
+        for path in sorted(root.glob("*.py")):
+            digest.update(path.name.encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
 
 
 def __getattr__(name):

@@ -73,3 +73,17 @@ def test_test_split_scenarios():
 def test_bad_input(tmp_path, capsys, argv, message):
     assert main(["evaluate", *argv, "--out", str(tmp_path)]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_solution_cache_key_changes_with_the_solver(monkeypatch):
+    import gymnasium as gym
+
+    import optimal
+    from baselines.evaluate import solution_key
+
+    env = gym.make("TerrainFollow-v0")
+    before = solution_key(env)
+    assert solution_key(gym.make("TerrainFollow-v0")) == before
+    assert solution_key(gym.make("TerrainFollow-v0", length_scale_ft=1.0)) != before
+    monkeypatch.setattr(optimal, "solver_fingerprint", lambda: "a-changed-solver")
+    assert solution_key(env) != before
