@@ -258,7 +258,7 @@ def _bracket(grid, value):
     return lo, (value - grid[lo]) / (grid[lo + 1] - grid[lo])
 
 
-@njit(nrt=False)
+@njit(nrt=False, inline="always")
 def max_thrust(ac, mach, y):
     """Scaled maximum thrust k Tmax(M, y) [lbf], Eq. (6): bilinear, clamped at the table edges."""
     i, wm = _bracket(ac[3], mach)
@@ -278,7 +278,7 @@ def aero_forces(ac, y, v, alpha):
     return aero_forces_at_mach(ac, y, v, v / ac[0][P_A0], alpha)
 
 
-@njit(nrt=False)
+@njit(nrt=False, inline="always")
 def aero_forces_at_mach(ac, y, v, mach, alpha):
     """:func:`aero_forces` with the Mach number v / a0 given (the dynamics need it anyway)."""
     p = ac[0]

@@ -69,7 +69,7 @@ def derivatives(ac, y, v, gamma, alpha, eta):
     return _derivatives(ac, y, v, gamma, alpha, math.cos(alpha), math.sin(alpha), eta)
 
 
-@njit(nrt=False)
+@njit(nrt=False, inline="always")
 def _derivatives(ac, y, v, gamma, alpha, cos_alpha, sin_alpha, eta):
     """:func:`derivatives` with cos(alpha) and sin(alpha) given (alpha is held over a step)."""
     p = ac[0]
@@ -88,7 +88,7 @@ def _derivatives(ac, y, v, gamma, alpha, cos_alpha, sin_alpha, eta):
     )
 
 
-@njit(nrt=False)
+@njit(nrt=False, inline="always")
 def _rates(ac, ta, phi, ell, y, x, v, gamma, alpha, cos_alpha, sin_alpha, eta, piece):
     """The rates of (y, x, v, gamma, dev) and the terrain piece of x (search from ``piece``)."""
     dy, dx, dv, dgamma = _derivatives(ac, y, v, gamma, alpha, cos_alpha, sin_alpha, eta)

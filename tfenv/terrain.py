@@ -59,7 +59,7 @@ def terrain_eval(ta, x):
     return _eval_piece(ta, x, _find_piece(knots, x, 0, n - 1))
 
 
-@njit(nrt=False)
+@njit(nrt=False, inline="always")
 def terrain_eval_from(ta, x, hint):
     """:func:`terrain_eval` searching the spline piece from ``hint``; also returns the piece.
 
