@@ -158,7 +158,7 @@ def test_rl_zoo_starts_with_our_hyperparams(tmp_path):
         [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "TerrainFollow-v0",
          "--gym-packages", "tfenv", "--conf-file", str(conf), "-n", "256", "--log-folder",
          str(tmp_path / "zoo"), "--eval-freq", "-1"],
-        capture_output=True, text=True, timeout=300)
+        capture_output=True, text=True, timeout=900)  # a cold Numba cache compiles every kernel
     assert result.returncode == 0, result.stderr[-2000:]
 
 
