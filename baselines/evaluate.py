@@ -88,7 +88,11 @@ def episode_metrics(trajectory, env, actions=None, optimal_cost: float | None = 
     dt = np.diff(a["time_s"])
     arrived = trajectory.event == "arrived"
     cost = trajectory.cost
-    score = (optimal_cost / cost if arrived and optimal_cost is not None and cost > 0
+    # The environment's own price of an arrival: J plus the terminal penalty for missing the
+    # terminal conditions (zero within tolerance), so that an arrival at the wrong speed is not
+    # scored as if it had solved the problem.
+    priced = cost + trajectory.terminal_penalty
+    score = (optimal_cost / priced if arrived and optimal_cost is not None and priced > 0
              else (0.0 if optimal_cost is not None else None))
     acts = np.asarray(actions) if actions is not None and len(actions) else np.zeros((0, 2))
     return {

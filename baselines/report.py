@@ -342,7 +342,9 @@ def build_report(eval_dir, out_dir=None, runs=(), title: str = "tfenv benchmark 
     if notes:
         md += [notes, ""]
     n_seeds = {r["policy"]: len({x["seed"] for x in ok if x["policy"] == r["policy"]}) for r in rows}
-    md += [f"Score: **{score_name}** for an arrival, 0 for any other end"
+    md += [f"Score: **{score_name}** for an arrival, with J including the terminal penalty for "
+           "missing the terminal conditions (zero within Mach 0.01, 1 deg, 10 ft), 0 for any "
+           "other end"
            + ("" if score_name == "J*/J" else " (the optimum is unavailable, so the classical "
               "controller's J is the reference)") + ". Every policy flies the plain environment "
            "(phi 0.5, ell 30 ft) deterministically: one episode per seed and scenario. "

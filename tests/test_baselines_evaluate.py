@@ -87,3 +87,21 @@ def test_solution_cache_key_changes_with_the_solver(monkeypatch):
     assert solution_key(gym.make("TerrainFollow-v0", length_scale_ft=1.0)) != before
     monkeypatch.setattr(optimal, "solver_fingerprint", lambda: "a-changed-solver")
     assert solution_key(env) != before
+
+
+def test_an_arrival_that_misses_the_terminal_conditions_is_priced_with_its_penalty():
+    import dataclasses
+
+    import gymnasium as gym
+
+    from baselines.classical import ClassicalController
+    from baselines.evaluate import episode_metrics
+    from baselines.rollout import rollout
+
+    env = gym.make("TerrainFollow-v0")
+    trajectory = rollout(env, ClassicalController(), seed=0)
+    clean = episode_metrics(trajectory, env, optimal_cost=30.0)
+    assert clean["normalized_score"] == pytest.approx(30.0 / trajectory.cost)
+    missed = dataclasses.replace(trajectory, terminal_penalty=100.0)
+    priced = episode_metrics(missed, env, optimal_cost=30.0)
+    assert priced["normalized_score"] == pytest.approx(30.0 / (trajectory.cost + 100.0))
