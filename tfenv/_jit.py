@@ -77,9 +77,10 @@ def njit(*args, nrt: bool = True, **kwargs):
     :mod:`tfenv.dynamics`, :mod:`tfenv.observation`, :mod:`tfenv.stepper`, :mod:`tfenv.vector`)
     use it: they only read and write arrays that their caller owns and never allocate one, so
     reference counts buy nothing there, and with them every call of a kernel that takes arrays
-    (an ``ac`` tuple alone is six) did an atomic increment and decrement per array, about 40% of
-    the environment step (docs/performance.md). A kernel that allocates or returns a new array
-    needs the runtime (Numba refuses to compile it with ``nrt=False``).
+    (an ``ac`` tuple alone is six) did an atomic increment and decrement per array: a third of
+    the step's ``perf`` samples; without them the step ran 1.7-1.9x faster
+    (docs/performance.md). A kernel that allocates or returns a new array needs the runtime
+    (Numba refuses to compile it with ``nrt=False``).
     """
     kwargs.setdefault("cache", True)
     kwargs.setdefault("nogil", True)
