@@ -154,7 +154,8 @@ def main(argv=None) -> int:
           f"n in [{r['load_factor_g'].min():.2f}, {r['load_factor_g'].max():.2f}] g")
     for i in range(0, r["x_ft"].size, max(1, r["x_ft"].size // 50)):
         print(f"x {r['x_ft'][i]:8.0f} ft  y-F {r['altitude_ft'][i] - r['reference_altitude_ft'][i]:7.1f} ft"
-              f"  M {r['speed_fps'][i] / 1114.9:.3f}  eta {r['throttle'][i]:.2f}  n {r['load_factor_g'][i]:6.2f}")
+              f"  M {r['speed_fps'][i] / 1114.9:.3f}  eta {r['throttle'][i]:.2f}"
+              f"  n {r['load_factor_g'][i]:6.2f}")
     return 0
 
 

@@ -330,8 +330,8 @@ class _Stagnation:
     t_f settled to 1e-6 s by iteration ~60, but no iterate met both tests within 200; paper-1
     needed ~130). An iterate is feasible when every constraint row holds within
     ``_STALL_FEASIBILITY`` (scaled rows: 1e-3 ft/s of v(Xf), 1e-5 rad of alpha, 1e-3 ft of
-    y - F, far inside :class:`Tolerances`); the run stops when the best feasible objective has improved by less than
-    ``_STALL_RTOL`` of itself over the last ``_STALL_WINDOW`` iterations.
+    y - F, far inside :class:`Tolerances`); the run stops when the best feasible objective has
+    improved by less than ``_STALL_RTOL`` of itself over the last ``_STALL_WINDOW`` iterations.
     """
 
     def __init__(self, problem, scale, rtol):
