@@ -73,6 +73,10 @@ class TrainSettings:
     """Continue from the run directory's last checkpoint."""
     progress_bar: bool = False
     """Show SB3's progress bar."""
+    vec_env: str = "dummy"
+    """Training environments: ``dummy`` (SB3's DummyVecEnv of single envs, with the zoo
+    ``env_wrapper`` aids) or ``native`` (tfenv's batched vector env through
+    :func:`baselines.vec_env.make_sb3_vec_env`; per-episode wrappers cannot run there)."""
     torch_threads: int = 1
     """``torch.set_num_threads``: 1 keeps runs reproducible and leaves cores to others."""
 
@@ -150,16 +154,42 @@ def _algo_kwargs(params: dict) -> dict:
 
 
 # ---------------------------------------------------------------- environments
-def make_train_env(env_id: str, params: dict, seed: int, monitor_dir=None):
-    """The vectorized, normalized training environment of the hyperparameters."""
+VEC_ENVS = ("dummy", "native")
+
+
+def make_train_env(env_id: str, params: dict, seed: int, monitor_dir=None, vec_env: str = "dummy"):
+    """The vectorized, normalized training environment of the hyperparameters.
+
+    ``vec_env="native"`` steps all ``n_envs`` aircraft in tfenv's batched vector env; it refuses
+    hyperparameters with ``env_wrapper`` entries (the aids wrap single environments).
+    """
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    venv = make_vec_env(env_id, n_envs=int(params.get("n_envs", 1)), seed=seed,
-                        env_kwargs=dict(params.get("env_kwargs") or {}),
-                        wrapper_class=_wrapper_chain(params.get("env_wrapper") or []),
-                        monitor_dir=None if monitor_dir is None else str(monitor_dir),
-                        vec_env_cls=DummyVecEnv)
+    if vec_env not in VEC_ENVS:
+        raise UserError(f"unknown vec env {vec_env!r}; choose one of {', '.join(VEC_ENVS)}")
+    n_envs = int(params.get("n_envs", 1))
+    env_kwargs = dict(params.get("env_kwargs") or {})
+    if vec_env == "native":
+        wrappers = params.get("env_wrapper") or []
+        if wrappers:
+            raise UserError(
+                f"--vec-env native cannot apply the env_wrapper entries {wrappers}: they wrap single "
+                "environments; use --vec-env dummy or a hyperparameter file without env_wrapper")
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        from baselines.vec_env import make_sb3_vec_env
+
+        venv = make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, monitor=False, **env_kwargs)
+        if monitor_dir is not None:
+            Path(monitor_dir).mkdir(parents=True, exist_ok=True)
+        venv = VecMonitor(venv, filename=None if monitor_dir is None
+                          else str(Path(monitor_dir) / "monitor.csv"))
+    else:
+        venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs,
+                            wrapper_class=_wrapper_chain(params.get("env_wrapper") or []),
+                            monitor_dir=None if monitor_dir is None else str(monitor_dir),
+                            vec_env_cls=DummyVecEnv)
     norm = _normalize_kwargs(params.get("normalize"))
     if norm is not None:
         venv = VecNormalize(venv, **norm)
@@ -430,7 +460,8 @@ def train(settings: TrainSettings) -> Path:
         state = json.loads((ckpt / "state.json").read_text())
         model, vecnorm = _load_model(settings.algo, ckpt / "model.zip", ckpt / "vecnormalize.pkl")
         venv = make_train_env(settings.env_id, params, seed=settings.seed + state["steps"],
-                              monitor_dir=run_dir / "monitor" / f"from{state['steps']}")
+                              monitor_dir=run_dir / "monitor" / f"from{state['steps']}",
+                              vec_env=settings.vec_env)
         if vecnorm is not None:
             vecnorm.set_venv(venv.venv if isinstance(venv, VecNormalize) else venv)
             venv = vecnorm
@@ -443,7 +474,7 @@ def train(settings: TrainSettings) -> Path:
             shutil.rmtree(run_dir / "checkpoint")
         state = {"steps": 0, "wall_time_s": 0.0, "curve": []}
         venv = make_train_env(settings.env_id, params, seed=settings.seed,
-                              monitor_dir=run_dir / "monitor" / "from0")
+                              monitor_dir=run_dir / "monitor" / "from0", vec_env=settings.vec_env)
         model = algo_cls(params.get("policy", "MlpPolicy"), venv, seed=settings.seed, device="cpu",
                          tensorboard_log=str(run_dir / "tb"), verbose=0, **_algo_kwargs(params))
     if settings.aid == "residual" and not resuming:
@@ -482,6 +513,8 @@ def add_parser(subparsers):
     parser.add_argument("--checkpoint-freq", type=int, default=50_000)
     parser.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     parser.add_argument("--progress-bar", action=argparse_bool(), default=False)
+    parser.add_argument("--vec-env", default="dummy", choices=VEC_ENVS,
+                        help="dummy: SB3 DummyVecEnv with the aids; native: tfenv's batched env")
     parser.set_defaults(func=run)
     return parser
 
@@ -497,7 +530,7 @@ def run(args) -> int:
                              timesteps=args.timesteps, out=args.out, name=args.name,
                              hyperparams=args.hyperparams, eval_freq=args.eval_freq,
                              checkpoint_freq=args.checkpoint_freq, resume=args.resume,
-                             progress_bar=args.progress_bar)
+                             progress_bar=args.progress_bar, vec_env=args.vec_env)
     run_dir = train(settings)
     done = json.loads((run_dir / "done.json").read_text())
     curve = json.loads((run_dir / "learning_curve.json").read_text())

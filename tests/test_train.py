@@ -171,3 +171,20 @@ def test_behaviour_cloning_aid(tmp_path):
                                   hyperparams=str(path), eval_freq=0, checkpoint_freq=0))
     assert run_dir.name == "ppo-bc-seed0"
     assert json.loads((run_dir / "learning_curve.json").read_text())[-1]["steps"] >= 128
+
+
+def test_native_vector_env_trains_and_refuses_single_env_wrappers(tmp_path, capsys):
+    path = small_hyperparams(tmp_path, "ppo")
+    table = yaml.safe_load(path.read_text())
+    table["TerrainFollow-v0"].pop("env_wrapper")  # the aids wrap single envs
+    plain = tmp_path / "plain.yml"
+    plain.write_text(yaml.safe_dump(table))
+    code = main(["train", "--algo", "ppo", "--seed", "0", "--timesteps", "256", "--out",
+                 str(tmp_path), "--hyperparams", str(plain), "--vec-env", "native",
+                 "--eval-freq", "0"])
+    assert code == 0
+    done = json.loads((tmp_path / "ppo-none-seed0" / "done.json").read_text())
+    assert done["steps"] >= 256
+    assert main(["train", "--algo", "ppo", "--out", str(tmp_path / "w"), "--hyperparams",
+                 str(path), "--vec-env", "native"]) == 2
+    assert "env_wrapper" in capsys.readouterr().err
