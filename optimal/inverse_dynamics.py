@@ -36,6 +36,7 @@ from numba import njit as _numba_njit
 from numba import prange
 
 from tfenv._jit import njit
+from tfenv._search import find_interval
 from tfenv.aircraft import P_A0, P_GRAVITY, P_MASS, P_WING_AREA, alpha_limits, density, lift_slope, max_thrust
 from tfenv.cost import running_cost_rate
 from tfenv.dynamics import derivatives
@@ -76,15 +77,7 @@ def spline_eval(knots, coeffs, x):
     elif x >= knots[n - 1]:
         i = n - 2
     else:
-        lo = 0
-        hi = n - 1
-        while hi - lo > 1:
-            mid = (lo + hi) >> 1
-            if knots[mid] <= x:
-                lo = mid
-            else:
-                hi = mid
-        i = lo
+        i = find_interval(knots, x, 0, n - 1)
     s = x - knots[i]
     c0 = coeffs[i, 0]
     c1 = coeffs[i, 1]
@@ -196,6 +189,24 @@ def _rates(ac, ta, knots, coeffs, phi, ell, x, v, eta, alpha_guess, brake):
     return vdot * dtdx, dtdx, running_cost_rate(d, phi, ell) * dtdx, alpha, z, gamma, d, w
 
 
+
+@njit
+def _store(ac, record, i, rates, v, t, eta, cost, brake):
+    """Row i of the record: the state, controls and alpha limits at a grid point."""
+    lo, hi = alpha_limits(ac, rates[4], max(v, SPEED_FLOOR_FPS))
+    record[i, R_ALPHA] = rates[3]
+    record[i, R_ALPHA_LO] = lo
+    record[i, R_ALPHA_HI] = hi
+    record[i, R_V] = v
+    record[i, R_T] = t
+    record[i, R_ETA] = eta
+    record[i, R_Z] = rates[4]
+    record[i, R_GAMMA] = rates[5]
+    record[i, R_J] = cost
+    record[i, R_D] = rates[6]
+    record[i, R_BRAKE] = brake
+    record[i, R_CHATTER_HIGH] = rates[7]
+
 @njit
 def fly_path(ac, ta, knots, coeffs, tx, tv, phi, ell, v0, xg, record, chatter=0.0):
     """Integrate V, t and J along the grid ``xg`` for the path (knots, coeffs) and throttle.
@@ -244,19 +255,7 @@ def fly_path(ac, ta, knots, coeffs, tx, tv, phi, ell, v0, xg, record, chatter=0.
             k1 = _rates(ac, ta, knots, coeffs, phi, ell, a, v, e1, alpha, chatter * (1.0 - e1))
             alpha = k1[3]
             if first:
-                lo, hi = alpha_limits(ac, k1[4], max(v, SPEED_FLOOR_FPS))
-                record[i, R_ALPHA] = k1[3]
-                record[i, R_ALPHA_LO] = lo
-                record[i, R_ALPHA_HI] = hi
-                record[i, R_V] = v
-                record[i, R_T] = t
-                record[i, R_ETA] = e1
-                record[i, R_Z] = k1[4]
-                record[i, R_GAMMA] = k1[5]
-                record[i, R_J] = cost
-                record[i, R_D] = k1[6]
-                record[i, R_BRAKE] = chatter * (1.0 - e1)
-                record[i, R_CHATTER_HIGH] = k1[7]
+                _store(ac, record, i, k1, v, t, e1, cost, chatter * (1.0 - e1))
                 first = False
             k2 = _rates(ac, ta, knots, coeffs, phi, ell, a + hh, v + hh * k1[0], em, alpha,
                         chatter * (1.0 - em))
@@ -275,20 +274,7 @@ def fly_path(ac, ta, knots, coeffs, tx, tv, phi, ell, v0, xg, record, chatter=0.
         k += 1
     ee = _throttle_piece(tx, tv, k, xe)
     ke = _rates(ac, ta, knots, coeffs, phi, ell, xe, v, ee, alpha, chatter * (1.0 - ee))
-    lo, hi = alpha_limits(ac, ke[4], max(v, SPEED_FLOOR_FPS))
-    j = npts - 1
-    record[j, R_ALPHA] = ke[3]
-    record[j, R_ALPHA_LO] = lo
-    record[j, R_ALPHA_HI] = hi
-    record[j, R_V] = v
-    record[j, R_T] = t
-    record[j, R_ETA] = ee
-    record[j, R_Z] = ke[4]
-    record[j, R_GAMMA] = ke[5]
-    record[j, R_J] = cost
-    record[j, R_D] = ke[6]
-    record[j, R_BRAKE] = chatter * (1.0 - ee)
-    record[j, R_CHATTER_HIGH] = ke[7]
+    _store(ac, record, npts - 1, ke, v, t, ee, cost, chatter * (1.0 - ee))
     return cost, t, v
 
 

@@ -23,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 
 from tfenv._jit import njit
+from tfenv._search import find_interval
 
 __all__ = [
     "Aircraft",
@@ -247,14 +248,7 @@ def _bracket(grid, value):
         return 0, 0.0
     if value >= grid[n - 1]:
         return n - 2, 1.0
-    lo = 0
-    hi = n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) >> 1
-        if grid[mid] <= value:
-            lo = mid
-        else:
-            hi = mid
+    lo = find_interval(grid, value, 0, n - 1)
     return lo, (value - grid[lo]) / (grid[lo + 1] - grid[lo])
 
 

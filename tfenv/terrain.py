@@ -24,6 +24,7 @@ import numpy as np
 from scipy.linalg import solve_banded
 
 from tfenv._jit import njit
+from tfenv._search import find_interval
 
 __all__ = [
     "Terrain",
@@ -56,7 +57,7 @@ def terrain_eval(ta, x):
     n = knots.shape[0]
     if x < knots[0] or x > knots[n - 1]:
         return _eval_piece(ta, x, 0)
-    return _eval_piece(ta, x, _find_piece(knots, x, 0, n - 1))
+    return _eval_piece(ta, x, find_interval(knots, x, 0, n - 1))
 
 
 @njit(nrt=False, inline="always")
@@ -82,9 +83,9 @@ def terrain_eval_from(ta, x, hint):
         lo += 1  # knots[lo] <= x
         if lo == n - 2 or x < knots[lo + 1]:
             return _with_piece(_eval_piece(ta, x, lo), lo)
-        i = _find_piece(knots, x, lo + 1, n - 1)
+        i = find_interval(knots, x, lo + 1, n - 1)
     else:
-        i = _find_piece(knots, x, 0, lo)
+        i = find_interval(knots, x, 0, lo)
     return _with_piece(_eval_piece(ta, x, i), i)
 
 
@@ -98,25 +99,12 @@ def terrain_piece(ta, x):
         return 0
     if x > knots[n - 1]:
         return n - 2
-    return _find_piece(knots, x, 0, n - 1)
+    return find_interval(knots, x, 0, n - 1)
 
 
 @njit(nrt=False)
 def _with_piece(values, i):
     return values[0], values[1], values[2], i
-
-
-@njit(nrt=False)
-def _find_piece(knots, x, lo, hi):
-    """The largest i in [lo, hi - 1] with knots[i] <= x, for knots[lo] <= x <= knots[-1] and
-    x < knots[hi] or hi = n - 1 (binary search): the piece of x."""
-    while hi - lo > 1:
-        mid = (lo + hi) >> 1
-        if knots[mid] <= x:
-            lo = mid
-        else:
-            hi = mid
-    return lo
 
 
 @njit(nrt=False)
