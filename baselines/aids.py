@@ -24,7 +24,7 @@ import numpy as np
 
 from baselines.classical import ClassicalController
 
-__all__ = ["RandomStarts", "ResidualClassical", "ResidualPolicy", "AIDS", "pretrain_bc"]
+__all__ = ["RandomStarts", "BatchRandomStarts", "draw_starts", "ResidualClassical", "ResidualPolicy", "AIDS", "pretrain_bc"]
 
 # Aid name -> env_wrapper entries appended to the hyperparameter file's (zoo format).
 AIDS = {
@@ -63,13 +63,45 @@ class RandomStarts(gym.Wrapper):
             self._rng = np.random.default_rng(seed)
         options = dict(options or {})
         if not options:
-            base = self.env.unwrapped
-            height = float(self._rng.uniform(*self.height_above_reference_ft))
-            options = {"initial_mach": float(self._rng.uniform(*self.mach))}
-            # A random-terrain env draws its terrain inside reset: keep its own F(0) start there.
-            if not getattr(base, "random_terrain", False):
-                options["initial_altitude_ft"] = base.reference_altitude_ft(0.0) + height
+            options = {key: float(value) for key, value in
+                       draw_starts(self._rng, self.env.unwrapped, self.height_above_reference_ft,
+                                   self.mach, size=None).items()}
         return self.env.reset(seed=seed, options=options)
+
+
+def draw_starts(rng: np.random.Generator, base, height_above_reference_ft, mach, size):
+    """Reset options of random starts: ``initial_mach`` and (fixed terrain) ``initial_altitude_ft``.
+
+    ``base`` is a :class:`tfenv.env.TerrainFollowEnv` or a
+    :class:`tfenv.vector.TerrainFollowVectorEnv` (its F(0) and ``random_terrain``); ``size``
+    None draws one start, an int an array of that many.
+    """
+    height = rng.uniform(*height_above_reference_ft, size=size)
+    options = {"initial_mach": rng.uniform(*mach, size=size)}
+    # A random-terrain env draws its terrain inside reset: keep its own F(0) start there.
+    if not getattr(base, "random_terrain", False):
+        options["initial_altitude_ft"] = base.reference_altitude_ft(0.0) + height
+    return options
+
+
+class BatchRandomStarts:
+    """:class:`RandomStarts` for the batched environment: the options of every reset.
+
+    Given to :class:`baselines.vec_env.TerrainFollowSB3VecEnv` as ``start_options``; called with
+    the batched environment and the reset mask, it draws one start per sub-environment from the
+    same box as :class:`RandomStarts` (one generator for the batch, so the starts are not those
+    of N wrapped single environments, but as random and as reproducible).
+    """
+
+    def __init__(self, height_above_reference_ft=(0.0, 300.0), mach=(0.5, 1.45),
+                 seed: int | None = None):
+        self.height_above_reference_ft = tuple(float(v) for v in height_above_reference_ft)
+        self.mach = tuple(float(v) for v in mach)
+        self._rng = np.random.default_rng(seed)
+
+    def __call__(self, venv, mask: np.ndarray) -> dict:
+        return draw_starts(self._rng, venv, self.height_above_reference_ft, self.mach,
+                           size=venv.num_envs)
 
 
 def classical_for(env) -> ClassicalController:

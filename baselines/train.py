@@ -157,11 +157,35 @@ def _algo_kwargs(params: dict) -> dict:
 VEC_ENVS = ("dummy", "native")
 
 
+def _native_starts(entries, seed: int):
+    """The batched form of the ``env_wrapper`` entries, for ``--vec-env native``.
+
+    Only :class:`baselines.aids.RandomStarts` has one (:class:`baselines.aids.BatchRandomStarts`);
+    any other wrapper wraps single environments and is refused.
+    """
+    from baselines.aids import BatchRandomStarts
+
+    starts = None
+    others = []
+    for entry in entries:
+        name, kwargs = (entry, {}) if isinstance(entry, str) else next(iter(entry.items()))
+        if name == "baselines.aids.RandomStarts" and starts is None:
+            starts = BatchRandomStarts(**{"seed": seed, **dict(kwargs or {})})
+        else:
+            others.append(name)
+    if others:
+        raise UserError(
+            f"--vec-env native cannot apply the env_wrapper entries {others}: they wrap single "
+            "environments (only baselines.aids.RandomStarts has a batched form); use --vec-env "
+            "dummy or a hyperparameter file without them")
+    return starts
+
+
 def make_train_env(env_id: str, params: dict, seed: int, monitor_dir=None, vec_env: str = "dummy"):
     """The vectorized, normalized training environment of the hyperparameters.
 
-    ``vec_env="native"`` steps all ``n_envs`` aircraft in tfenv's batched vector env; it refuses
-    hyperparameters with ``env_wrapper`` entries (the aids wrap single environments).
+    ``vec_env="native"`` steps all ``n_envs`` aircraft in tfenv's batched vector env; of the
+    ``env_wrapper`` entries it applies ``RandomStarts`` (batched) and refuses the others.
     """
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
@@ -171,16 +195,13 @@ def make_train_env(env_id: str, params: dict, seed: int, monitor_dir=None, vec_e
     n_envs = int(params.get("n_envs", 1))
     env_kwargs = dict(params.get("env_kwargs") or {})
     if vec_env == "native":
-        wrappers = params.get("env_wrapper") or []
-        if wrappers:
-            raise UserError(
-                f"--vec-env native cannot apply the env_wrapper entries {wrappers}: they wrap single "
-                "environments; use --vec-env dummy or a hyperparameter file without env_wrapper")
+        start_options = _native_starts(params.get("env_wrapper") or [], seed)
         from stable_baselines3.common.vec_env import VecMonitor
 
         from baselines.vec_env import make_sb3_vec_env
 
-        venv = make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, monitor=False, **env_kwargs)
+        venv = make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, monitor=False,
+                                start_options=start_options, **env_kwargs)
         if monitor_dir is not None:
             Path(monitor_dir).mkdir(parents=True, exist_ok=True)
         venv = VecMonitor(venv, filename=None if monitor_dir is None

@@ -46,13 +46,20 @@ class TerrainFollowSB3VecEnv(VecEnv):
     ----------
     venv : TerrainFollowVectorEnv
         The batched environment, in its default ``NEXT_STEP`` autoreset mode.
+    start_options : callable, optional
+        ``start_options(venv, mask) -> dict``: the reset options (numbers or arrays of shape
+        (N,), see :meth:`TerrainFollowVectorEnv.reset`) of every reset of the sub-environments
+        of ``mask``, e.g. :class:`baselines.aids.BatchRandomStarts`; None: the scenario's start.
     """
 
-    def __init__(self, venv: TerrainFollowVectorEnv):
+    def __init__(self, venv: TerrainFollowVectorEnv, start_options=None):
         venv = venv.unwrapped
         if not isinstance(venv, TerrainFollowVectorEnv):
             raise TypeError(f"expected a TerrainFollowVectorEnv, got {type(venv).__name__}")
+        if start_options is not None and not callable(start_options):
+            raise TypeError(f"start_options must be callable, got {type(start_options).__name__}")
         self.venv = venv
+        self.start_options = start_options
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
         self.metadata = venv.metadata
         self._actions: np.ndarray | None = None
@@ -63,6 +70,9 @@ class TerrainFollowSB3VecEnv(VecEnv):
         if any(o != options for o in self._options):
             raise NotImplementedError("TerrainFollowSB3VecEnv takes the same reset options for all "
                                       "sub-environments")
+        options = dict(options or {})
+        if self.start_options is not None and not options:
+            options = self.start_options(self.venv, np.ones(self.num_envs, bool))
         obs, info = self.venv.reset(seed=list(self._seeds), options=options or None)
         self.reset_infos = self._split(info)
         self._reset_seeds()
@@ -82,10 +92,12 @@ class TerrainFollowSB3VecEnv(VecEnv):
         if dones.any():
             for i in np.flatnonzero(dones):
                 infos[i]["terminal_observation"] = obs[i].copy()
-            first, reset_info = self.venv.reset(options={"reset_mask": dones})
+            options = {} if self.start_options is None else self.start_options(self.venv, dones)
+            first, reset_info = self.venv.reset(options={**options, "reset_mask": dones})
             obs[dones] = first[dones]
-            for i, item in zip(np.flatnonzero(dones), self._split(reset_info)):
-                self.reset_infos[i] = item
+            reset_infos = self._split(reset_info)
+            for i in np.flatnonzero(dones):
+                self.reset_infos[i] = reset_infos[i]
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
@@ -129,7 +141,7 @@ class TerrainFollowSB3VecEnv(VecEnv):
 
 
 def make_sb3_vec_env(env_id: str = "TerrainFollow-v0", n_envs: int = 8, seed: int | None = None,
-                     monitor: bool = True, **env_kwargs) -> VecEnv:
+                     monitor: bool = True, start_options=None, **env_kwargs) -> VecEnv:
     """An SB3 ``VecEnv`` of ``n_envs`` batched aircraft, ready for ``PPO(..., env)``.
 
     Parameters
@@ -143,12 +155,14 @@ def make_sb3_vec_env(env_id: str = "TerrainFollow-v0", n_envs: int = 8, seed: in
         ``make_vec_env``).
     monitor : bool
         Wrap in ``VecMonitor`` so that SB3 logs episode returns and lengths.
+    start_options : callable, optional
+        Reset options of every reset (see :class:`TerrainFollowSB3VecEnv`).
     **env_kwargs
         Keyword arguments of :class:`tfenv.env.TerrainFollowEnv`, and ``max_episode_steps``.
     """
     venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
                         **env_kwargs)
-    env: VecEnv = TerrainFollowSB3VecEnv(venv)
+    env: VecEnv = TerrainFollowSB3VecEnv(venv, start_options=start_options)
     if seed is not None:
         env.seed(seed)
     if monitor:

@@ -6,6 +6,8 @@ import importlib.util
 import json
 from pathlib import Path
 
+import gymnasium as gym
+import numpy as np
 import pytest
 import yaml
 
@@ -173,18 +175,38 @@ def test_behaviour_cloning_aid(tmp_path):
     assert json.loads((run_dir / "learning_curve.json").read_text())[-1]["steps"] >= 128
 
 
-def test_native_vector_env_trains_and_refuses_single_env_wrappers(tmp_path, capsys):
-    path = small_hyperparams(tmp_path, "ppo")
-    table = yaml.safe_load(path.read_text())
-    table["TerrainFollow-v0"].pop("env_wrapper")  # the aids wrap single envs
-    plain = tmp_path / "plain.yml"
-    plain.write_text(yaml.safe_dump(table))
+def test_native_vector_env_trains_with_random_starts_and_refuses_other_wrappers(tmp_path, capsys):
+    path = small_hyperparams(tmp_path, "ppo")  # its env_wrapper: RandomStarts, batched natively
     code = main(["train", "--algo", "ppo", "--seed", "0", "--timesteps", "256", "--out",
-                 str(tmp_path), "--hyperparams", str(plain), "--vec-env", "native",
+                 str(tmp_path), "--hyperparams", str(path), "--vec-env", "native",
                  "--eval-freq", "0"])
     assert code == 0
     done = json.loads((tmp_path / "ppo-none-seed0" / "done.json").read_text())
     assert done["steps"] >= 256
-    assert main(["train", "--algo", "ppo", "--out", str(tmp_path / "w"), "--hyperparams",
-                 str(path), "--vec-env", "native"]) == 2
-    assert "env_wrapper" in capsys.readouterr().err
+    assert main(["train", "--algo", "ppo", "--aid", "residual", "--out", str(tmp_path / "w"),
+                 "--hyperparams", str(path), "--vec-env", "native"]) == 2
+    err = capsys.readouterr().err
+    assert "ResidualClassical" in err and "env_wrapper" in err
+
+
+def test_native_random_starts_draw_from_the_box():
+    from baselines.train import make_train_env
+
+    params = {"n_envs": 64, "env_wrapper": [{"baselines.aids.RandomStarts":
+                                             {"height_above_reference_ft": [50.0, 250.0],
+                                              "mach": [0.6, 0.9]}}]}
+    venv = make_train_env("TerrainFollow-v0", params, seed=3, vec_env="native")
+    venv.reset()
+    reference0 = gym.make("TerrainFollow-v0").unwrapped.reference_altitude_ft(0.0)
+    for _ in range(2):  # the first reset, then the immediate resets after a crash
+        info = venv.unwrapped.reset_infos
+        height = np.array([i["altitude_ft"] for i in info]) - reference0
+        mach = np.array([i["mach"] for i in info])
+        assert np.all((height >= 50.0) & (height <= 250.0)) and np.ptp(height) > 100.0
+        assert np.all((mach >= 0.6 - 1e-12) & (mach <= 0.9 + 1e-12)) and np.ptp(mach) > 0.15
+        for _ in range(400):  # full nose-down: every aircraft strikes the ground
+            _, _, dones, _ = venv.step(np.tile([-1.0, 1.0], (64, 1)))
+            if dones.all():
+                break
+        assert dones.any()
+    venv.close()

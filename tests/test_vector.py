@@ -249,3 +249,21 @@ def test_internal_kernels_agree_with_the_public_ones_bit_for_bit():
                    ep[stepper.E_PREVIEW_SPACING], setup.low, setup.high, ground, slope,
                    curvature, piece, o2)
         assert np.array_equal(o1, o2)
+
+
+def test_reset_options_per_sub_environment_match_single_envs():
+    n = 3
+    env = gym.make_vec("TerrainFollow-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    altitude = np.array([400.0, 650.0, 900.0])
+    mach = np.array([0.6, 0.9, 1.2])
+    obs, info = env.reset(seed=5, options={"initial_altitude_ft": altitude, "initial_mach": mach})
+    for i in range(n):
+        single = gym.make("TerrainFollow-v0")
+        first, _ = single.reset(seed=5 + i, options={"initial_altitude_ft": float(altitude[i]),
+                                                     "initial_mach": float(mach[i])})
+        np.testing.assert_array_equal(obs[i], first)
+    np.testing.assert_allclose(info["altitude_ft"], altitude)
+    with pytest.raises(ValueError, match=r"initial_mach.*shape \(3,\)"):
+        env.reset(options={"initial_mach": np.ones(2)})
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(options={"initial_speed": 1.0})

@@ -268,14 +268,27 @@ class TerrainFollowVectorEnv(VectorEnv):
         self._ep[i] = episode.ep
         self._episodes[i] = episode
 
+    def _row_option(self, options: dict, key: str, i: int, default: float) -> float:
+        """Reset option ``key`` of row i: a number for every row, or an array of one per row."""
+        if key not in options:
+            return default
+        value = np.asarray(options[key], dtype=np.float64)
+        if value.ndim == 0:
+            return float(value)
+        if value.shape != (self.num_envs,):
+            raise ValueError(f"reset option {key!r} must be a number or an array of shape "
+                             f"({self.num_envs},), got shape {value.shape}")
+        return float(value[i])
+
     def _prepare_initial(self, i: int, episode: _Episode, options: dict | None) -> None:
         """The initial state of row i, with the reset options applied and checked."""
         options = dict(options or {})
-        y0 = float(options.pop("initial_altitude_ft", episode.initial_altitude_ft))
-        mach0 = float(options.pop("initial_mach", episode.initial_mach))
-        if options:
-            raise ValueError(f"unknown reset option(s) {sorted(options)}; "
+        unknown = sorted(set(options) - {"initial_altitude_ft", "initial_mach"})
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; "
                              "known: initial_altitude_ft, initial_mach, reset_mask")
+        y0 = self._row_option(options, "initial_altitude_ft", i, episode.initial_altitude_ft)
+        mach0 = self._row_option(options, "initial_mach", i, episode.initial_mach)
         ceiling = float(episode.ep[stepper.E_CEILING])
         if not (math.isfinite(y0) and episode.ground0_ft <= y0 < ceiling):
             raise ValueError(
@@ -327,8 +340,10 @@ class TerrainFollowVectorEnv(VectorEnv):
             None: keep (or lazily draw) each RNG; int: sub-environment i gets ``seed + i``; a
             list: one seed (or None) per sub-environment, as ``SyncVectorEnv.reset``.
         options : dict, optional
-            ``initial_altitude_ft``, ``initial_mach`` (for every reset sub-environment, as the
-            single environment's reset options) and ``reset_mask`` (bool array of shape (N,)).
+            ``initial_altitude_ft`` [ft] and ``initial_mach`` [-] as the single environment's reset
+            options, each a number for every reset sub-environment or an array of shape (N,) of
+            one value per sub-environment (entries of rows not reset are ignored), and
+            ``reset_mask`` (bool array of shape (N,)).
         """
         n = self.num_envs
         if seed is None:
@@ -447,6 +462,13 @@ class TerrainFollowVectorEnv(VectorEnv):
         return infos
 
     # ------------------------------------------------------------------ helpers
+    def reference_altitude_ft(self, x_ft: float) -> float:
+        """F(x) [ft] of the fixed terrain all sub-environments fly (not for random terrain)."""
+        if self.random_terrain:
+            raise ValueError("the sub-environments of a random-terrain env fly different "
+                             "terrains; ask vector_env.terrains[i] for one")
+        return self._template.reference_altitude_ft(x_ft)
+
     @property
     def terrains(self) -> tuple[Terrain | None, ...]:
         """The terrain each sub-environment flies now."""
