@@ -79,11 +79,69 @@ def _closing_note(records) -> str:
     return "\n".join(lines)
 
 
-def run_benchmark(budget_name: str, out, log=print) -> Path:
-    """Run (or resume) the whole benchmark into ``out``; return the report path."""
+def vec_env_for(aid: str) -> str:
+    """The training environments of an aid: tfenv's batched env, but single envs for the residual.
+
+    The residual action wraps single environments (the classical controller acts on one
+    observation at a time); plain and behaviour-cloned runs (their random starts included) fly
+    the batched environment, several times faster.
+    """
+    return "dummy" if aid == "residual" else "native"
+
+
+def _train_one(settings):
+    """Train (or reuse) one run: ``"reused"`` or ``"trained"``; a UserError is returned."""
+    from baselines.train import train
+
+    state = "reused" if (settings.run_dir / "done.json").exists() else "trained"
+    try:
+        train(settings)
+    except UserError as exc:
+        return exc
+    return state
+
+
+def _train_all(settings_list, jobs: int):
+    """Yield ``(settings, outcome)`` of every run, ``jobs`` worker processes at a time.
+
+    Every run is a pure function of its settings (seeded, one torch thread), so the results do
+    not depend on ``jobs``; runs are yielded in the order given.
+    """
+    if jobs <= 1:
+        for settings in settings_list:
+            yield settings, _train_one(settings)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=jobs,
+                             mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [pool.submit(_train_one, settings) for settings in settings_list]
+        try:
+            for settings, future in zip(settings_list, futures):
+                yield settings, future.result()
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
+
+
+def default_jobs() -> int:
+    """Training runs at a time: one per CPU, at most 4 (each run uses one core)."""
+    return max(1, min(4, os.cpu_count() or 1))
+
+
+def run_benchmark(budget_name: str, out, log=print, jobs: int = 1) -> Path:
+    """Run (or resume) the whole benchmark into ``out``; return the report path.
+
+    ``jobs`` training runs go at a time, each in its own process (results do not depend on it).
+    """
     from baselines.evaluate import BUILTIN_POLICIES, evaluate, print_table, write_records
     from baselines.report import build_report
-    from baselines.train import TrainSettings, train
+    from baselines.train import TrainSettings
+
+    if int(jobs) != jobs or jobs < 1:
+        raise UserError(f"--jobs must be a positive integer, got {jobs!r}")
 
     if budget_name not in BUDGETS:
         raise UserError(f"unknown budget {budget_name!r}; choose one of {', '.join(BUDGETS)}")
@@ -105,23 +163,20 @@ def run_benchmark(budget_name: str, out, log=print) -> Path:
     evaluate(["optimal"], (), "paper", cache_dir=cache)
     manifest["steps"]["solve_s"] = round(time.perf_counter() - t0, 1)
 
-    # 2. training, resumable run by run
+    # 2. training, resumable run by run, `jobs` runs at a time
     runs_dir = out / "runs"
-    run_dirs = []
-    for algo, aid, steps in budget.runs:
-        for seed in budget.seeds:
-            settings = TrainSettings(algo=algo, aid=aid, seed=seed, timesteps=steps,
-                                     out=str(runs_dir), eval_freq=budget.eval_freq,
-                                     checkpoint_freq=budget.checkpoint_freq, resume=True)
-            state = "reused" if (settings.run_dir / "done.json").exists() else "trained"
-            try:
-                train(settings)
-                done = json.loads((settings.run_dir / "done.json").read_text())
-                log(f"{state:7s} {algo}+{aid} seed {seed}: {done['steps']} steps, "
-                    f"{done['wall_time_s']:.0f} s")
-            except UserError as exc:
-                log(f"FAILED  {algo}+{aid} seed {seed}: {exc}")
-            run_dirs.append(settings.run_dir)
+    jobs_list = [TrainSettings(algo=algo, aid=aid, seed=seed, timesteps=steps, out=str(runs_dir),
+                               eval_freq=budget.eval_freq, checkpoint_freq=budget.checkpoint_freq,
+                               resume=True, vec_env=vec_env_for(aid))
+                 for algo, aid, steps in budget.runs for seed in budget.seeds]
+    run_dirs = [settings.run_dir for settings in jobs_list]
+    for settings, outcome in _train_all(jobs_list, jobs):
+        if isinstance(outcome, BaseException):
+            log(f"FAILED  {settings.algo}+{settings.aid} seed {settings.seed}: {outcome}")
+        else:
+            done = json.loads((settings.run_dir / "done.json").read_text())
+            log(f"{outcome:7s} {settings.algo}+{settings.aid} seed {settings.seed}: "
+                f"{done['steps']} steps, {done['wall_time_s']:.0f} s")
 
     # 3. evaluation of everything, 4. the report
     t0 = time.perf_counter()
@@ -149,10 +204,13 @@ def add_parser(subparsers):
                     "evaluate every policy on the paper cases and build the report. Resumable.")
     parser.add_argument("--budget", default="quick", help=f"one of {', '.join(BUDGETS)}")
     parser.add_argument("--out", default="benchmark", help="output directory")
+    parser.add_argument("--jobs", type=int, default=default_jobs(),
+                        help="training runs at a time, one process each (default: one per CPU, "
+                             "at most 4; the results do not depend on it)")
     parser.set_defaults(func=main)
     return parser
 
 
 def main(args) -> int:
-    run_benchmark(args.budget, args.out)
+    run_benchmark(args.budget, args.out, jobs=args.jobs)
     return 0

@@ -53,8 +53,20 @@ def test_run_end_to_end_and_resume(tmp_path, monkeypatch):
     assert sum(line.startswith("trained") for line in lines) == 4
     assert "Closing note" in (out / "report.md").read_text()
     lines.clear()
-    run_mod.run_benchmark("tiny", out, log=lines.append)
+    run_mod.run_benchmark("tiny", out, log=lines.append, jobs=2)  # worker processes
     assert sum(line.startswith("reused") for line in lines) == 4
+    assert json.loads((out / "metrics.json").read_text()) == records
+
+
+def test_training_environments_of_the_aids():
+    assert run_mod.vec_env_for("none") == "native"
+    assert run_mod.vec_env_for("bc") == "native"
+    assert run_mod.vec_env_for("residual") == "dummy"
+
+
+def test_bad_jobs(tmp_path, capsys):
+    assert main(["run", "--budget", "smoke", "--jobs", "0", "--out", str(tmp_path)]) == 2
+    assert "--jobs must be a positive integer" in capsys.readouterr().err
 
 
 def test_unknown_budget(tmp_path, capsys):
