@@ -7,6 +7,7 @@ a policy class that reproduces the same mapping from observation to action outsi
 - :class:`RandomStarts`: a curriculum of start states, drawn at every reset from a box that
   contains the initial states of all three paper cases (height above F(0), Mach), so that one
   policy learns to fly paper-1, paper-2 and paper-3. The optimum of each start is unchanged.
+  :class:`BatchRandomStarts` draws the same box for the batched env (``--vec-env native``).
 - :func:`pretrain_bc` (aid ``bc``): behaviour cloning of the classical controller from
   :class:`RandomStarts` episodes before RL; the observation statistics of the normalization are
   set from the demonstrations. The policy is an ordinary network at evaluation.
@@ -24,7 +25,8 @@ import numpy as np
 
 from baselines.classical import ClassicalController
 
-__all__ = ["RandomStarts", "BatchRandomStarts", "draw_starts", "ResidualClassical", "ResidualPolicy", "AIDS", "pretrain_bc"]
+__all__ = ["RandomStarts", "BatchRandomStarts", "draw_starts", "ResidualClassical", "ResidualPolicy",
+           "AIDS", "pretrain_bc"]
 
 # Aid name -> env_wrapper entries appended to the hyperparameter file's (zoo format).
 AIDS = {

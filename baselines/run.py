@@ -43,17 +43,17 @@ BUDGETS = {
     "smoke": Budget(seeds=(0, 1), runs=(("ppo", "none", 2048), ("sac", "none", 1000),
                                         ("ppo", "residual", 2048), ("sac", "residual", 1000)),
                     eval_freq=1024, checkpoint_freq=1024),
-    # The README's main command: under 20 minutes on 2 cores.
-    "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 400_000), ("sac", "none", 60_000),
-                                        ("ppo", "residual", 100_000), ("sac", "residual", 30_000),
-                                        ("ppo", "bc", 100_000)),
-                    eval_freq=25_000, checkpoint_freq=50_000),
-    # The benchmark of the README's table.
+    # The README's main command: under 20 minutes on 2 cores (with --jobs 2).
+    "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 3_000_000), ("sac", "none", 150_000),
+                                        ("ppo", "residual", 500_000), ("sac", "residual", 30_000),
+                                        ("ppo", "bc", 1_000_000)),
+                    eval_freq=100_000, checkpoint_freq=250_000),
+    # The benchmark of the README's table: about an hour on 2 cores (with --jobs 2).
     "full": Budget(seeds=(0, 1, 2, 3, 4),
-                   runs=(("ppo", "none", 3_000_000), ("sac", "none", 1_000_000),
-                         ("ppo", "residual", 1_000_000), ("sac", "residual", 300_000),
-                         ("ppo", "bc", 1_000_000)),
-                   eval_freq=50_000, checkpoint_freq=100_000),
+                   runs=(("ppo", "none", 6_000_000), ("sac", "none", 500_000),
+                         ("ppo", "residual", 1_000_000), ("sac", "residual", 100_000),
+                         ("ppo", "bc", 2_000_000)),
+                   eval_freq=250_000, checkpoint_freq=500_000),
 }
 
 

@@ -352,10 +352,16 @@ def _make_callback(settings: TrainSettings, state: dict, params: dict):
 
 
 def _episodes(venv) -> int:
-    try:
+    """Training episodes finished so far (-1 when no monitor counts them)."""
+    inner = venv
+    while inner is not None:  # the native env: a VecMonitor under the VecNormalize
+        if hasattr(inner, "episode_count"):
+            return int(inner.episode_count)
+        inner = getattr(inner, "venv", None)
+    try:  # DummyVecEnv of Monitor-wrapped single envs
         return int(sum(len(e.get_episode_rewards()) for e in venv.get_attr("env")
                        if hasattr(e, "get_episode_rewards")))
-    except Exception:
+    except AttributeError:
         return -1
 
 

@@ -183,6 +183,8 @@ def test_native_vector_env_trains_with_random_starts_and_refuses_other_wrappers(
     assert code == 0
     done = json.loads((tmp_path / "ppo-none-seed0" / "done.json").read_text())
     assert done["steps"] >= 256
+    curve = json.loads((tmp_path / "ppo-none-seed0" / "learning_curve.json").read_text())
+    assert curve[-1]["episodes"] >= 0  # counted by the VecMonitor
     assert main(["train", "--algo", "ppo", "--aid", "residual", "--out", str(tmp_path / "w"),
                  "--hyperparams", str(path), "--vec-env", "native"]) == 2
     err = capsys.readouterr().err

@@ -7,24 +7,28 @@
 # Keys "TerrainFollow-v0/<aid>" hold the variants of `tfbench train --aid <aid>` (the zoo
 # ignores them).
 TerrainFollow-v0: &ppo_defaults
-  n_timesteps: !!float 1e6
+  # Tuned on the batched env (`--vec-env native`, one seed, 2-8M steps; notes in
+  # docs/baselines.md): 32 envs x 256 steps per update, gamma 0.99 and an initial action noise
+  # of exp(-1) = 0.37 learned fastest; 8 envs with gamma 0.995 and noise 0.61 (the first
+  # defaults) kept crashing at 2M steps, and noise 0.14-0.22 learned slower or not at all.
+  n_timesteps: !!float 8e6
   policy: 'MlpPolicy'
-  n_envs: 8
-  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.995}"
+  n_envs: 32
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
   env_kwargs:
     max_deviation_ft: 300.0
   env_wrapper:
     - baselines.aids.RandomStarts
-  n_steps: 512
-  batch_size: 256
-  gamma: 0.995
+  n_steps: 256
+  batch_size: 1024
+  gamma: 0.99
   gae_lambda: 0.95
   n_epochs: 10
   learning_rate: !!float 3e-4
   ent_coef: 0.0
   clip_range: 0.2
   max_grad_norm: 0.5
-  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.0)"
 
 TerrainFollow-v0/residual:
   <<: *ppo_defaults

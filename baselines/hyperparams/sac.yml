@@ -1,32 +1,38 @@
 # SAC on TerrainFollow-v0, in rl-baselines3-zoo's format:
 #   python -m rl_zoo3.train --algo sac --env TerrainFollow-v0 --gym-packages tfenv \
 #       --conf-file baselines/hyperparams/sac.yml
-# Throughput: 8 envs, one gradient step per 8 transitions (a replay ratio of 1/8) and 64x64
-# networks keep SAC near 1,500 steps/s on one idle CPU core (2 steps and 128x128: ~250/s on a
-# loaded 2-core machine).
+# Throughput: 16 envs, two gradient steps per 16 transitions (a replay ratio of 1/8) and 64x64
+# networks keep SAC near 1,400 steps/s on one CPU core of a busy 2-core machine (the gradient
+# steps cost it all; docs/baselines.md). gamma 0.99 as PPO; a 1M buffer keeps the early crashes.
 # Training-only aids as in ppo.yml; "TerrainFollow-v0/<aid>" keys hold `--aid` variants.
 TerrainFollow-v0: &sac_defaults
-  n_timesteps: !!float 3e5
+  n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
-  n_envs: 8
-  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.995}"
+  n_envs: 16
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
   env_kwargs:
     max_deviation_ft: 300.0
   env_wrapper:
     - baselines.aids.RandomStarts
   learning_rate: !!float 7.3e-4
-  buffer_size: 300000
+  buffer_size: 1000000
   batch_size: 256
-  learning_starts: 5000
-  gamma: 0.995
+  learning_starts: 10000
+  gamma: 0.99
   tau: 0.02
   train_freq: 1
-  gradient_steps: 1
+  gradient_steps: 2
   ent_coef: 'auto'
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
 TerrainFollow-v0/residual:
   <<: *sac_defaults
+  # the settings these variants were tuned with (the first defaults)
+  n_envs: 8
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.995}"
+  gamma: 0.995
+  buffer_size: 300000
+  gradient_steps: 1
   n_timesteps: !!float 1e5
   learning_starts: 2000
   learning_rate: !!float 3e-4
@@ -35,6 +41,12 @@ TerrainFollow-v0/residual:
 
 TerrainFollow-v0/bc:
   <<: *sac_defaults
+  # the settings these variants were tuned with (the first defaults)
+  n_envs: 8
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.995}"
+  gamma: 0.995
+  buffer_size: 300000
+  gradient_steps: 1
   n_timesteps: !!float 1e5
   learning_starts: 2000
   learning_rate: !!float 3e-4
