@@ -566,5 +566,7 @@ def run(args) -> int:
     if curve:
         last = curve[-1]
         for case in tfenv.PAPER_CASES:
-            print(f"  {case}: J = {last[f'{case}_cost']:.3f} s, {last[f'{case}_event']}")
+            cost, total = last[f"{case}_cost"], -last[f"{case}_return"]
+            print(f"  {case}: J = {cost:.3f} s, penalty {total - cost:.3f} s (terminal or crash), "
+                  f"{last[f'{case}_event']}")
     return 0

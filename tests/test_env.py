@@ -182,6 +182,35 @@ def test_bad_reset_options_raise():
         env.reset(options={"initial_mach": float("nan")})
     with pytest.raises(ValueError, match="unknown reset option"):
         env.reset(options={"initial_speed": 3.0})
+    with pytest.raises(ValueError, match=r"initial_x_ft must be in \[0, 66520\) ft"):
+        env.reset(options={"initial_x_ft": 70_000.0})
+    with pytest.raises(ValueError, match="initial_flight_path_deg"):
+        env.reset(options={"initial_flight_path_deg": 75.0})
+
+
+def test_a_start_along_the_reference_flies_the_cost_to_go():
+    """From x0 on F, the episode is the rest of the flight: x, t and J start there."""
+    env = TerrainFollowEnv()
+    x0 = 30_000.0
+    slope = float(env.terrain.reference(x0, 1))
+    gamma0 = float(np.degrees(np.arctan(slope)))
+    _, info = env.reset(options={"initial_x_ft": x0, "initial_mach": 1.2,
+                                 "initial_flight_path_deg": gamma0})
+    assert info["x_ft"] == x0 and info["time_s"] == 0.0 and info["cost"] == 0.0
+    assert info["altitude_ft"] == pytest.approx(env.reference_altitude_ft(x0))  # paper-1: on F
+    assert info["flight_path_deg"] == pytest.approx(gamma0)
+    controller = ClassicalController()
+    obs = env._obs.copy()
+    steps = 0
+    while True:
+        obs, _, terminated, truncated, info = env.step(controller.act(obs))
+        steps += 1
+        if terminated or truncated:
+            break
+    assert info["event"] == "arrived"
+    to_go = env.terrain.length_ft - x0  # 36,520 ft: at Mach 1-1.5 between 22 and 33 s
+    assert to_go / (1.5 * 1114.9) < info["time_s"] < to_go / (1.0 * 1114.9)
+    assert steps == int(np.ceil(info["time_s"] / 0.1))
 
 
 def test_step_after_the_end_raises():

@@ -256,12 +256,21 @@ def test_reset_options_per_sub_environment_match_single_envs():
     env = gym.make_vec("TerrainFollow-v0", num_envs=n, vectorization_mode="vector_entry_point")
     altitude = np.array([400.0, 650.0, 900.0])
     mach = np.array([0.6, 0.9, 1.2])
-    obs, info = env.reset(seed=5, options={"initial_altitude_ft": altitude, "initial_mach": mach})
+    x0 = np.array([0.0, 12_000.0, 40_000.0])
+    options = {"initial_altitude_ft": altitude, "initial_mach": mach, "initial_x_ft": x0,
+               "initial_flight_path_deg": 2.0}
+    obs, info = env.reset(seed=5, options=options)
+    actions = np.tile([0.1, 0.5], (n, 1))
+    after = env.step(actions)[0]
     for i in range(n):
         single = gym.make("TerrainFollow-v0")
         first, _ = single.reset(seed=5 + i, options={"initial_altitude_ft": float(altitude[i]),
-                                                     "initial_mach": float(mach[i])})
+                                                     "initial_mach": float(mach[i]),
+                                                     "initial_x_ft": float(x0[i]),
+                                                     "initial_flight_path_deg": 2.0})
         np.testing.assert_array_equal(obs[i], first)
+        np.testing.assert_array_equal(after[i], single.step(actions[i])[0])
+    np.testing.assert_array_equal(info["x_ft"], x0)
     np.testing.assert_allclose(info["altitude_ft"], altitude)
     with pytest.raises(ValueError, match=r"initial_mach.*shape \(3,\)"):
         env.reset(options={"initial_mach": np.ones(2)})

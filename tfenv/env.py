@@ -103,8 +103,10 @@ class TerrainFollowEnv(gym.Env):
     ## Starting State
     x = 0, gamma = 0 and the scenario's altitude and speed (paper-1: y = F(0) = 200 ft,
     Mach 0.5); ``reset(options={"initial_altitude_ft": ..., "initial_mach": ...})`` overrides
-    them. ``TerrainFollowRandom-v0`` draws a new procedural terrain of the ``split`` from the
-    environment's RNG at every reset and starts on F(0).
+    them, and ``"initial_x_ft"`` / ``"initial_flight_path_deg"`` start the flight further along
+    (at t = 0 with zero cost, so the episode's J is the cost to go; without an altitude the start
+    keeps the scenario's height above F). ``TerrainFollowRandom-v0`` draws a new procedural
+    terrain of the ``split`` from the environment's RNG at every reset and starts on F(0).
 
     ## Episode End
     Termination, with ``info["event"]``:
@@ -299,6 +301,46 @@ class TerrainFollowEnv(gym.Env):
         """Altitude ceiling of the current terrain [ft]."""
         return float(self._ep[stepper.E_CEILING])
 
+    #: The options of :meth:`reset` (the vector env's also takes ``reset_mask``).
+    RESET_OPTIONS = ("initial_x_ft", "initial_altitude_ft", "initial_mach",
+                     "initial_flight_path_deg")
+
+    def _check_start(self, sc, terrain: Terrain, options: dict, ceiling_ft: float):
+        """(x0 [ft], y0 [ft], Mach, gamma0 [deg], ground(x0) [ft]) of a reset, checked.
+
+        ``options`` maps :data:`RESET_OPTIONS` to numbers; missing ones take the scenario's
+        start, with the altitude at the scenario's height above F carried to x0. ``ceiling_ft``
+        is the terrain's altitude ceiling.
+        """
+        unknown = sorted(set(options) - set(self.RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; known: "
+                             + ", ".join(self.RESET_OPTIONS))
+        x_final = terrain.length_ft
+        x0 = float(options.get("initial_x_ft", 0.0))
+        if not (math.isfinite(x0) and 0.0 <= x0 < x_final):
+            raise ValueError(f"initial_x_ft must be in [0, {x_final:g}) ft, got {x0!r}")
+        height0 = sc.initial_altitude_ft - float(terrain.reference(0.0))
+        y0 = float(options.get("initial_altitude_ft",
+                               sc.initial_altitude_ft if x0 == 0.0
+                               else float(terrain.reference(x0)) + height0))
+        mach0 = float(options.get("initial_mach", sc.initial_mach))
+        gamma0 = float(options.get("initial_flight_path_deg", sc.initial_flight_path_deg))
+        ground0 = float(terrain.ground(x0))
+        if not (math.isfinite(y0) and ground0 <= y0 < ceiling_ft):
+            raise ValueError(
+                f"initial_altitude_ft must be between the ground ({ground0:g} ft) and the ceiling "
+                f"({ceiling_ft:g} ft), got {y0!r}"
+            )
+        if not (math.isfinite(mach0) and self.stall_mach < mach0 < self.aircraft.mach_max):
+            raise ValueError(
+                f"initial_mach must be in ({self.stall_mach:g}, {self.aircraft.mach_max:g}), got {mach0!r}"
+            )
+        if not (math.isfinite(gamma0) and abs(gamma0) < self.max_flight_path_deg):
+            raise ValueError(f"initial_flight_path_deg must be within +-{self.max_flight_path_deg:g} "
+                             f"deg, got {gamma0!r}")
+        return x0, y0, mach0, gamma0, ground0
+
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -308,26 +350,10 @@ class TerrainFollowEnv(gym.Env):
             terrain = self.terrain_generator.sample(self.split, index)
             self._set_scenario(get_scenario(self.scenario_name, terrain=terrain,
                                             clearance_ft=self.clearance_ft))
-        sc = self.scenario
-        y0 = options.pop("initial_altitude_ft", sc.initial_altitude_ft)
-        mach0 = options.pop("initial_mach", sc.initial_mach)
-        if options:
-            raise ValueError(f"unknown reset option(s) {sorted(options)}; "
-                             "known: initial_altitude_ft, initial_mach")
-        y0 = float(y0)
-        mach0 = float(mach0)
-        ground0 = float(self.terrain.ground(0.0))
-        if not (math.isfinite(y0) and ground0 <= y0 < self.ceiling_ft):
-            raise ValueError(
-                f"initial_altitude_ft must be between the ground ({ground0:g} ft) and the ceiling "
-                f"({self.ceiling_ft:g} ft), got {y0!r}"
-            )
-        if not (math.isfinite(mach0) and self.stall_mach < mach0 < self.aircraft.mach_max):
-            raise ValueError(
-                f"initial_mach must be in ({self.stall_mach:g}, {self.aircraft.mach_max:g}), got {mach0!r}"
-            )
-        stepper.reset_state(self._s, self._prev, y0, mach0 * self.aircraft.speed_of_sound_fps,
-                            math.radians(sc.initial_flight_path_deg))
+        start = self._check_start(self.scenario, self.terrain, options, self.ceiling_ft)
+        x0, y0, mach0, gamma0_deg, ground0 = start
+        stepper.reset_state(self._s, self._prev, x0, y0, mach0 * self.aircraft.speed_of_sound_fps,
+                            math.radians(gamma0_deg))
         stepper.write_observation(self._ac, self._ta, self._ep, self._s, self._prev, self._low,
                                   self._high, self._obs)
         alpha0, eta0 = stepper.action_to_controls(self._ac, 0.0, 0.0)
@@ -336,7 +362,7 @@ class TerrainFollowEnv(gym.Env):
         self._out[stepper.O_GROUND] = ground0
         self._done = False
         if self.render_mode is not None:
-            self._history = [(0.0, y0)]
+            self._history = [(x0, y0)]
         if self.render_mode == "human":
             self.render()
         return self._obs.copy(), self._info()

@@ -75,10 +75,11 @@ def controls_to_action(ac, alpha, eta):
 
 
 @njit(nrt=False)
-def reset_state(s, previous_action, y0, v0, gamma0):
-    """Start a flight at x = 0, t = 0 with zero cost; the 'previous action' is neutral."""
+def reset_state(s, previous_action, x0, y0, v0, gamma0):
+    """Start a flight at x = x0 (0 for the scenario's start), t = 0 with zero cost; the
+    'previous action' is neutral."""
     s[S_T] = 0.0
-    s[S_X] = 0.0
+    s[S_X] = x0
     s[S_Y] = y0
     s[S_V] = v0
     s[S_GAMMA] = gamma0

@@ -84,14 +84,14 @@ MODE_SKIP = 2
 
 
 def _batch_step(ac, cp, knots, coeffs, n_knots, clearance, ep, s, previous_action, actions, low,
-               high, obs, out, mode, y0, v0, gamma0, ground0, events):
+               high, obs, out, mode, x0, y0, v0, gamma0, ground0, events):
     """Step (or reset) every aircraft of the batch.
 
     Row i flies with the terrain ``(knots[i, :n_knots[i]], coeffs[i, :n_knots[i] - 1],
     clearance[i])``, the episode vector ``ep[i]``, the state ``s[i]`` and the previous action
     ``previous_action[i]``, by ``mode[i]``: ``MODE_STEP``, :func:`tfenv.stepper.env_step` flies
     ``actions[i]`` and ``events[i]`` is its event code; ``MODE_RESET``, the row is reset to
-    (x = 0, y0[i], v0[i], gamma0[i]) as :meth:`TerrainFollowEnv.reset` does it and
+    (x0[i], y0[i], v0[i], gamma0[i]) as :meth:`TerrainFollowEnv.reset` does it and
     ``events[i] = RESET``; ``MODE_SKIP``, the row is left alone.
     """
     n = s.shape[0]
@@ -101,7 +101,7 @@ def _batch_step(ac, cp, knots, coeffs, n_knots, clearance, ep, s, previous_actio
         m = n_knots[i]
         ta = (knots[i, :m], coeffs[i, :m - 1], clearance[i])
         if mode[i] == MODE_RESET:
-            stepper.reset_state(s[i], previous_action[i], y0[i], v0[i], gamma0[i])
+            stepper.reset_state(s[i], previous_action[i], x0[i], y0[i], v0[i], gamma0[i])
             stepper.write_observation(ac, ta, ep[i], s[i], previous_action[i], low, high, obs[i])
             alpha0, eta0 = stepper.action_to_controls(ac, 0.0, 0.0)
             out[i, stepper.O_REWARD] = 0.0
@@ -132,6 +132,14 @@ class _Episode(NamedTuple):
     gamma0_rad: float
     ground0_ft: float
 
+
+
+class _StartScenario(NamedTuple):
+    """The scenario start that :meth:`TerrainFollowEnv._check_start` reads."""
+
+    initial_altitude_ft: float
+    initial_mach: float
+    initial_flight_path_deg: float
 
 
 class TerrainFollowVectorEnv(VectorEnv):
@@ -209,6 +217,7 @@ class TerrainFollowVectorEnv(VectorEnv):
         self._out = np.zeros((n, stepper.N_OUT))
         self._ep = np.zeros((n, stepper.N_EPISODE))
         self._events = np.zeros(n, np.int64)
+        self._x0 = np.zeros(n)
         self._y0 = np.zeros(n)
         self._v0 = np.zeros(n)
         self._gamma0 = np.zeros(n)
@@ -268,40 +277,32 @@ class TerrainFollowVectorEnv(VectorEnv):
         self._ep[i] = episode.ep
         self._episodes[i] = episode
 
-    def _row_option(self, options: dict, key: str, i: int, default: float) -> float:
-        """Reset option ``key`` of row i: a number for every row, or an array of one per row."""
-        if key not in options:
-            return default
-        value = np.asarray(options[key], dtype=np.float64)
-        if value.ndim == 0:
-            return float(value)
-        if value.shape != (self.num_envs,):
-            raise ValueError(f"reset option {key!r} must be a number or an array of shape "
-                             f"({self.num_envs},), got shape {value.shape}")
-        return float(value[i])
-
     def _prepare_initial(self, i: int, episode: _Episode, options: dict | None) -> None:
-        """The initial state of row i, with the reset options applied and checked."""
-        options = dict(options or {})
-        unknown = sorted(set(options) - {"initial_altitude_ft", "initial_mach"})
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; "
-                             "known: initial_altitude_ft, initial_mach, reset_mask")
-        y0 = self._row_option(options, "initial_altitude_ft", i, episode.initial_altitude_ft)
-        mach0 = self._row_option(options, "initial_mach", i, episode.initial_mach)
-        ceiling = float(episode.ep[stepper.E_CEILING])
-        if not (math.isfinite(y0) and episode.ground0_ft <= y0 < ceiling):
-            raise ValueError(
-                f"initial_altitude_ft must be between the ground ({episode.ground0_ft:g} ft) and "
-                f"the ceiling ({ceiling:g} ft), got {y0!r}"
-            )
-        stall, mach_max = self._template.stall_mach, self._template.aircraft.mach_max
-        if not (math.isfinite(mach0) and stall < mach0 < mach_max):
-            raise ValueError(f"initial_mach must be in ({stall:g}, {mach_max:g}), got {mach0!r}")
+        """The initial state of row i, with the reset options applied and checked.
+
+        An option is a number for every row or an array of shape (N,) of one per row; the
+        checks are the single environment's (:meth:`TerrainFollowEnv._check_start`).
+        """
+        row = {}
+        for key, value in (options or {}).items():
+            value = np.asarray(value, dtype=np.float64) if key in TerrainFollowEnv.RESET_OPTIONS \
+                else value
+            if isinstance(value, np.ndarray) and value.ndim > 0:
+                if value.shape != (self.num_envs,):
+                    raise ValueError(f"reset option {key!r} must be a number or an array of shape "
+                                     f"({self.num_envs},), got shape {value.shape}")
+                value = value[i]
+            row[key] = float(value) if isinstance(value, np.ndarray | np.floating) else value
+        terrain = episode.terrain
+        x0, y0, mach0, gamma0_deg, ground0 = self._template._check_start(
+            _StartScenario(episode.initial_altitude_ft, episode.initial_mach,
+                           math.degrees(episode.gamma0_rad)), terrain, row,
+            float(episode.ep[stepper.E_CEILING]))
+        self._x0[i] = x0
         self._y0[i] = y0
         self._v0[i] = mach0 * self._a0  # as TerrainFollowEnv.reset
-        self._gamma0[i] = episode.gamma0_rad
-        self._ground0[i] = episode.ground0_ft
+        self._gamma0[i] = math.radians(gamma0_deg)
+        self._ground0[i] = ground0
 
     def _begin_episodes(self, rows: Sequence[int] | np.ndarray, options: dict | None) -> None:
         """Draw the terrain (random terrain) and set the initial state of the rows to reset."""
@@ -316,7 +317,7 @@ class TerrainFollowVectorEnv(VectorEnv):
     def _run(self, actions: np.ndarray, mode: np.ndarray) -> None:
         self._kernel(self._ac, self._cp, self._knots, self._coeffs, self._n_knots, self._clearance,
                    self._ep, self._s, self._prev, actions, self._low, self._high, self._obs,
-                   self._out, mode, self._y0, self._v0, self._gamma0, self._ground0,
+                   self._out, mode, self._x0, self._y0, self._v0, self._gamma0, self._ground0,
                    self._events)
 
     # ------------------------------------------------------------------ API
@@ -340,8 +341,9 @@ class TerrainFollowVectorEnv(VectorEnv):
             None: keep (or lazily draw) each RNG; int: sub-environment i gets ``seed + i``; a
             list: one seed (or None) per sub-environment, as ``SyncVectorEnv.reset``.
         options : dict, optional
-            ``initial_altitude_ft`` [ft] and ``initial_mach`` [-] as the single environment's reset
-            options, each a number for every reset sub-environment or an array of shape (N,) of
+            The single environment's reset options (``initial_x_ft`` [ft],
+            ``initial_altitude_ft`` [ft], ``initial_mach`` [-], ``initial_flight_path_deg``
+            [deg]), each a number for every reset sub-environment or an array of shape (N,) of
             one value per sub-environment (entries of rows not reset are ignored), and
             ``reset_mask`` (bool array of shape (N,)).
         """
