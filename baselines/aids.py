@@ -22,11 +22,12 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from baselines.classical import ClassicalController
 
-__all__ = ["RandomStarts", "BatchRandomStarts", "draw_starts", "ResidualClassical", "ResidualPolicy",
-           "AIDS", "pretrain_bc"]
+__all__ = ["RandomStarts", "BatchRandomStarts", "ProgressShaping", "draw_starts",
+           "ResidualClassical", "ResidualPolicy", "AIDS", "pretrain_bc"]
 
 # Aid name -> env_wrapper entries appended to the hyperparameter file's (zoo format).
 AIDS = {
@@ -34,30 +35,74 @@ AIDS = {
     "residual": [{"baselines.aids.ResidualClassical": {"scale": 0.3}}],
     # Behaviour cloning of the classical controller before RL (no wrapper: see pretrain_bc).
     "bc": [],
+    # Starts along the reference and progress shaping: the "TerrainFollow-v0/<aid>" keys of the
+    # hyperparameter files set them (RandomStarts' along_reference; vec_env_wrapper).
+    "curriculum": [],
+    "shaping": [],
 }
 
 
-class RandomStarts(gym.Wrapper):
-    """Start each episode at a random height above F(0) and a random Mach number.
+class _StartBox:
+    """The box random starts are drawn from (shared by the single and the batched form)."""
+
+    def _init_box(self, height_above_reference_ft, mach, along_reference, along_max_fraction):
+        self.height_above_reference_ft = tuple(float(v) for v in height_above_reference_ft)
+        self.mach = tuple(float(v) for v in mach)
+        lo, hi = self.height_above_reference_ft
+        if not lo <= hi:
+            raise ValueError(f"height_above_reference_ft must be (low, high), got {(lo, hi)}")
+        lo, hi = self.mach
+        if not 0.0 < lo <= hi:
+            raise ValueError(f"mach must be (low, high) with 0 < low <= high, got {(lo, hi)}")
+        if not 0.0 <= along_reference <= 1.0:
+            raise ValueError(f"along_reference must be a probability in [0, 1], got "
+                             f"{along_reference!r}")
+        if not 0.0 < along_max_fraction < 1.0:
+            raise ValueError(f"along_max_fraction must be in (0, 1), got {along_max_fraction!r}")
+        self.along_reference = float(along_reference)
+        self.along_max_fraction = float(along_max_fraction)
+
+    def _draw(self, rng, base, size):
+        return draw_starts(rng, base, self.height_above_reference_ft, self.mach, size,
+                           self.along_reference, self.along_max_fraction)
+
+
+class RandomStarts(_StartBox, gym.Wrapper):
+    """Start each episode at a random height above F and a random Mach number.
+
+    With ``along_reference`` > 0 this is also a curriculum of start states along the reference
+    (aid ``curriculum``): that fraction of the episodes starts at a random downrange
+    x0 in [0, ``along_max_fraction`` Xf], at the drawn height above F(x0), with the flight path
+    along F (gamma0 = atan F'(x0)), so that the late parts of the flight (the coast, the
+    arrival) are practised from the first updates instead of only after the early parts are
+    learned. The episode then flies the cost to go from x0.
 
     Parameters
     ----------
     env : gym.Env
         A ``TerrainFollow`` environment.
     height_above_reference_ft : (float, float)
-        Range of y0 - F(0) [ft]; the paper cases start at 0 ft (paper-1, paper-3) and 300 ft
+        Range of y0 - F(x0) [ft]; the paper cases start at 0 ft (paper-1, paper-3) and 300 ft
         (paper-2).
     mach : (float, float)
         Range of the initial Mach number [-]; the paper cases start at 0.5 and 1.45.
+    along_reference : float
+        Probability of a start along the reference instead of at x = 0 [-]; 0: always x = 0.
+        Needs a fixed terrain (a random-terrain env draws its terrain inside reset).
+    along_max_fraction : float
+        The starts along the reference lie in [0, along_max_fraction * Xf] [-].
     seed : int, None
         Seed of the wrapper's own generator (also re-seeded by ``reset(seed=...)``).
     """
 
     def __init__(self, env, height_above_reference_ft=(0.0, 300.0), mach=(0.5, 1.45),
+                 along_reference: float = 0.0, along_max_fraction: float = 0.9,
                  seed: int | None = None):
-        super().__init__(env)
-        self.height_above_reference_ft = tuple(float(v) for v in height_above_reference_ft)
-        self.mach = tuple(float(v) for v in mach)
+        gym.Wrapper.__init__(self, env)
+        self._init_box(height_above_reference_ft, mach, along_reference, along_max_fraction)
+        if self.along_reference > 0 and getattr(env.unwrapped, "random_terrain", False):
+            raise ValueError("along_reference needs a fixed terrain; TerrainFollowRandom draws "
+                             "its terrain inside reset")
         self._rng = np.random.default_rng(seed)
 
     def reset(self, *, seed=None, options=None):
@@ -66,27 +111,38 @@ class RandomStarts(gym.Wrapper):
         options = dict(options or {})
         if not options:
             options = {key: float(value) for key, value in
-                       draw_starts(self._rng, self.env.unwrapped, self.height_above_reference_ft,
-                                   self.mach, size=None).items()}
+                       self._draw(self._rng, self.env.unwrapped, size=None).items()}
         return self.env.reset(seed=seed, options=options)
 
 
-def draw_starts(rng: np.random.Generator, base, height_above_reference_ft, mach, size):
-    """Reset options of random starts: ``initial_mach`` and (fixed terrain) ``initial_altitude_ft``.
+def draw_starts(rng: np.random.Generator, base, height_above_reference_ft, mach, size,
+                along_reference: float = 0.0, along_max_fraction: float = 0.9):
+    """Reset options of random starts (see :class:`RandomStarts`).
 
     ``base`` is a :class:`tfenv.env.TerrainFollowEnv` or a
-    :class:`tfenv.vector.TerrainFollowVectorEnv` (its F(0) and ``random_terrain``); ``size``
-    None draws one start, an int an array of that many.
+    :class:`tfenv.vector.TerrainFollowVectorEnv` (its terrain and ``random_terrain``); ``size``
+    None draws one start, an int an array of that many. Gives ``initial_mach`` and, on a fixed
+    terrain, ``initial_altitude_ft`` (and ``initial_x_ft``, ``initial_flight_path_deg`` when
+    ``along_reference`` > 0).
     """
     height = rng.uniform(*height_above_reference_ft, size=size)
     options = {"initial_mach": rng.uniform(*mach, size=size)}
     # A random-terrain env draws its terrain inside reset: keep its own F(0) start there.
-    if not getattr(base, "random_terrain", False):
+    if getattr(base, "random_terrain", False):
+        return options
+    if along_reference <= 0.0:
         options["initial_altitude_ft"] = base.reference_altitude_ft(0.0) + height
+        return options
+    terrain = base.terrain if hasattr(base, "terrain") else base.terrains[0]
+    along = rng.uniform(size=size) < along_reference
+    x0 = np.where(along, rng.uniform(0.0, along_max_fraction * terrain.length_ft, size=size), 0.0)
+    options["initial_x_ft"] = x0
+    options["initial_altitude_ft"] = terrain.reference(x0) + height
+    options["initial_flight_path_deg"] = np.degrees(np.arctan(terrain.reference(x0, 1)))
     return options
 
 
-class BatchRandomStarts:
+class BatchRandomStarts(_StartBox):
     """:class:`RandomStarts` for the batched environment: the options of every reset.
 
     Given to :class:`baselines.vec_env.TerrainFollowSB3VecEnv` as ``start_options``; called with
@@ -96,14 +152,73 @@ class BatchRandomStarts:
     """
 
     def __init__(self, height_above_reference_ft=(0.0, 300.0), mach=(0.5, 1.45),
+                 along_reference: float = 0.0, along_max_fraction: float = 0.9,
                  seed: int | None = None):
-        self.height_above_reference_ft = tuple(float(v) for v in height_above_reference_ft)
-        self.mach = tuple(float(v) for v in mach)
+        self._init_box(height_above_reference_ft, mach, along_reference, along_max_fraction)
         self._rng = np.random.default_rng(seed)
 
     def __call__(self, venv, mask: np.ndarray) -> dict:
-        return draw_starts(self._rng, venv, self.height_above_reference_ft, self.mach,
-                           size=venv.num_envs)
+        if self.along_reference > 0 and venv.random_terrain:
+            raise ValueError("along_reference needs a fixed terrain")
+        return self._draw(self._rng, venv, size=venv.num_envs)
+
+
+class ProgressShaping(VecEnvWrapper):
+    """Potential-based progress shaping (aid ``shaping``), on any SB3 VecEnv of tfenv envs.
+
+    The reward becomes :math:`r + \\gamma \\Phi(s') - \\Phi(s)` with the potential
+    :math:`\\Phi(s) = \\phi\\, x / a_0` [s of J] (the time cost that flying at Mach 1 would have
+    saved over the distance flown) and :math:`\\Phi = 0` at a terminal state (arrival, crash);
+    at a truncation the last state keeps its potential (it is bootstrapped, not terminal). By
+    Ng, Harada & Russell (ICML 1999) the optimal policies of the discounted problem are those
+    of the plain reward: progress is paid at once instead of through the time cost, and taken
+    back at the end. Evaluation flies the plain env (its J).
+
+    Parameters
+    ----------
+    venv : VecEnv
+        Training envs whose infos carry ``x_ft`` (every tfenv env does).
+    gamma : float
+        The discount of the learning algorithm (the theorem needs the same one) [-].
+    phi : float
+        The env's time weight phi [-].
+    speed_fps : float
+        a0, the speed whose time cost the potential counts [ft/s]; Mach 1 at the paper's speed
+        of sound, 1114.9 ft/s (SPEC section 2).
+    """
+
+    def __init__(self, venv, gamma: float, phi: float = 0.5, speed_fps: float = 1114.9):
+        super().__init__(venv)
+        if not 0.0 < gamma <= 1.0:
+            raise ValueError(f"gamma must be in (0, 1], got {gamma!r}")
+        if not 0.0 <= phi <= 1.0:
+            raise ValueError(f"phi must be in [0, 1], got {phi!r}")
+        if not speed_fps > 0:
+            raise ValueError(f"speed_fps must be > 0 ft/s, got {speed_fps!r}")
+        self.gamma = float(gamma)
+        self.scale = float(phi) / float(speed_fps)
+        self._potential = np.zeros(self.num_envs)
+
+    def _start_potentials(self, rows) -> None:
+        for i in rows:
+            self._potential[i] = self.scale * float(self.unwrapped.reset_infos[i].get("x_ft", 0.0))
+
+    def reset(self):
+        obs = self.venv.reset()
+        self._start_potentials(range(self.num_envs))
+        return obs
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        shaped = np.asarray(rewards, dtype=np.float64).copy()
+        for i, info in enumerate(infos):
+            terminal = dones[i] and not info.get("TimeLimit.truncated", False)
+            following = 0.0 if terminal else self.scale * float(info["x_ft"])
+            shaped[i] += self.gamma * following - self._potential[i]
+            self._potential[i] = following
+        done_rows = np.flatnonzero(dones)
+        self._start_potentials(done_rows)  # the new episodes' first states
+        return obs, shaped.astype(np.asarray(rewards).dtype), dones, infos
 
 
 def classical_for(env) -> ClassicalController:

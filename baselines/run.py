@@ -1,10 +1,10 @@
 """``tfbench run``: the main job, solve -> train -> evaluate -> report, resumable.
 
 ``tfbench run --budget smoke|quick|full --out DIR`` trains PPO and SAC, plain and with
-the residual-action aid, and PPO with behaviour cloning, for several seeds, evaluates them
-beside the optimum, the classical controller and a random policy on the three paper cases,
-and writes ``DIR/report.md``,
-``DIR/report.html`` and ``DIR/metrics.json``. A second call with the same ``DIR`` reuses the
+the residual-action aid, and PPO with behaviour cloning, starts along the reference and progress
+shaping, for several seeds, evaluates them beside the optimum, the classical controller and a
+random policy on the three paper cases, and writes ``DIR/report.md``, ``DIR/report.html`` and
+``DIR/metrics.json``. A second call with the same ``DIR`` reuses the
 cached optimal solutions and finished training runs, and resumes unfinished ones from their
 last checkpoint.
 """
@@ -41,18 +41,21 @@ class Budget:
 BUDGETS = {
     # Under 3 minutes: the pipeline end to end, nothing learned.
     "smoke": Budget(seeds=(0, 1), runs=(("ppo", "none", 2048), ("sac", "none", 1000),
-                                        ("ppo", "residual", 2048), ("sac", "residual", 1000)),
+                                        ("ppo", "residual", 2048), ("sac", "residual", 1000),
+                                        ("ppo", "curriculum", 2048), ("ppo", "shaping", 2048)),
                     eval_freq=1024, checkpoint_freq=1024),
     # The README's main command: under 20 minutes on 2 cores (with --jobs 2).
     "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 3_000_000), ("sac", "none", 150_000),
                                         ("ppo", "residual", 500_000), ("sac", "residual", 30_000),
-                                        ("ppo", "bc", 1_000_000)),
+                                        ("ppo", "bc", 1_000_000), ("ppo", "curriculum", 1_000_000),
+                                        ("ppo", "shaping", 1_000_000)),
                     eval_freq=100_000, checkpoint_freq=250_000),
     # The benchmark of the README's table: about an hour on 2 cores (with --jobs 2).
     "full": Budget(seeds=(0, 1, 2, 3, 4),
                    runs=(("ppo", "none", 6_000_000), ("sac", "none", 500_000),
                          ("ppo", "residual", 1_000_000), ("sac", "residual", 100_000),
-                         ("ppo", "bc", 2_000_000)),
+                         ("ppo", "bc", 2_000_000), ("ppo", "curriculum", 4_000_000),
+                         ("ppo", "shaping", 4_000_000)),
                    eval_freq=250_000, checkpoint_freq=500_000),
 }
 
@@ -83,8 +86,8 @@ def vec_env_for(aid: str) -> str:
     """The training environments of an aid: tfenv's batched env, but single envs for the residual.
 
     The residual action wraps single environments (the classical controller acts on one
-    observation at a time); plain and behaviour-cloned runs (their random starts included) fly
-    the batched environment, several times faster.
+    observation at a time); the other runs (their random starts and shaping included) fly the
+    batched environment, several times faster.
     """
     return "dummy" if aid == "residual" else "native"
 
@@ -200,7 +203,8 @@ def run_benchmark(budget_name: str, out, log=print, jobs: int = 1) -> Path:
 def add_parser(subparsers):
     parser = subparsers.add_parser(
         "run", help="the main job: solve, train, evaluate, report",
-        description="Solve the optimum, train PPO and SAC (several seeds, plain and residual), "
+        description="Solve the optimum, train PPO and SAC (several seeds, plain and with the "
+                    "learning aids), "
                     "evaluate every policy on the paper cases and build the report. Resumable.")
     parser.add_argument("--budget", default="quick", help=f"one of {', '.join(BUDGETS)}")
     parser.add_argument("--out", default="benchmark", help="output directory")

@@ -54,7 +54,8 @@ class TrainSettings:
     env_id: str = "TerrainFollow-v0"
     """Gymnasium id of the training environment."""
     aid: str = "none"
-    """Learning aid: ``none`` or ``residual`` (see :mod:`baselines.aids`)."""
+    """Learning aid: ``none``, ``residual``, ``bc``, ``curriculum`` or ``shaping`` (see
+    :mod:`baselines.aids`)."""
     seed: int = 0
     """Seed of the environments, the networks and the sampling."""
     timesteps: int | None = None
@@ -95,6 +96,10 @@ def _eval_kwargs(text):
     return eval(text, {"__builtins__": {}}, {"dict": dict, "nn": nn})  # noqa: S307 (our own file)
 
 
+#: Aids that exist only as a "<env id>/<aid>" key of the hyperparameter file.
+FILE_AIDS = ("curriculum", "shaping")
+
+
 def load_hyperparams(algo: str, env_id: str, aid: str = "none", path=None) -> dict:
     """The zoo-format hyperparameters of ``algo`` on ``env_id`` with the aid's variant applied."""
     import yaml
@@ -114,6 +119,8 @@ def load_hyperparams(algo: str, env_id: str, aid: str = "none", path=None) -> di
     if key not in table:
         if env_id not in table:
             raise UserError(f"{path} has no hyperparameters for {env_id!r}")
+        if aid in FILE_AIDS:
+            raise UserError(f"{path} has no {key!r} key: the {aid} aid is configured there")
         key = env_id
     params = dict(table[key])
     params["env_wrapper"] = list(params.get("env_wrapper") or []) + AIDS[aid]
@@ -211,6 +218,8 @@ def make_train_env(env_id: str, params: dict, seed: int, monitor_dir=None, vec_e
                             wrapper_class=_wrapper_chain(params.get("env_wrapper") or []),
                             monitor_dir=None if monitor_dir is None else str(monitor_dir),
                             vec_env_cls=DummyVecEnv)
+    # zoo's vec_env_wrapper entries (e.g. baselines.aids.ProgressShaping), under the normalization
+    venv = _wrapper_chain(params.get("vec_env_wrapper") or [])(venv)
     norm = _normalize_kwargs(params.get("normalize"))
     if norm is not None:
         venv = VecNormalize(venv, **norm)

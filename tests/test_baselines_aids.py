@@ -1,12 +1,21 @@
-"""Training aids: start-state curriculum, residual action, and their evaluation policies."""
+"""Training aids: start states (at x = 0 and along the reference), progress shaping, residual
+action, and their evaluation policies."""
 
 from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 import tfenv  # noqa: F401
-from baselines.aids import RandomStarts, ResidualClassical, ResidualPolicy, classical_for
+from baselines.aids import (
+    ProgressShaping,
+    RandomStarts,
+    ResidualClassical,
+    ResidualPolicy,
+    classical_for,
+)
 from baselines.rollout import rollout
 
 
@@ -35,3 +44,58 @@ def test_zero_residual_flies_the_classical_controller():
     assert residual.cost == classical.cost and residual.event == "arrived"
     wrapped = ResidualClassical(gym.make("TerrainFollow-v0", scenario="paper-3"))
     assert rollout(wrapped, _Zero(), seed=0).cost == classical.cost
+
+
+def test_starts_along_the_reference_lie_on_f_and_fly_along_it():
+    env = RandomStarts(gym.make("TerrainFollow-v0"), height_above_reference_ft=(0.0, 0.0),
+                       along_reference=0.75, along_max_fraction=0.5)
+    base = env.unwrapped
+    x0s = []
+    for seed in range(40):
+        _, info = env.reset(seed=seed)
+        x0 = info["x_ft"]
+        x0s.append(x0)
+        assert info["altitude_ft"] == pytest.approx(base.reference_altitude_ft(x0), abs=1e-9)
+        slope = float(base.terrain.reference(x0, 1))
+        assert np.tan(np.radians(info["flight_path_deg"])) == pytest.approx(slope, abs=1e-12)
+        assert info["time_s"] == 0.0 and info["cost"] == 0.0
+    x0s = np.array(x0s)
+    assert 0.0 <= x0s.min() and x0s.max() <= 0.5 * base.terrain.length_ft
+    along = np.mean(x0s > 0)
+    assert 0.5 < along < 0.95  # about 3/4 start along the reference, the rest at x = 0
+    with pytest.raises(ValueError, match="along_reference must be a probability"):
+        RandomStarts(gym.make("TerrainFollow-v0"), along_reference=1.5)
+    with pytest.raises(ValueError, match="fixed terrain"):
+        RandomStarts(gym.make("TerrainFollowRandom-v0"), along_reference=0.5)
+
+
+def _classical_episode(venv):
+    """Rewards of one episode of the classical controller in a one-env VecEnv."""
+    controller = classical_for(gym.make("TerrainFollow-v0"))
+    obs = venv.reset()
+    rewards = []
+    while True:
+        obs, reward, done, info = venv.step(controller.act(obs[0])[None])
+        rewards.append(float(reward[0]))
+        if done[0]:
+            return np.array(rewards), info[0]
+
+
+@pytest.mark.parametrize("gamma", [1.0, 0.99])
+def test_progress_shaping_is_potential_based(gamma):
+    plain, _ = _classical_episode(DummyVecEnv([lambda: gym.make("TerrainFollow-v0")]))
+    shaped, info = _classical_episode(
+        ProgressShaping(DummyVecEnv([lambda: gym.make("TerrainFollow-v0")]), gamma=gamma))
+    assert info["event"] == "arrived" and len(shaped) == len(plain)
+    bonus = shaped - plain  # gamma * Phi(s') - Phi(s); arrival takes Phi(s) back
+    assert bonus[-1] < -25.0
+    # the discounted shaped return is the plain one minus Phi(s0) = 0 (x0 = 0): Ng et al.
+    discount = gamma ** np.arange(len(plain))
+    # (rewards are float32 in a VecEnv)
+    assert np.dot(discount, shaped) == pytest.approx(np.dot(discount, plain), rel=1e-6)
+    if gamma == 1.0:  # at gamma 1 every step pays its progress, phi x_{T-1} / a0 in all
+        assert np.all(bonus[:-1] > 0)
+        assert bonus[:-1].sum() == pytest.approx(-bonus[-1], rel=1e-6)
+        assert bonus[:-1].sum() == pytest.approx(0.5 * 66_520.0 / 1114.9, rel=2e-3)  # one step short
+    with pytest.raises(ValueError, match="gamma must be in"):
+        ProgressShaping(DummyVecEnv([lambda: gym.make("TerrainFollow-v0")]), gamma=0.0)

@@ -212,3 +212,28 @@ def test_native_random_starts_draw_from_the_box():
                 break
         assert dones.any()
     venv.close()
+
+
+@pytest.mark.parametrize("aid,vec_env", [("curriculum", "native"), ("shaping", "native"),
+                                         ("shaping", "dummy")])
+def test_curriculum_and_shaping_aids_train(tmp_path, aid, vec_env):
+    path = small_hyperparams(tmp_path, "ppo")
+    params = load_hyperparams("ppo", "TerrainFollow-v0", aid=aid, path=path)
+    venv = train_mod.make_train_env("TerrainFollow-v0", params, seed=0, vec_env=vec_env)
+    if aid == "shaping":
+        from baselines.aids import ProgressShaping
+
+        assert isinstance(venv.venv, ProgressShaping) and venv.venv.gamma == params["gamma"]
+    else:
+        assert venv.unwrapped.start_options.along_reference == 0.5
+    venv.close()
+    assert main(["train", "--algo", "ppo", "--aid", aid, "--seed", "0", "--timesteps", "256",
+                 "--out", str(tmp_path), "--hyperparams", str(path), "--vec-env", vec_env,
+                 "--eval-freq", "0"]) == 0
+    curve = json.loads((tmp_path / f"ppo-{aid}-seed0" / "learning_curve.json").read_text())
+    assert curve[-1]["steps"] >= 256 and curve[-1]["paper-1_event"]
+
+
+def test_an_aid_configured_in_the_file_needs_its_key(tmp_path, capsys):
+    assert main(["train", "--algo", "sac", "--aid", "shaping", "--out", str(tmp_path)]) == 2
+    assert "TerrainFollow-v0/shaping" in capsys.readouterr().err

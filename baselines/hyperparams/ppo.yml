@@ -44,3 +44,20 @@ TerrainFollow-v0/bc:
   bc_episodes: 32
   bc_epochs: 30
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-2.0)"
+
+# A curriculum of start states along the reference: half the episodes start at a random
+# x0 in [0, 0.9 Xf] on F + the drawn height, flying along F (baselines.aids.RandomStarts).
+TerrainFollow-v0/curriculum:
+  <<: *ppo_defaults
+  env_wrapper:
+    - baselines.aids.RandomStarts:
+        along_reference: 0.5
+
+# Potential-based progress shaping (baselines.aids.ProgressShaping): gamma must be the
+# algorithm's, phi the env's; the optimum is unchanged (Ng et al. 1999).
+TerrainFollow-v0/shaping:
+  <<: *ppo_defaults
+  vec_env_wrapper:
+    - baselines.aids.ProgressShaping:
+        gamma: 0.99
+        phi: 0.5
