@@ -202,6 +202,28 @@ def _gap_figure(rows, score_name: str, path: Path) -> Path | None:
     return _save(figure, path)
 
 
+def curve_scores(curve: list[dict], optimum: dict, cases) -> np.ndarray:
+    """Mean score over ``cases`` of every row of a learning curve, as the evaluation scores.
+
+    J*/J with J including the terminal penalty (minus the episode's return; rows written before
+    the return was logged fall back to J alone), 0 without arrival; without an optimum, the
+    fraction of cases arrived.
+    """
+    per_case = []
+    for case in cases:
+        ref = optimum.get(case)
+        values = []
+        for row in curve:
+            arrived = row[f"{case}_event"] == "arrived"
+            if not ref:
+                values.append(float(arrived))
+                continue
+            total = -row[f"{case}_return"] if f"{case}_return" in row else row[f"{case}_cost"]
+            values.append(ref / total if arrived else 0.0)
+        per_case.append(values)
+    return np.mean(np.array(per_case, dtype=float), axis=0)
+
+
 def _learning_curves(runs, records, score_name, path: Path) -> Path | None:
     import tfenv
 
@@ -235,13 +257,7 @@ def _learning_curves(runs, records, score_name, path: Path) -> Path | None:
     for label, seed, curve in curves:
         steps = np.array([row["steps"] for row in curve])
         wall = np.array([row["wall_time_s"] for row in curve])
-        per_case = []
-        for case in tfenv.PAPER_CASES:
-            ref = optimum.get(case)
-            per_case.append([ref / row[f"{case}_cost"] if ref and row[f"{case}_event"] == "arrived"
-                             else 0.0 for row in curve] if ref else
-                            [float(row[f"{case}_event"] == "arrived") for row in curve])
-        mean = np.mean(np.array(per_case), axis=0)
+        mean = curve_scores(curve, optimum, tfenv.PAPER_CASES)
         color = colors.setdefault(label, f"C{len(colors)}")
         kw = dict(color=color, lw=1.2, marker=".", label=label if seed == min(
             s for l, s, _ in curves if l == label) else None)

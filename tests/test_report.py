@@ -71,3 +71,16 @@ def test_scores_fall_back_to_classical_without_optimum():
     assert name == "J_classical/J"
     assert [r["score"] for r in ok] == [1.0, 0.5]
     assert np.isfinite([r["score"] for r in ok]).all()
+
+
+def test_learning_curves_score_as_the_evaluation_with_the_terminal_penalty():
+    from baselines.report import curve_scores
+
+    curve = [{"a_cost": 40.0, "a_return": -50.0, "a_event": "arrived",
+              "b_cost": 10.0, "b_return": -900.0, "b_event": "ground_strike"},
+             {"a_cost": 40.0, "a_event": "arrived",  # an old row without the return
+              "b_cost": 30.0, "b_return": -30.0, "b_event": "arrived"}]
+    scores = curve_scores(curve, {"a": 20.0, "b": 15.0}, ("a", "b"))
+    np.testing.assert_allclose(scores, [(20.0 / 50.0 + 0.0) / 2, (20.0 / 40.0 + 15.0 / 30.0) / 2])
+    arrived = curve_scores(curve, {}, ("a", "b"))
+    np.testing.assert_allclose(arrived, [0.5, 1.0])
