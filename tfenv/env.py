@@ -320,10 +320,12 @@ class TerrainFollowEnv(gym.Env):
         x0 = float(options.get("initial_x_ft", 0.0))
         if not (math.isfinite(x0) and 0.0 <= x0 < x_final):
             raise ValueError(f"initial_x_ft must be in [0, {x_final:g}) ft, got {x0!r}")
-        height0 = sc.initial_altitude_ft - float(terrain.reference(0.0))
-        y0 = float(options.get("initial_altitude_ft",
-                               sc.initial_altitude_ft if x0 == 0.0
-                               else float(terrain.reference(x0)) + height0))
+        if "initial_altitude_ft" in options:
+            y0 = float(options["initial_altitude_ft"])
+        elif x0 == 0.0:
+            y0 = float(sc.initial_altitude_ft)
+        else:  # the scenario's height above F, carried to x0
+            y0 = float(terrain.reference(x0)) + sc.initial_altitude_ft - float(terrain.reference(0.0))
         mach0 = float(options.get("initial_mach", sc.initial_mach))
         gamma0 = float(options.get("initial_flight_path_deg", sc.initial_flight_path_deg))
         ground0 = float(terrain.ground(x0))
