@@ -64,7 +64,7 @@ from tfenv._jit import njit
 from tfenv.cost import C_PHI
 from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, N_STATE, S_DEV, S_GAMMA, S_T, S_V, S_X, S_Y
 from tfenv.env import TerrainFollowEnv
-from tfenv.scenarios import get_scenario
+from tfenv.scenarios import Scenario, get_scenario
 from tfenv.terrain import Terrain, TerrainGenerator
 
 __all__ = ["TerrainFollowVectorEnv", "batch_step", "batch_step_parallel", "RESET"]
@@ -123,23 +123,14 @@ batch_step_parallel = njit(parallel=True, nrt=False)(_batch_step)
 
 
 class _Episode(NamedTuple):
-    """What a reset needs of one scenario (terrain and initial conditions)."""
+    """What a reset needs of one scenario: the scenario (terrain, start) and its episode vector."""
 
-    terrain: Terrain
+    scenario: Scenario
     ep: np.ndarray  # (N_EPISODE,) the episode vector
-    initial_altitude_ft: float
-    initial_mach: float
-    gamma0_rad: float
-    ground0_ft: float
 
-
-
-class _StartScenario(NamedTuple):
-    """The scenario start that :meth:`TerrainFollowEnv._check_start` reads."""
-
-    initial_altitude_ft: float
-    initial_mach: float
-    initial_flight_path_deg: float
+    @property
+    def terrain(self) -> Terrain:
+        return self.scenario.terrain
 
 
 class TerrainFollowVectorEnv(VectorEnv):
@@ -244,9 +235,7 @@ class TerrainFollowVectorEnv(VectorEnv):
     # ------------------------------------------------------------------ set-up
     def _episode_of(self, scenario) -> _Episode:
         setup = self._template.episode_setup(scenario)
-        sc = setup.scenario
-        return _Episode(sc.terrain, setup.ep, sc.initial_altitude_ft, sc.initial_mach,
-                        math.radians(sc.initial_flight_path_deg), float(sc.terrain.ground(0.0)))
+        return _Episode(setup.scenario, setup.ep)
 
     def _random_episode(self, rng: np.random.Generator) -> _Episode:
         t = self._template
@@ -283,21 +272,17 @@ class TerrainFollowVectorEnv(VectorEnv):
         An option is a number for every row or an array of shape (N,) of one per row; the
         checks are the single environment's (:meth:`TerrainFollowEnv._check_start`).
         """
-        row = {}
-        for key, value in (options or {}).items():
-            value = np.asarray(value, dtype=np.float64) if key in TerrainFollowEnv.RESET_OPTIONS \
-                else value
-            if isinstance(value, np.ndarray) and value.ndim > 0:
+        row = dict(options or {})  # unknown keys are left for _check_start to name
+        for key in set(row) & set(TerrainFollowEnv.RESET_OPTIONS):
+            value = np.asarray(row[key], dtype=np.float64)
+            if value.ndim > 0:
                 if value.shape != (self.num_envs,):
                     raise ValueError(f"reset option {key!r} must be a number or an array of shape "
                                      f"({self.num_envs},), got shape {value.shape}")
                 value = value[i]
-            row[key] = float(value) if isinstance(value, np.ndarray | np.floating) else value
-        terrain = episode.terrain
+            row[key] = float(value)
         x0, y0, mach0, gamma0_deg, ground0 = self._template._check_start(
-            _StartScenario(episode.initial_altitude_ft, episode.initial_mach,
-                           math.degrees(episode.gamma0_rad)), terrain, row,
-            float(episode.ep[stepper.E_CEILING]))
+            episode.scenario, episode.terrain, row, float(episode.ep[stepper.E_CEILING]))
         self._x0[i] = x0
         self._y0[i] = y0
         self._v0[i] = mach0 * self._a0  # as TerrainFollowEnv.reset
