@@ -16,7 +16,13 @@ from optimal.result import OptimalResult, load_result
 from optimal.solver import OBJECTIVES, THROTTLE_MODES, Tolerances, solve
 
 __all__ = ["solve", "OptimalResult", "load_result", "OptimalPolicy", "OBJECTIVES",
-           "THROTTLE_MODES", "Tolerances", "solver_fingerprint"]
+           "THROTTLE_MODES", "Tolerances", "solver_fingerprint", "SCORE_TOLERANCE"]
+
+#: Largest J*/(J + penalty) above 1 that the re-flight's integration and interpolation error
+#: explains [-]: an episode scoring above 1 + SCORE_TOLERANCE is a defect of the yardstick (a
+#: local optimum, a terminal set that differs from the environment's), never a result.
+#: Provisional value; replaced by the measured re-flight error (benchmarks/solver_procedural.py).
+SCORE_TOLERANCE = 1e-3
 
 
 @functools.lru_cache(maxsize=1)
