@@ -34,6 +34,7 @@ __all__ = [
     "terrain_eval_from",
     "terrain_piece",
     "flyability_bounds",
+    "from_dem",
     "SPLITS",
 ]
 
@@ -541,3 +542,13 @@ class TerrainGenerator:
 @functools.lru_cache(maxsize=16384)
 def _sample(generator: TerrainGenerator, split: str, index: int) -> Terrain:
     return generator._generate(split, index)
+
+
+def from_dem(path, start, end, spacing_ft: float = 100.0, **kwargs) -> Terrain:
+    """The ground along a great-circle track across a GeoTIFF DEM; see :func:`tfenv.dem.sample_dem`.
+
+    Needs the ``dem`` extra (rasterio, pyproj).
+    """
+    from tfenv.dem import from_dem as _from_dem  # local: rasterio and pyproj are optional
+
+    return _from_dem(path, start, end, spacing_ft, **kwargs)
