@@ -53,5 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # python -m baselines.cli: the package's UserError, not __main__'s
+    from baselines.cli import main as _main
+
+    sys.exit(_main())

@@ -18,6 +18,7 @@ import platform
 import time
 from pathlib import Path
 
+from baselines.backends import add_backend_arguments, backend_from_args
 from baselines.cli import UserError
 from baselines.io import write_json
 
@@ -104,29 +105,16 @@ def _train_one(settings):
     return state
 
 
-def _train_all(settings_list, jobs: int):
-    """Yield ``(settings, outcome)`` of every run, ``jobs`` worker processes at a time.
+def _train_all(settings_list, jobs: int, backend=None):
+    """Yield ``(settings, outcome)`` of every run, in the order given, on ``backend``.
 
-    Every run is a pure function of its settings (seeded, one torch thread), so the results do
-    not depend on ``jobs``; runs are yielded in the order given.
+    The default backend is ``jobs`` local worker processes (:mod:`baselines.backends`). Every run
+    is a pure function of its settings (seeded, one torch thread), so the results depend on
+    neither ``jobs`` nor the backend.
     """
-    if jobs <= 1:
-        for settings in settings_list:
-            yield settings, _train_one(settings)
-        return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from baselines.backends import LocalBackend
 
-    with ProcessPoolExecutor(max_workers=jobs,
-                             mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(_train_one, settings) for settings in settings_list]
-        try:
-            for settings, future in zip(settings_list, futures):
-                yield settings, future.result()
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            raise
+    yield from (backend or LocalBackend(jobs)).map(_train_one, settings_list)
 
 
 def default_jobs() -> int:
@@ -138,11 +126,13 @@ def _log(line: str) -> None:
     print(line, flush=True)  # a line per finished run, also when stdout is a file
 
 
-def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1) -> Path:
+def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1, backend=None) -> Path:
     """Run (or resume) the whole benchmark into ``out``; return the report path.
 
-    ``jobs`` training runs go at a time, each in its own process (results do not depend on it).
+    ``jobs`` training runs go at a time, each in its own process (results do not depend on it);
+    a ``backend`` of :mod:`baselines.backends` (Ray) runs them instead.
     """
+    from baselines.backends import LocalBackend
     from baselines.evaluate import BUILTIN_POLICIES, evaluate, print_table, write_records
     from baselines.report import build_report
     from baselines.train import TrainSettings
@@ -179,8 +169,8 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1) -> Path:
     run_dirs = [settings.run_dir for settings in jobs_list]
     todo = sum(not (d / "done.json").exists() for d in run_dirs)
     log(f"training: {len(run_dirs)} runs ({len(run_dirs) - todo} finished before), "
-        f"{min(jobs, max(todo, 1))} at a time; a line per run as it finishes")
-    for settings, outcome in _train_all(jobs_list, jobs):
+        f"{(backend or LocalBackend(jobs)).describe(todo)}; a line per run as it finishes")
+    for settings, outcome in _train_all(jobs_list, jobs, backend):
         if isinstance(outcome, BaseException):
             log(f"FAILED  {settings.algo}+{settings.aid} seed {settings.seed}: {outcome}")
         else:
@@ -218,10 +208,11 @@ def add_parser(subparsers):
     parser.add_argument("--jobs", type=int, default=default_jobs(),
                         help="training runs at a time, one process each (default: one per CPU, "
                              "at most 4; the results do not depend on it)")
+    add_backend_arguments(parser)
     parser.set_defaults(func=main)
     return parser
 
 
 def main(args) -> int:
-    run_benchmark(args.budget, args.out, jobs=args.jobs)
+    run_benchmark(args.budget, args.out, jobs=args.jobs, backend=backend_from_args(args))
     return 0

@@ -1,0 +1,130 @@
+"""Backends of the task pool (``baselines.backends``; issue 11 item 1): local processes and Ray.
+
+The Ray test starts a local Ray (``ray.init(num_cpus=2)``) and runs a reduced budget (the smoke
+budget's pipeline, a few hundred training steps per run) through the same ``run_benchmark`` code
+path as ``tfbench run --backend ray``, then checks the files and the metrics equal the local
+backend's.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import socket
+from pathlib import Path
+
+import pytest
+import yaml
+
+from baselines import run as run_mod
+from baselines import train as train_mod
+from baselines.backends import LocalBackend, RayBackend
+from baselines.cli import UserError
+from baselines.cli import main as cli_main
+
+pytestmark = [pytest.mark.filterwarnings("ignore::DeprecationWarning")]
+
+
+def test_local_backend_order_errors_and_jobs():
+    assert list(LocalBackend(1).map(int, ["3", "1", "2"])) == [("3", 3), ("1", 1), ("2", 2)]
+    results = LocalBackend(1).map(int, ["3", "x"])
+    assert next(results) == ("3", 3)
+    with pytest.raises(ValueError, match="invalid literal"):
+        next(results)
+    with pytest.raises(UserError, match="--jobs must be a positive integer"):
+        LocalBackend(0)
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def test_unanswered_ray_address_is_a_clear_error(tmp_path, capsys):
+    pytest.importorskip("ray", reason="the ray extra is not installed")
+    out = tmp_path / "bench"
+    address = f"127.0.0.1:{_free_port()}"
+    code = cli_main(["run", "--budget", "smoke", "--backend", "ray", "--address", address, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and f"the Ray cluster at {address} does not answer" in err
+    assert not out.exists()  # nothing half-written
+    assert cli_main(["run", "--address", address, "--out", str(out)]) == 2
+    assert "--address needs --backend ray" in capsys.readouterr().err
+    with pytest.raises(UserError, match="--address must be HOST:PORT"):
+        RayBackend(address="no-port-here")
+
+
+@pytest.fixture()
+def tiny_budget(tmp_path, monkeypatch):
+    """A budget of 4 runs of a few hundred steps, with small networks' batch settings."""
+    tiny = run_mod.Budget(seeds=(0, 1), runs=(("ppo", "none", 128), ("sac", "residual", 64)),
+                          eval_freq=64, checkpoint_freq=64)
+    monkeypatch.setitem(run_mod.BUDGETS, "tiny", tiny)
+    small = {"ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1},
+             "sac": {"n_envs": 2, "learning_starts": 32, "batch_size": 16, "buffer_size": 500}}
+    files = {}
+    for algo, overrides in small.items():
+        table = yaml.safe_load((train_mod.HYPERPARAMS_DIR / f"{algo}.yml").read_text())
+        for key in table:
+            table[key].update(overrides)
+        files[algo] = tmp_path / f"{algo}.yml"
+        files[algo].write_text(yaml.safe_dump(table))
+    original_init = train_mod.TrainSettings.__init__
+
+    def with_small_files(self, *args, **kwargs):  # set on the instance: it travels to the workers
+        original_init(self, *args, **kwargs)
+        self.hyperparams = str(files[self.algo])
+
+    monkeypatch.setattr(train_mod.TrainSettings, "__init__", with_small_files)
+    return "tiny"
+
+
+def _files(out):
+    """The run files' paths; TensorBoard's event files are named by time and process id."""
+    paths = (p for p in (out / "runs").rglob("*") if p.is_file())
+    return sorted(str(p.relative_to(out)).split(".tfevents.")[0] for p in paths)
+
+
+def _metrics(out):
+    """metrics.json with the run directories relative to ``out``."""
+    records = json.loads((out / "metrics.json").read_text())
+    for record in records:
+        if record.get("run"):
+            record["run"] = str(Path(record["run"]).relative_to(out))
+    return records
+
+
+@pytest.mark.slow
+def test_ray_backend_equals_local(tiny_budget, tmp_path):
+    ray = pytest.importorskip("ray", reason="the ray extra is not installed")
+    local, remote = tmp_path / "local", tmp_path / "ray"
+    lines = []
+    run_mod.run_benchmark(tiny_budget, local, log=lines.append, jobs=1)
+    assert sum(line.startswith("trained") for line in lines) == 4
+    # the Ray run starts with the optimum's cache and one finished run (an interrupted job)
+    shutil.copytree(local / "cache", remote / "cache")
+    shutil.copytree(local / "runs" / "ppo-none-seed0", remote / "runs" / "ppo-none-seed0")
+    ray.init(num_cpus=2, object_store_memory=100 * 2**20, include_dashboard=False,
+             logging_level="warning")
+    try:
+        lines.clear()
+        backend = RayBackend()  # the Ray this process started
+        assert "Ray tasks of 1 CPU each on a cluster of 2 CPUs" in backend.describe(3)
+        assert list(backend.map(int, ["7"])) == [("7", 7)]
+        with pytest.raises(ValueError, match="invalid literal"):  # the task's own exception
+            list(backend.map(int, ["x"]))
+        run_mod.run_benchmark(tiny_budget, remote, log=lines.append, backend=backend)
+    finally:
+        ray.shutdown()
+    assert sum(line.startswith("reused") for line in lines) == 1
+    assert sum(line.startswith("trained") for line in lines) == 3
+    assert _files(remote) == _files(local)
+    assert _metrics(remote) == _metrics(local)
+    for run in ("sac-residual-seed1", "ppo-none-seed1"):  # the evaluations during training
+        curves = [json.loads((out / "runs" / run / "learning_curve.json").read_text())
+                  for out in (remote, local)]
+        for curve in curves:
+            for point in curve:
+                point.pop("wall_time_s")
+        assert curves[0] == curves[1] and len(curves[0]) >= 1
