@@ -50,7 +50,8 @@ def test_default_env_is_paper_1_with_phi_half_and_ell_30():
     unwrapped = env.unwrapped
     assert unwrapped.scenario.name == "paper-1"
     assert unwrapped.cost_model.phi == 0.5 and unwrapped.cost_model.length_scale_ft == 30.0
-    assert env.spec.max_episode_steps == 4000
+    assert env.spec.max_episode_steps is None  # the env truncates itself (test_decision_interval)
+    assert unwrapped.decision_interval_s == 0.1
     _, info = env.reset(seed=0)
     assert info["altitude_ft"] == 200.0 and info["speed_fps"] == 557.5 and info["x_ft"] == 0.0
 

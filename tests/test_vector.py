@@ -64,7 +64,8 @@ def test_make_vec_returns_the_batched_env():
     assert isinstance(env, TerrainFollowVectorEnv)
     assert env.num_envs == 3
     assert env.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
-    assert env.max_episode_steps == gym.spec("TerrainFollow-v0").max_episode_steps
+    assert env.max_episode_steps == "auto"
+    assert env.decision_interval_s == 0.1
     assert env.observation_space.shape == (3, *env.single_observation_space.shape)
     env.close()
 

@@ -31,8 +31,9 @@ def register_envs() -> None:
     """Register the tfenv environments with Gymnasium (idempotent)."""
     from gymnasium.envs.registration import register, registry
 
-    # Long enough for the slowest admissible flight (Mach 0.2 over 80,000 ft) at dt = 0.1 s.
-    max_steps = 4000
+    # No registered TimeLimit: the environments truncate themselves after
+    # tfenv.env.default_max_episode_steps (from Xf, the stall speed and the decision interval);
+    # gym.make(..., max_episode_steps=N) / gym.make_vec(..., max_episode_steps=N) override it.
     specs = {
         "TerrainFollow-v0": {"scenario": "paper-1"},
         "TerrainFollowRandom-v0": {"random_terrain": True},
@@ -43,7 +44,6 @@ def register_envs() -> None:
                 id=env_id,
                 entry_point="tfenv.env:TerrainFollowEnv",
                 vector_entry_point="tfenv.vector:TerrainFollowVectorEnv",
-                max_episode_steps=max_steps,
                 kwargs=kwargs,
             )
 

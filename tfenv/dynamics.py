@@ -31,6 +31,7 @@ __all__ = [
     "EVENT_STALL",
     "EVENT_ENVELOPE",
     "EVENT_CORRIDOR",
+    "EVENT_NON_FINITE",
 ]
 
 S_T, S_X, S_Y, S_V, S_GAMMA, S_DEV = range(6)
@@ -42,8 +43,11 @@ EVENT_GROUND_STRIKE = 2
 EVENT_STALL = 3
 EVENT_ENVELOPE = 4
 EVENT_CORRIDOR = 5
+#: The integration produced a NaN or an infinity (a step far too long for RK4); the state is left
+#: at the start of the failed sub-step, which is finite.
+EVENT_NON_FINITE = 6
 #: ``info["event"]`` strings, indexed by event code.
-EVENT_NAMES = ("", "arrived", "ground_strike", "stall", "envelope", "corridor")
+EVENT_NAMES = ("", "arrived", "ground_strike", "stall", "envelope", "corridor", "non_finite")
 
 # Tolerance on x(tf) = Xf for the shortened final step [ft].
 _ARRIVAL_TOLERANCE_FT = 1e-9
@@ -166,7 +170,8 @@ def advance(ac, ta, phi, ell, s, alpha, eta, dt, substeps, x_final, stall_mach, 
     The controls are held over the step. After every sub-step the events are checked; the
     flight stops at the first one. The sub-step that would pass x = Xf is shortened, by Newton's
     method on its length, so that it ends at x = Xf to within 1e-9 ft and the time of flight is
-    exact. Returns the event code (EVENT_NONE while the flight goes on).
+    exact. A sub-step whose result is not finite is discarded: the state stays at its start and
+    the event is EVENT_NON_FINITE. Returns the event code (EVENT_NONE while the flight goes on).
     """
     return advance_with_ground(ac, ta, phi, ell, s, alpha, eta, dt, substeps, x_final,
                                stall_mach, gamma_max, ceiling_ft, max_deviation_ft)[0]
@@ -206,6 +211,11 @@ def advance_with_ground(ac, ta, phi, ell, s, alpha, eta, dt, substeps, x_final, 
                     break
                 step += miss / (v * math.cos(gamma))
             x = x_final
+        if not (math.isfinite(y) and math.isfinite(x) and math.isfinite(v) and math.isfinite(gamma)
+                and math.isfinite(dev) and math.isfinite(step)):
+            ground, slope, curvature, piece = terrain_eval_from(ta, x0, piece)
+            event = EVENT_NON_FINITE
+            break
         s[S_T] += step
         s[S_X] = x
         s[S_Y] = y

@@ -18,9 +18,57 @@ from tfenv.observation import observation_bounds, observation_names
 from tfenv.scenarios import PAPER_CASES, Scenario, get_scenario
 from tfenv.terrain import Terrain, TerrainArrays, TerrainGenerator, terrain_eval
 
-__all__ = ["TerrainFollowEnv", "EpisodeSetup"]
+__all__ = ["TerrainFollowEnv", "EpisodeSetup", "default_max_episode_steps", "decision_repeat",
+           "DT_RANGE_S", "SUBSTEPS_MAX", "DECISION_INTERVAL_MAX_S", "STEP_LIMIT_MARGIN"]
 
 _DEG = 180.0 / math.pi
+
+#: Allowed physics step dt [s]: RK4 on these equations stays accurate up to ~0.5 s with one
+#: sub-step (docs/performance.md); beyond 1 s a step spans too much terrain to be meaningful.
+DT_RANGE_S = (1e-3, 1.0)
+#: Most RK4 sub-steps per physics step (more only costs time: 1 s in 1,000 sub-steps is 1 ms).
+SUBSTEPS_MAX = 1000
+#: Longest agent decision interval [s].
+DECISION_INTERVAL_MAX_S = 10.0
+#: Factor on the time to fly Xf at the stall speed in the default step limit.
+STEP_LIMIT_MARGIN = 1.5
+_MULTIPLE_TOLERANCE = 1e-9
+
+
+def decision_repeat(decision_interval_s, dt: float) -> int:
+    """k = decision_interval_s / dt, the physics steps per agent decision, checked.
+
+    ``decision_interval_s`` None means dt (k = 1). Otherwise it must be in
+    [dt, DECISION_INTERVAL_MAX_S] s and an integer multiple of dt to within 1e-9 relative.
+    """
+    if decision_interval_s is None:
+        return 1
+    try:
+        value = float(decision_interval_s)
+    except (TypeError, ValueError):
+        raise ValueError(f"decision_interval_s must be a number of seconds or None, "
+                         f"got {decision_interval_s!r}") from None
+    if not (math.isfinite(value) and dt * (1 - _MULTIPLE_TOLERANCE) <= value <= DECISION_INTERVAL_MAX_S):
+        raise ValueError(f"decision_interval_s must be in [dt = {dt:g}, {DECISION_INTERVAL_MAX_S:g}] s, "
+                         f"got {decision_interval_s!r}")
+    k = round(value / dt)
+    if abs(k * dt - value) > _MULTIPLE_TOLERANCE * value:
+        raise ValueError(f"decision_interval_s must be an integer multiple of dt = {dt:g} s, "
+                         f"got {decision_interval_s!r} ({value / dt:.6g} dt)")
+    return int(k)
+
+
+def default_max_episode_steps(final_downrange_ft: float, stall_speed_fps: float,
+                              decision_interval_s: float) -> int:
+    """The default truncation limit in agent decisions.
+
+    .. math:: N = \\lceil m \\, X_f / (v_{stall} \\, \\Delta t_d) \\rceil
+
+    with the margin m = :data:`STEP_LIMIT_MARGIN` (1.5): one and a half times the time to fly the
+    whole terrain at the stall speed, the slowest admissible flight (a slower one stalls), in
+    decisions of ``decision_interval_s``. Paper-1 (Xf = 66,520 ft, stall Mach 0.2) at 0.1 s: 4,475.
+    """
+    return math.ceil(STEP_LIMIT_MARGIN * final_downrange_ft / stall_speed_fps / decision_interval_s)
 
 
 class EpisodeSetup(NamedTuple):
@@ -64,7 +112,9 @@ class TerrainFollowEnv(gym.Env):
 
     A g-limiter then narrows alpha, using the state at the start of the step, so that the load
     factor L/W stays in [-3, +9] g (SPEC section 2); ``info["alpha_deg"]`` is the alpha flown.
-    Both controls are held over the step. A NaN or infinite action raises ``ValueError``.
+    Both controls are held over the agent's decision interval (``decision_interval_s``, k physics
+    steps of dt); the g-limiter acts at the start of each physics step. A NaN or infinite action
+    raises ``ValueError``.
 
     ## Observation Space
     ``Box(low, high, (13 + preview_points,), float32)``; heights on a signed log scale
@@ -118,7 +168,15 @@ class TerrainFollowEnv(gym.Env):
       aerodynamic fits' validity (2.4);
     - ``corridor``: |y - F| > ``max_deviation_ft`` (off by default; a training aid).
 
-    Truncation: only through ``max_episode_steps`` (4000 steps = 400 s at dt = 0.1 s).
+    - ``non_finite``: the integration gave a NaN or an infinity; the state stays at the last
+      finite one (bounded dt and sub-steps make this rare; it is never ``arrived``).
+
+    Truncation after ``step_limit`` agent steps; by default ("auto")
+    ``ceil(1.5 Xf / (stall_mach a0) / decision_interval_s)``, one and a half times the time to fly
+    the terrain at the stall speed (:func:`default_max_episode_steps`; paper-1 at 0.1 s: 4,475
+    steps), recomputed for each random terrain. ``gym.make(id, step_limit=N)`` sets it (None: no
+    limit); nothing is registered as ``max_episode_steps``, so ``gym.make(id,
+    max_episode_steps=N)`` adds Gymnasium's ``TimeLimit``, which can only shorten the episode.
 
     ## Arguments
 
@@ -131,8 +189,10 @@ class TerrainFollowEnv(gym.Env):
     | clearance_ft                | float, None         | None       | F - G [ft]; None: the terrain's (200 ft)      |
     | phi                         | float               | 0.5        | time weight of J, in [0, 1]                   |
     | length_scale_ft             | float               | 30.0       | deviation scale ell [ft] (1 ft: the paper)    |
-    | dt                          | float               | 0.1        | agent step [s]                                |
-    | substeps                    | int                 | 1          | RK4 sub-steps per agent step (see Notes)      |
+    | dt                          | float               | 0.1        | physics step [s], in [0.001, 1]               |
+    | substeps                    | int                 | 1          | RK4 sub-steps per physics step, 1..1000       |
+    | decision_interval_s         | float, None         | None       | agent step [s]: k dt, k integer; None: dt     |
+    | step_limit                  | int, None, "auto"   | "auto"     | truncation [agent steps]; see Episode End     |
     | preview_points              | int                 | 8          | number of preview samples of F                |
     | preview_spacing_ft          | float               | 500.0      | spacing of the preview samples [ft]           |
     | max_deviation_ft            | float, None         | None       | corridor half-width [ft]; None: no corridor   |
@@ -152,7 +212,11 @@ class TerrainFollowEnv(gym.Env):
     ``cost_time``, ``cost_deviation``; on the last step also ``event`` and ``terminal_penalty``.
 
     ## Notes
-    One RK4 step per 0.1 s agent step is accurate: replaying the classical controller's
+    The decision interval is the agent's setting; the physics stays on dt. A decision of k = 5
+    physics steps gives bit for bit the flight, J, events and summed reward of a one-step agent
+    that repeats the action 5 times (``tests/test_env.py``), so scores stay comparable.
+
+    One RK4 step per 0.1 s physics step is accurate: replaying the classical controller's
     paper-1 actions with 1, 2 and 32 sub-steps changes J by 1e-6 relative and the final altitude
     by 2e-4 ft (``benchmarks/integration_accuracy.py``). Raise ``substeps`` for larger ``dt``.
 
@@ -173,6 +237,8 @@ class TerrainFollowEnv(gym.Env):
         length_scale_ft: float = 30.0,
         dt: float = 0.1,
         substeps: int = 1,
+        decision_interval_s: float | None = None,
+        step_limit: int | None | str = "auto",
         preview_points: int = 8,
         preview_spacing_ft: float = 500.0,
         max_deviation_ft: float | None = None,
@@ -198,10 +264,18 @@ class TerrainFollowEnv(gym.Env):
             phi=phi, length_scale_ft=length_scale_ft, terminal_weight=terminal_weight,
             crash_penalty=crash_penalty, crash_penalty_per_distance=crash_penalty_per_distance,
         )
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
-        if int(substeps) != substeps or substeps < 1:
-            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        if not (isinstance(dt, (int, float, np.floating, np.integer)) and not isinstance(dt, bool)
+                and DT_RANGE_S[0] <= dt <= DT_RANGE_S[1]):
+            raise ValueError(f"dt must be in [{DT_RANGE_S[0]:g}, {DT_RANGE_S[1]:g}] s, got {dt!r}")
+        if not (isinstance(substeps, (int, float, np.integer, np.floating))
+                and not isinstance(substeps, bool) and 1 <= substeps <= SUBSTEPS_MAX
+                and int(substeps) == substeps):
+            raise ValueError(f"substeps must be an integer in [1, {SUBSTEPS_MAX}], got {substeps!r}")
+        repeat = decision_repeat(decision_interval_s, float(dt))
+        if not ((isinstance(step_limit, str) and step_limit == "auto") or step_limit is None
+                or (isinstance(step_limit, (int, np.integer)) and not isinstance(step_limit, bool)
+                    and step_limit >= 1)):
+            raise ValueError(f"step_limit must be a positive integer, None or 'auto', got {step_limit!r}")
         if int(preview_points) != preview_points or preview_points < 0:
             raise ValueError(f"preview_points must be an integer >= 0, got {preview_points!r}")
         if not (math.isfinite(preview_spacing_ft) and preview_spacing_ft > 0):
@@ -224,6 +298,11 @@ class TerrainFollowEnv(gym.Env):
         self.clearance_ft = clearance_ft
         self.dt = float(dt)
         self.substeps = int(substeps)
+        self.decision_repeat = repeat
+        #: The agent's decision interval [s]: k = ``decision_repeat`` physics steps of ``dt``.
+        self.decision_interval_s = repeat * self.dt
+        self._step_limit_setting = step_limit
+        self._elapsed = 0
         self.preview_points = int(preview_points)
         self.preview_spacing_ft = float(preview_spacing_ft)
         self.max_deviation_ft = max_deviation_ft
@@ -242,6 +321,7 @@ class TerrainFollowEnv(gym.Env):
         self._ep = np.zeros(stepper.N_EPISODE)
         self._ep[stepper.E_DT] = self.dt
         self._ep[stepper.E_SUBSTEPS] = self.substeps
+        self._ep[stepper.E_REPEAT] = repeat
         self._ep[stepper.E_STALL_MACH] = self.stall_mach
         self._ep[stepper.E_GAMMA_MAX] = math.radians(self.max_flight_path_deg)
         self._ep[stepper.E_MAX_DEVIATION] = max_deviation_ft or 0.0
@@ -295,6 +375,19 @@ class TerrainFollowEnv(gym.Env):
         self._ac = setup.ac
         self._ta = setup.ta
         self._ep[:] = setup.ep
+
+    def episode_step_limit(self, final_downrange_ft: float | None = None) -> int | None:
+        """The truncation limit [agent steps] of an episode over ``final_downrange_ft`` (None:
+        the current terrain's Xf): the ``step_limit`` setting, or for "auto"
+        :func:`default_max_episode_steps`. None: no limit."""
+        setting = self._step_limit_setting
+        if not isinstance(setting, str):
+            return None if setting is None else int(setting)
+        if final_downrange_ft is None:
+            final_downrange_ft = float(self._ep[stepper.E_XF])
+        return default_max_episode_steps(final_downrange_ft,
+                                         self.stall_mach * self.aircraft.speed_of_sound_fps,
+                                         self.decision_interval_s)
 
     @property
     def ceiling_ft(self) -> float:
@@ -363,6 +456,8 @@ class TerrainFollowEnv(gym.Env):
         self._out[stepper.O_ETA] = eta0
         self._out[stepper.O_GROUND] = ground0
         self._done = False
+        self._elapsed = 0
+        self._limit = self.episode_step_limit()
         if self.render_mode is not None:
             self._history = [(x0, y0)]
         if self.render_mode == "human":
@@ -378,6 +473,8 @@ class TerrainFollowEnv(gym.Env):
             raise ValueError(f"action must be finite, got {np.asarray(action).tolist()}")
         info = self._info()
         terminated = event != EVENT_NONE
+        self._elapsed += 1
+        truncated = self._limit is not None and self._elapsed >= self._limit
         if terminated:
             self._done = True
             info["event"] = EVENT_NAMES[event]
@@ -386,7 +483,7 @@ class TerrainFollowEnv(gym.Env):
             self._history.append((float(self._s[S_X]), float(self._s[S_Y])))
             if self.render_mode == "human":
                 self.render()
-        return self._obs.copy(), float(self._out[stepper.O_REWARD]), terminated, False, info
+        return self._obs.copy(), float(self._out[stepper.O_REWARD]), terminated, truncated, info
 
     def _info(self) -> dict[str, float]:
         s = self._s

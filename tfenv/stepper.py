@@ -1,9 +1,12 @@
 """The compiled environment step, shared by the single and the vector environment.
 
-One call maps the action to the controls, applies the g-limiter, flies the step
-(:func:`tfenv.dynamics.advance`), prices it (:mod:`tfenv.cost`) and writes the next observation
-(:func:`tfenv.observation.observe`). The single environment calls :func:`env_step` once per
-``step``; the vector environment calls it for every aircraft of the batch.
+One call maps the action to the controls and holds them over the agent's decision interval,
+``ep[E_REPEAT]`` physics steps of ``ep[E_DT]``: each physics step applies the g-limiter at its
+start, flies (:func:`tfenv.dynamics.advance`) and is priced (:mod:`tfenv.cost`) exactly as a
+step of a one-physics-step agent; the decision's reward is the sum of theirs and the decision ends
+at the first event. Then it writes the next observation (:func:`tfenv.observation.observe`). The
+single environment calls :func:`env_step` once per ``step``; the vector environment calls it for
+every aircraft of the batch.
 """
 
 from __future__ import annotations
@@ -30,8 +33,8 @@ from tfenv.dynamics import (
 from tfenv.observation import N_FIXED, observe, observe_at
 
 # Slots of the packed episode vector ``ep``.
-E_DT = 0  # agent step [s]
-E_SUBSTEPS = 1  # RK4 sub-steps per agent step [-]
+E_DT = 0  # physics step [s]
+E_SUBSTEPS = 1  # RK4 sub-steps per physics step [-]
 E_XF = 2  # final downrange [ft]
 E_STALL_MACH = 3  # stall limit [-]
 E_GAMMA_MAX = 4  # |gamma| limit [rad]
@@ -41,7 +44,8 @@ E_VF = 7  # required final speed [ft/s]
 E_GAMMA_F = 8  # required final flight-path angle [rad]
 E_YF = 9  # required final altitude F(Xf) [ft]
 E_PREVIEW_SPACING = 10  # preview spacing [ft]
-N_EPISODE = 11
+E_REPEAT = 11  # physics steps per agent decision, k = decision_interval_s / dt [-]
+N_EPISODE = 12
 
 # Slots of the per-step output vector ``out``.
 O_REWARD = 0
@@ -96,10 +100,13 @@ def write_observation(ac, ta, ep, s, previous_action, low, high, obs):
 
 @njit(nrt=False)
 def env_step(ac, ta, cp, ep, s, previous_action, action, low, high, obs, out):
-    """Advance one agent step. Returns the event code, or INVALID_ACTION.
+    """Advance one agent decision: ``ep[E_REPEAT]`` physics steps with the action held.
 
-    ``out`` receives the reward (minus the increment of J and any penalty), the alpha and
-    throttle flown, the penalty, and the commanded alpha.
+    Returns the event code, or INVALID_ACTION (the state is then left untouched). Each physics
+    step is the one-step agent's step exactly (g-limiter at its start, RK4, events, J and the
+    penalty); the decision stops at the first event. ``out`` receives the reward (the sum of the
+    physics steps' rewards, each minus the increment of J and any penalty), the alpha and throttle
+    flown in the last physics step, the penalty, the commanded alpha and the ground there.
     """
     a_alpha = float(action[0])
     a_throttle = float(action[1])
@@ -108,20 +115,30 @@ def env_step(ac, ta, cp, ep, s, previous_action, action, low, high, obs, out):
     a_alpha = min(max(a_alpha, -1.0), 1.0)
     a_throttle = min(max(a_throttle, -1.0), 1.0)
     alpha_cmd, eta = action_to_controls(ac, a_alpha, a_throttle)
-    lo, hi = alpha_limits(ac, s[S_Y], s[S_V])  # g-limiter, at the start of the step
-    alpha = min(max(alpha_cmd, lo), hi)
     phi = cp[C_PHI]
-    cost_before = phi * s[S_T] + s[S_DEV]
-    event, ground, slope, curvature, piece = advance_with_ground(
-        ac, ta, phi, cp[C_ELL], s, alpha, eta, ep[E_DT], int(ep[E_SUBSTEPS]), ep[E_XF],
-        ep[E_STALL_MACH], ep[E_GAMMA_MAX], ep[E_CEILING], ep[E_MAX_DEVIATION])
+    reward = 0.0
     penalty = 0.0
-    if event == EVENT_ARRIVED:
-        penalty = terminal_penalty(cp, (s[S_V] - ep[E_VF]) / ac[0][P_A0],
-                                   s[S_GAMMA] - ep[E_GAMMA_F], s[S_Y] - ep[E_YF])
-    elif event != EVENT_NONE:
-        penalty = crash_penalty(cp, s[S_X], ep[E_XF], s[S_Y] - ground - ta[2])
-    out[O_REWARD] = -(phi * s[S_T] + s[S_DEV] - cost_before) - penalty
+    alpha = alpha_cmd
+    event = EVENT_NONE
+    ground = slope = curvature = 0.0
+    piece = 0
+    for _ in range(int(ep[E_REPEAT])):
+        lo, hi = alpha_limits(ac, s[S_Y], s[S_V])  # g-limiter, at the start of the step
+        alpha = min(max(alpha_cmd, lo), hi)
+        cost_before = phi * s[S_T] + s[S_DEV]
+        event, ground, slope, curvature, piece = advance_with_ground(
+            ac, ta, phi, cp[C_ELL], s, alpha, eta, ep[E_DT], int(ep[E_SUBSTEPS]), ep[E_XF],
+            ep[E_STALL_MACH], ep[E_GAMMA_MAX], ep[E_CEILING], ep[E_MAX_DEVIATION])
+        penalty = 0.0
+        if event == EVENT_ARRIVED:
+            penalty = terminal_penalty(cp, (s[S_V] - ep[E_VF]) / ac[0][P_A0],
+                                       s[S_GAMMA] - ep[E_GAMMA_F], s[S_Y] - ep[E_YF])
+        elif event != EVENT_NONE:
+            penalty = crash_penalty(cp, s[S_X], ep[E_XF], s[S_Y] - ground - ta[2])
+        reward += -(phi * s[S_T] + s[S_DEV] - cost_before) - penalty
+        if event != EVENT_NONE:
+            break
+    out[O_REWARD] = reward
     out[O_ALPHA] = alpha
     out[O_ETA] = eta
     out[O_PENALTY] = penalty

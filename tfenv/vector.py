@@ -34,8 +34,10 @@ the 14 per-step keys of the single environment (``x_ft``, ..., ``cost_deviation`
 masks True); ``event`` (object array of str, None elsewhere) and ``terminal_penalty`` (float64)
 appear when some sub-environment terminates, masked to those sub-environments.
 
-Truncation is the registered ``max_episode_steps`` (``gym.make_vec`` passes it as a keyword,
-as Gymnasium's ``TimeLimit`` would apply it to each single environment); ``None`` means no limit.
+Truncation is the single environment's: by default each episode's own
+:func:`tfenv.env.default_max_episode_steps` (from its terrain's Xf, the stall speed and the
+decision interval); ``gym.make_vec(..., max_episode_steps=N)`` fixes it at N; ``None`` means no
+limit.
 
 Terrains
 --------
@@ -123,10 +125,12 @@ batch_step_parallel = njit(parallel=True, nrt=False)(_batch_step)
 
 
 class _Episode(NamedTuple):
-    """What a reset needs of one scenario: the scenario (terrain, start) and its episode vector."""
+    """What a reset needs of one scenario: the scenario (terrain, start), its episode vector and
+    its truncation limit."""
 
     scenario: Scenario
     ep: np.ndarray  # (N_EPISODE,) the episode vector
+    limit: int  # truncation limit [agent steps]; int64 max: none
 
     @property
     def terrain(self) -> Terrain:
@@ -140,9 +144,11 @@ class TerrainFollowVectorEnv(VectorEnv):
     ----------
     num_envs : int
         Number of aircraft N.
-    max_episode_steps : int or None
-        Truncation after this many steps of an episode (``gym.make_vec`` passes the registered
-        4000); None: no limit.
+    max_episode_steps : int, None or "auto"
+        Truncation after this many steps of an episode (``gym.make_vec(...,
+        max_episode_steps=N)`` passes it); "auto" (default): the single environment's
+        ``step_limit`` keyword, by default each episode's
+        :func:`tfenv.env.default_max_episode_steps`; None: no limit.
     autoreset_mode : AutoresetMode or str
         ``NEXT_STEP`` (default, as ``SyncVectorEnv``) or ``DISABLED``.
     parallel : bool
@@ -162,15 +168,11 @@ class TerrainFollowVectorEnv(VectorEnv):
     truncations bool.
     """
 
-    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None | str = "auto",
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                  parallel: bool = False, **kwargs):
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if max_episode_steps is not None and (int(max_episode_steps) != max_episode_steps
-                                              or max_episode_steps < 1):
-            raise ValueError("max_episode_steps must be a positive integer or None, "
-                             f"got {max_episode_steps!r}")
         mode = AutoresetMode(autoreset_mode)
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED):
             raise ValueError(f"autoreset_mode must be NEXT_STEP or DISABLED, got {mode}")
@@ -179,10 +181,17 @@ class TerrainFollowVectorEnv(VectorEnv):
                              "render a single TerrainFollowEnv")
         # One single environment, never stepped: it validates the keyword arguments and owns the
         # scenario set-up (episode vector, ceiling) that every row copies.
+        if not (isinstance(max_episode_steps, str) and max_episode_steps == "auto"):
+            if "step_limit" in kwargs and kwargs["step_limit"] != max_episode_steps:
+                raise ValueError(f"give max_episode_steps ({max_episode_steps!r}) or step_limit "
+                                 f"({kwargs['step_limit']!r}), not both")
+            kwargs["step_limit"] = max_episode_steps  # validated by TerrainFollowEnv
         self._template = TerrainFollowEnv(**kwargs)
         t = self._template
         self.num_envs = n = int(num_envs)
-        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        #: The setting: an int, None (no limit) or "auto" (per episode).
+        self.max_episode_steps = t._step_limit_setting
+        self.decision_interval_s = t.decision_interval_s
         self.autoreset_mode = mode
         self.parallel = bool(parallel)
         self._kernel = batch_step_parallel if self.parallel else batch_step
@@ -220,6 +229,8 @@ class TerrainFollowVectorEnv(VectorEnv):
         self._episodes: list[_Episode | None] = [None] * n
         self._cache: dict[int, _Episode] = {}
         self._elapsed = np.zeros(n, np.int64)
+        no_limit = np.iinfo(np.int64).max
+        self._limits = np.full(n, no_limit, np.int64)  # per-row truncation limit
         self._terminations = np.zeros(n, bool)
         self._truncations = np.zeros(n, bool)
         self._autoreset = np.zeros(n, bool)
@@ -235,7 +246,8 @@ class TerrainFollowVectorEnv(VectorEnv):
     # ------------------------------------------------------------------ set-up
     def _episode_of(self, scenario) -> _Episode:
         setup = self._template.episode_setup(scenario)
-        return _Episode(setup.scenario, setup.ep)
+        limit = self._template.episode_step_limit(float(setup.ep[stepper.E_XF]))
+        return _Episode(setup.scenario, setup.ep, np.iinfo(np.int64).max if limit is None else limit)
 
     def _random_episode(self, rng: np.random.Generator) -> _Episode:
         t = self._template
@@ -264,6 +276,7 @@ class TerrainFollowVectorEnv(VectorEnv):
         self._n_knots[i] = m
         self._clearance[i] = ta.clearance_ft
         self._ep[i] = episode.ep
+        self._limits[i] = episode.limit
         self._episodes[i] = episode
 
     def _prepare_initial(self, i: int, episode: _Episode, options: dict | None) -> None:
@@ -392,10 +405,7 @@ class TerrainFollowVectorEnv(VectorEnv):
         terminations = events > EVENT_NONE
         self._elapsed += 1
         self._elapsed[resetting] = 0
-        if self.max_episode_steps is None:
-            truncations = np.zeros(self.num_envs, bool)
-        else:
-            truncations = stepping & (self._elapsed >= self.max_episode_steps)
+        truncations = stepping & (self._elapsed >= self._limits)
         self._terminations = terminations
         self._truncations = truncations
         self._autoreset = terminations | truncations
