@@ -46,9 +46,9 @@ def test_crash_return_is_minus_j_and_the_documented_penalty():
     assert info["event"] == "ground_strike"
     x, xf = info["x_ft"], 66_520.0
     to_go = xf - x
-    dev = info["deviation_ft"]
-    # SPEC-free restatement of tfenv.cost.crash_penalty's documented formula
-    penalty = 1000 + 3000 * to_go / xf + to_go / 557.45 * (0.5 + 0.5 * (dev / 30) ** 2)
+    # SPEC-free restatement of tfenv.cost.crash_penalty's documented formula: P_0 + P_max +
+    # the time to go at Mach 0.2 (the stall limit) times phi + (1 - phi) 2^2
+    penalty = 100 + 1000 + to_go / (0.2 * 1114.9) * (0.5 + 0.5 * 4)
     assert info["terminal_penalty"] == pytest.approx(penalty, rel=1e-12)
     assert total == pytest.approx(-(_independent_cost(log, 0.5, 30.0) + penalty), rel=1e-4)
 
@@ -61,23 +61,32 @@ def test_phi_one_prices_time_only():
     assert info["cost_deviation"] == 0.0
 
 
-def test_terminal_penalty_is_zero_inside_tolerances_and_quadratic_beyond():
+def test_terminal_penalty_is_zero_inside_tolerances_then_pseudo_huber_bounded():
     cp = CostModel().arrays()
     assert terminal_penalty(cp, 0.0099, math.radians(0.99), -9.9) == 0.0
-    # Mach off by 0.03 = 3 tolerances: 10 * (3 - 1)^2
-    assert terminal_penalty(cp, 0.03, 0.0, 0.0) == pytest.approx(40.0)
-    assert terminal_penalty(cp, 0.0, math.radians(-2.0), 0.0) == pytest.approx(10.0)
-    assert terminal_penalty(cp, 0.0, 0.0, 40.0) == pytest.approx(90.0)
+
+    def documented(e):  # 2 w d^2 (sqrt(1 + (e/d)^2) - 1), w 10, d 3, then 1000 tanh(. / 1000)
+        return 180.0 * (math.sqrt(1 + (e / 3) ** 2) - 1)
+
+    # Mach off by 0.03 = 3 tolerances: excess 2
+    assert terminal_penalty(cp, 0.03, 0.0, 0.0) == pytest.approx(1000 * math.tanh(documented(2) / 1000))
+    assert terminal_penalty(cp, 0.0, math.radians(-2.0), 0.0) == pytest.approx(
+        1000 * math.tanh(documented(1) / 1000))
+    both = documented(3) + documented(9)
+    assert terminal_penalty(cp, 0.0, 0.0, 40.0) + 0 < terminal_penalty(cp, 0.0, math.radians(10), 40.0)
+    assert terminal_penalty(cp, 0.0, math.radians(10), 40.0) == pytest.approx(1000 * math.tanh(both / 1000))
+    assert terminal_penalty(cp, 1.4, math.radians(60), 6000.0) <= 1000.0
 
 
 @pytest.mark.parametrize("phi, ell", [(0.5, 30.0), (0.5, 1.0), (0.9, 100.0)])
-def test_crashing_never_beats_flying_on_at_the_same_deviation(phi, ell):
+def test_crashing_never_beats_arriving_at_the_reference(phi, ell):
+    """Against an arrival at Mach 0.2 and 2 ell rms deviation, with the worst terminal miss."""
     cp = CostModel(phi=phi, length_scale_ft=ell).arrays()
     xf = 66_520.0
-    for x in np.linspace(0, xf, 21)[:-1]:
-        for dev in (-200.0, -20.0, 0.0, 50.0, 300.0, 3000.0):
-            fly_on = (xf - x) / 557.45 * running_cost_rate(dev, phi, ell)
-            assert crash_penalty(cp, x, xf, dev) >= fly_on + 1000.0
+    worst = terminal_penalty(cp, 1.4, math.radians(60.0), 6000.0)
+    for x in np.linspace(0, xf, 21):
+        fly_on = (xf - x) / (0.2 * 1114.9) * running_cost_rate(2 * ell, phi, ell)
+        assert crash_penalty(cp, x, xf) >= (fly_on + worst + 100.0) * (1 - 1e-12)
 
 
 def test_crashing_early_is_worse_than_the_classical_flight():

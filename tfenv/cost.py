@@ -12,7 +12,27 @@ this module, so there is one cost.
 
 The environment adds two documented penalties that are not part of J (``info`` reports them
 apart): :func:`terminal_penalty` on arrival for missing the terminal conditions (14), (45), and
-:func:`crash_penalty` for every other episode end.
+:func:`crash_penalty` for every other episode end. Both are bounded, so that returns keep a
+modest spread (value learning, reward normalization), and they keep two invariants, tested with
+hypothesis in ``tests/test_penalties.py``:
+
+1. *Arriving within tolerance beats arriving outside it*: the terminal penalty is zero exactly
+   inside the tolerance box, positive outside, nondecreasing in each miss and at most
+   ``terminal_penalty_max`` (P_max; it saturates smoothly, tanh).
+2. *Crashing never pays*: a crash at downrange x costs more than the cost to go of any arrival
+   from x that flies the rest no slower than the reference speed v_ref (Mach 0.2, the stall limit)
+   at an rms deviation of at most R ell (R = 2), plus the largest terminal penalty:
+
+   .. math:: P_c(x) \\ge \\frac{X_f - x}{v_{ref}} \\left(\\phi + (1 - \\phi) R^2\\right) + P_{max} + P_0,
+             \\qquad P_0 > 0.
+
+   Such an arrival's J to go is at most its time (at most (Xf - x) / v_ref) times the rate
+   phi + (1 - phi) R^2, and its terminal penalty at most P_max; so its return is higher by at
+   least P_0. Not covered: from a state so far from F that no way back stays within R ell rms,
+   ending the flight can cost less than the long way back (the crash's own deviation is not
+   priced; pricing it made the penalty unbounded, up to 1.7e6 s).
+
+With the defaults, P_c is in [1100, 1100 + 2.5 Xf / v_ref] s: 1,100-1,846 s on paper-1.
 """
 
 from __future__ import annotations
@@ -45,7 +65,16 @@ C_TERMINAL_WEIGHT = 5
 C_CRASH_BASE = 6
 C_CRASH_DISTANCE = 7
 C_CRASH_REFERENCE_SPEED = 8  # [ft/s]
-N_COST = 9
+C_TERMINAL_QUADRATIC = 9  # quadratic range delta of the terminal penalty [tolerances]
+C_TERMINAL_MAX = 10  # bound P_max of the terminal penalty [s]
+C_CRASH_REFERENCE_DEVIATION = 11  # rms deviation R of the reference arrival [ell]
+N_COST = 12
+
+#: Allowed deviation length scales ell [ft]: below 0.01 ft the deviation cost of an ordinary
+#: flight overflows the reward's float range; above 1e6 ft it is zero in float64.
+LENGTH_SCALE_RANGE_FT = (1e-2, 1e6)
+#: Upper bound of every penalty weight [s] (a larger one only drowns J).
+PENALTY_WEIGHT_MAX = 1e6
 
 
 def validate_phi(phi) -> float:
@@ -65,8 +94,9 @@ def validate_length_scale(length_scale_ft) -> float:
         value = float(length_scale_ft)
     except (TypeError, ValueError):
         raise ValueError(f"length_scale_ft must be a positive number, got {length_scale_ft!r}") from None
-    if not (value > 0.0 and math.isfinite(value)):
-        raise ValueError(f"length_scale_ft must be > 0 and finite, got {length_scale_ft!r}")
+    lo, hi = LENGTH_SCALE_RANGE_FT
+    if not (lo <= value <= hi):  # also rejects NaN
+        raise ValueError(f"length_scale_ft must be in [{lo:g}, {hi:g}] ft, got {length_scale_ft!r}")
     return value
 
 
@@ -88,14 +118,23 @@ class CostModel:
     terminal_tolerance_altitude_ft : float
         Altitude miss y(Xf) - F(Xf) that costs nothing [ft]. Default 10.
     terminal_weight : float
-        Cost per squared tolerance beyond the tolerance [s]. Default 10.
+        w: cost per squared tolerance just beyond the tolerance [s]. Default 10.
+    terminal_quadratic_tolerances : float
+        delta: the terminal penalty grows quadratically up to about delta tolerances beyond the
+        box and linearly (slope 2 w delta per tolerance) after. Default 3.
+    terminal_penalty_max : float
+        P_max: bound of the terminal penalty [s]; it saturates smoothly (tanh) towards it.
+        Default 1000.
     crash_penalty : float
-        Fixed part of the penalty of a non-arrival [s of J]. Default 1000.
+        P_0 > 0: margin by which a crash costs more than the reference arrival [s]. Default 100.
     crash_penalty_per_distance : float
-        Part of that penalty proportional to the fraction of Xf still to go. Default 3000.
+        P_1: optional extra penalty times the fraction of Xf still to go [s]. Default 0.
     crash_reference_speed_fps : float
-        Speed [ft/s] at which the penalty prices the rest of the flight at the deviation of the
-        crash. Default 557.45 ft/s (Mach 0.5).
+        v_ref: speed of the slowest reference arrival the crash penalty must exceed [ft/s].
+        Default 222.98 ft/s (Mach 0.2, the environment's stall limit; the environment passes
+        its own ``stall_mach``).
+    crash_reference_deviation : float
+        R: rms deviation of that reference arrival, in units of ell [-]. Default 2.
     """
 
     phi: float = 0.5
@@ -104,22 +143,38 @@ class CostModel:
     terminal_tolerance_gamma_deg: float = 1.0
     terminal_tolerance_altitude_ft: float = 10.0
     terminal_weight: float = 10.0
-    crash_penalty: float = 1000.0
-    crash_penalty_per_distance: float = 3000.0
-    crash_reference_speed_fps: float = 0.5 * 1114.9
+    terminal_quadratic_tolerances: float = 3.0
+    terminal_penalty_max: float = 1000.0
+    crash_penalty: float = 100.0
+    crash_penalty_per_distance: float = 0.0
+    crash_reference_speed_fps: float = 0.2 * 1114.9
+    crash_reference_deviation: float = 2.0
 
     def __post_init__(self):
         object.__setattr__(self, "phi", validate_phi(self.phi))
         object.__setattr__(self, "length_scale_ft", validate_length_scale(self.length_scale_ft))
-        for name in ("terminal_tolerance_mach", "terminal_tolerance_gamma_deg",
-                     "terminal_tolerance_altitude_ft", "crash_reference_speed_fps"):
+        bounds = {  # name: (lowest, lowest allowed?, highest)
+            "terminal_tolerance_mach": (0.0, False, 1.0),
+            "terminal_tolerance_gamma_deg": (0.0, False, 90.0),
+            "terminal_tolerance_altitude_ft": (0.0, False, 1e5),
+            "crash_reference_speed_fps": (1.0, True, 1e4),
+            "terminal_quadratic_tolerances": (0.0, False, 1e3),
+            "terminal_penalty_max": (0.0, False, PENALTY_WEIGHT_MAX),
+            "crash_penalty": (0.0, False, PENALTY_WEIGHT_MAX),
+            "terminal_weight": (0.0, True, PENALTY_WEIGHT_MAX),
+            "crash_penalty_per_distance": (0.0, True, PENALTY_WEIGHT_MAX),
+            "crash_reference_deviation": (0.0, True, 1e3),
+        }
+        for name, (lo, closed, hi) in bounds.items():
             value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"CostModel.{name} must be > 0, got {value!r}")
-        for name in ("terminal_weight", "crash_penalty", "crash_penalty_per_distance"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"CostModel.{name} must be >= 0, got {value!r}")
+            try:
+                value = float(value)
+            except (TypeError, ValueError):
+                raise ValueError(f"CostModel.{name} must be a number, got {value!r}") from None
+            if not ((lo <= value if closed else lo < value) and value <= hi):  # also rejects NaN
+                bracket = "[" if closed else "("
+                raise ValueError(f"CostModel.{name} must be in {bracket}{lo:g}, {hi:g}], got {value!r}")
+            object.__setattr__(self, name, value)
 
     def arrays(self) -> np.ndarray:
         """The packed form for the compiled kernels."""
@@ -133,7 +188,16 @@ class CostModel:
         c[C_CRASH_BASE] = self.crash_penalty
         c[C_CRASH_DISTANCE] = self.crash_penalty_per_distance
         c[C_CRASH_REFERENCE_SPEED] = self.crash_reference_speed_fps
+        c[C_TERMINAL_QUADRATIC] = self.terminal_quadratic_tolerances
+        c[C_TERMINAL_MAX] = self.terminal_penalty_max
+        c[C_CRASH_REFERENCE_DEVIATION] = self.crash_reference_deviation
         return c
+
+    def crash_penalty_range(self, x_final_ft: float) -> tuple[float, float]:
+        """(lowest, highest) crash penalty [s] over a terrain of length ``x_final_ft``: at Xf and
+        at x = 0."""
+        cp = self.arrays()
+        return float(crash_penalty(cp, x_final_ft, x_final_ft)), float(crash_penalty(cp, 0.0, x_final_ft))
 
     def total(self, time_s, deviation_cost):
         """J = phi t + deviation part, for a time [s] and an integrated deviation cost."""
@@ -160,44 +224,62 @@ def running_cost_rate(deviation_ft, phi, length_scale_ft):
 
 
 @njit
-def _excess(error, tolerance):
+def _pseudo_huber_excess(error, tolerance, weight, delta):
+    """2 w delta^2 (sqrt(1 + (e / delta)^2) - 1) of the excess e = max(0, |error| / tol - 1):
+    0 inside the tolerance, ~ w e^2 just beyond it (C1 at the edge), ~ 2 w delta e far out."""
     e = abs(error) / tolerance - 1.0
-    return e * e if e > 0.0 else 0.0
+    if not e > 0.0:
+        return 0.0
+    r = e / delta
+    return 2.0 * weight * delta * delta * (math.sqrt(1.0 + r * r) - 1.0)
 
 
 @njit
 def terminal_penalty(cp, mach_error, gamma_rad, altitude_error_ft):
     """Penalty for missing the terminal conditions (14), (45) at arrival [s of J].
 
-    .. math:: P_f = w \\sum_i \\max\\left(0, \\frac{|e_i|}{\\tau_i} - 1\\right)^2
+    .. math::
 
-    over the Mach, flight-path angle and altitude errors e_i with tolerances tau_i: zero inside
-    the tolerances, quadratic beyond (a 10-tolerance speed miss costs 810 s with w = 10).
+        \\rho_i = 2 w \\delta^2 \\left(\\sqrt{1 + (e_i / \\delta)^2} - 1\\right), \\quad
+        e_i = \\max\\left(0, \\frac{|\\epsilon_i|}{\\tau_i} - 1\\right), \\qquad
+        P_f = P_{max} \\tanh\\left(\\frac{\\sum_i \\rho_i}{P_{max}}\\right)
+
+    over the Mach, flight-path angle and altitude errors epsilon_i with tolerances tau_i: zero
+    inside the tolerances, about w e^2 just beyond (C1 at the box's faces), linear (slope
+    2 w delta per tolerance) beyond ~delta tolerances, and smoothly bounded by P_max. With the
+    defaults (w 10, delta 3, P_max 1000 s) a 3-tolerance speed miss (e = 2) costs 36.3 s, a
+    100-ft altitude miss 385 s, and no arrival more than 1000 s.
     """
-    return cp[C_TERMINAL_WEIGHT] * (
-        _excess(mach_error, cp[C_TOL_MACH])
-        + _excess(gamma_rad, cp[C_TOL_GAMMA])
-        + _excess(altitude_error_ft, cp[C_TOL_ALTITUDE])
-    )
+    w = cp[C_TERMINAL_WEIGHT]
+    delta = cp[C_TERMINAL_QUADRATIC]
+    total = (_pseudo_huber_excess(mach_error, cp[C_TOL_MACH], w, delta)
+             + _pseudo_huber_excess(gamma_rad, cp[C_TOL_GAMMA], w, delta)
+             + _pseudo_huber_excess(altitude_error_ft, cp[C_TOL_ALTITUDE], w, delta))
+    p_max = cp[C_TERMINAL_MAX]
+    return p_max * math.tanh(total / p_max)
 
 
 @njit
-def crash_penalty(cp, x_ft, x_final_ft, deviation_ft):
+def crash_penalty(cp, x_ft, x_final_ft):
     """Penalty for an episode that ends before x = Xf [s of J].
 
     .. math::
 
-        P_c = P_0 + P_1 \\left(1 - \\frac{x}{X_f}\\right)
-              + \\frac{X_f - x}{v_{ref}} \\left(\\phi + (1 - \\phi)\\frac{(y - F)^2}{\\ell^2}\\right)
+        P_c = P_0 + P_1 \\left(1 - \\frac{x}{X_f}\\right) + P_{max}
+              + \\frac{X_f - x}{v_{ref}} \\left(\\phi + (1 - \\phi) R^2\\right)
 
-    The last term is what flying the remaining distance at the crash's deviation and the
-    reference speed (Mach 0.5) would cost, so ending the flight early never beats carrying on
-    like that; the first two terms make it strictly worse (with ell = 30 ft a fixed 1000 alone let
-    PPO learn to crash on purpose).
+    The last term bounds the cost to go of an arrival from x at no less than v_ref (Mach 0.2)
+    and an rms deviation of at most R ell (R = 2), P_max bounds its terminal penalty, and
+    P_0 > 0 makes the crash strictly worse: crashing never pays against such an arrival (the
+    module docstring). Bounded: P_0 + P_max <= P_c <= P_0 + P_1 + P_max + Xf / v_ref (phi +
+    (1 - phi) R^2), 1,100-1,846 s on paper-1 with the defaults.
     """
-    to_go = max(x_final_ft - x_ft, 0.0)
+    to_go = min(max(x_final_ft - x_ft, 0.0), x_final_ft)
+    r = cp[C_CRASH_REFERENCE_DEVIATION]
+    phi = cp[C_PHI]
     return (
         cp[C_CRASH_BASE]
         + cp[C_CRASH_DISTANCE] * to_go / x_final_ft
-        + to_go / cp[C_CRASH_REFERENCE_SPEED] * running_cost_rate(deviation_ft, cp[C_PHI], cp[C_ELL])
+        + cp[C_TERMINAL_MAX]
+        + to_go / cp[C_CRASH_REFERENCE_SPEED] * (phi + (1.0 - phi) * r * r)
     )

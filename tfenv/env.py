@@ -15,7 +15,7 @@ from tfenv.aircraft import Aircraft, AircraftArrays, alpha_limits
 from tfenv.cost import CostModel
 from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, S_DEV, S_GAMMA, S_T, S_V, S_X, S_Y
 from tfenv.observation import observation_bounds, observation_names
-from tfenv.scenarios import PAPER_CASES, Scenario, get_scenario
+from tfenv.scenarios import PAPER_CASES, Scenario, get_scenario, paper_aircraft
 from tfenv.terrain import Terrain, TerrainArrays, TerrainGenerator, terrain_eval
 
 __all__ = ["TerrainFollowEnv", "EpisodeSetup", "default_max_episode_steps", "decision_repeat",
@@ -143,12 +143,17 @@ class TerrainFollowEnv(gym.Env):
     ``-(J + terminal penalty)``. On the last step a penalty is subtracted (``info`` reports it as
     ``terminal_penalty``):
 
-    - arrival: ``w * sum_i max(0, |e_i| / tol_i - 1)^2`` over the misses of Mach (tol 0.01),
-      gamma (tol 1 deg) and altitude (tol 10 ft), w = ``terminal_weight`` = 10
-      (:func:`tfenv.cost.terminal_penalty`); zero when the terminal conditions are met;
-    - any other end: ``crash_penalty + crash_penalty_per_distance * (1 - x/Xf)`` plus what flying
-      the remaining distance at the crash's deviation and Mach 0.5 would cost, so crashing
-      never pays (:func:`tfenv.cost.crash_penalty`).
+    - arrival: ``P_max tanh(sum_i rho_i / P_max)``, ``rho_i = 2 w d^2 (sqrt(1 + (e_i/d)^2) - 1)``
+      of the excess ``e_i = max(0, |err_i| / tol_i - 1)`` of the misses of Mach (tol 0.01),
+      gamma (tol 1 deg) and altitude (tol 10 ft); w = ``terminal_weight`` = 10, d = 3, P_max =
+      1000 s (:func:`tfenv.cost.terminal_penalty`): zero when the terminal conditions are met,
+      about ``w e^2`` just outside, linear beyond a few tolerances, below 1000 s always;
+    - any other end: ``P_0 + P_max + (Xf - x) / v_ref * (phi + (1 - phi) * 2^2)`` with P_0 =
+      ``crash_penalty`` = 100 s and v_ref = ``stall_mach`` a0: more than the cost to go of any
+      arrival from x that flies no slower than the stall speed within an rms deviation of 2 ell,
+      plus the largest terminal penalty, so crashing never pays against it
+      (:func:`tfenv.cost.crash_penalty`; 1,100-1,846 s on paper-1). An arrival within tolerance
+      always beats the same flight arriving outside it.
 
     ## Starting State
     x = 0, gamma = 0 and the scenario's altitude and speed (paper-1: y = F(0) = 200 ft,
@@ -199,9 +204,9 @@ class TerrainFollowEnv(gym.Env):
     | ceiling_ft                  | float, None         | None       | ceiling [ft]; None: highest ground + 5000 ft  |
     | stall_mach                  | float               | 0.2        | stall limit [Mach]                            |
     | max_flight_path_deg         | float               | 60.0       | flight-path limit [deg]                       |
-    | terminal_weight             | float               | 10.0       | weight of the arrival penalty                 |
-    | crash_penalty               | float               | 1000.0     | fixed part of the crash penalty               |
-    | crash_penalty_per_distance  | float               | 3000.0     | distance-to-go part of the crash penalty      |
+    | terminal_weight             | float               | 10.0       | weight w of the arrival penalty               |
+    | crash_penalty               | float               | 100.0      | margin P_0 of the crash penalty [s]           |
+    | crash_penalty_per_distance  | float               | 0.0        | extra crash penalty x fraction of Xf to go    |
     | aircraft                    | Aircraft, None      | None       | None: the paper aircraft (k = 0.815)          |
     | terrain_generator           | TerrainGenerator    | None       | generator of random_terrain; None: default    |
     | render_mode                 | str, None           | None       | "rgb_array" or "human"                        |
@@ -246,8 +251,8 @@ class TerrainFollowEnv(gym.Env):
         stall_mach: float = 0.2,
         max_flight_path_deg: float = 60.0,
         terminal_weight: float = 10.0,
-        crash_penalty: float = 1000.0,
-        crash_penalty_per_distance: float = 3000.0,
+        crash_penalty: float = 100.0,
+        crash_penalty_per_distance: float = 0.0,
         aircraft: Aircraft | None = None,
         terrain_generator: TerrainGenerator | None = None,
         render_mode: str | None = None,
@@ -260,10 +265,6 @@ class TerrainFollowEnv(gym.Env):
             raise ValueError(f"terrain must be a Terrain, a CSV path or None, got {type(terrain).__name__}")
         if random_terrain and terrain is not None:
             raise ValueError("give either terrain or random_terrain=True, not both")
-        self.cost_model = CostModel(
-            phi=phi, length_scale_ft=length_scale_ft, terminal_weight=terminal_weight,
-            crash_penalty=crash_penalty, crash_penalty_per_distance=crash_penalty_per_distance,
-        )
         if not (isinstance(dt, (int, float, np.floating, np.integer)) and not isinstance(dt, bool)
                 and DT_RANGE_S[0] <= dt <= DT_RANGE_S[1]):
             raise ValueError(f"dt must be in [{DT_RANGE_S[0]:g}, {DT_RANGE_S[1]:g}] s, got {dt!r}")
@@ -286,6 +287,12 @@ class TerrainFollowEnv(gym.Env):
             raise ValueError(f"stall_mach must be in (0, 1), got {stall_mach!r}")
         if not (0 < max_flight_path_deg < 90):
             raise ValueError(f"max_flight_path_deg must be in (0, 90), got {max_flight_path_deg!r}")
+        speed_of_sound = (aircraft or paper_aircraft()).speed_of_sound_fps
+        self.cost_model = CostModel(
+            phi=phi, length_scale_ft=length_scale_ft, terminal_weight=terminal_weight,
+            crash_penalty=crash_penalty, crash_penalty_per_distance=crash_penalty_per_distance,
+            crash_reference_speed_fps=stall_mach * speed_of_sound,  # the slowest admissible flight
+        )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
 

@@ -134,7 +134,7 @@ def env_step(ac, ta, cp, ep, s, previous_action, action, low, high, obs, out):
             penalty = terminal_penalty(cp, (s[S_V] - ep[E_VF]) / ac[0][P_A0],
                                        s[S_GAMMA] - ep[E_GAMMA_F], s[S_Y] - ep[E_YF])
         elif event != EVENT_NONE:
-            penalty = crash_penalty(cp, s[S_X], ep[E_XF], s[S_Y] - ground - ta[2])
+            penalty = crash_penalty(cp, s[S_X], ep[E_XF])
         reward += -(phi * s[S_T] + s[S_DEV] - cost_before) - penalty
         if event != EVENT_NONE:
             break
