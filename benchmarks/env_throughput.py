@@ -15,7 +15,10 @@ round-robin, so that a change of load on the machine hits them alike. Modes:
   :func:`baselines.vec_env.make_sb3_vec_env`). Its ratio column is to PPO on Pendulum-v1.
 
 Actions are uniform random in [-1, 1], drawn beforehand from a seeded generator, so the episodes
-end (mostly by crashing) and the timing includes the resets. Usage::
+end (mostly by crashing) and the timing includes the resets. ``TerrainFollowRandom-v0``'s batched
+env draws its terrains from the train split's :class:`tfenv.terrain.TerrainBank`, which is filled
+first (or read from its disk cache), as it is after the first ~0.5 M steps of any training run;
+``--cold-bank`` times it empty instead (each new terrain generated on first use). Usage::
 
     python benchmarks/env_throughput.py            # full table
     python benchmarks/env_throughput.py --quick    # a smaller, faster run
@@ -117,8 +120,14 @@ def _measure(windows: dict[tuple[str, str, int], object], repeats: int) -> list[
 
 
 def run(quick: bool = False, repeats: int = 3, seed: int = 0, ppo_steps: int | None = None,
-        sizes: tuple[int, ...] | None = None) -> dict:
+        sizes: tuple[int, ...] | None = None, cold_bank: bool = False) -> dict:
     """All measurements, as a dict with ``rows`` (one per table line) and ``machine``."""
+    from tfenv.terrain import TerrainBank, TerrainGenerator
+
+    start = time.perf_counter()
+    if not cold_bank:
+        TerrainBank.of(TerrainGenerator(), "train").fill()
+    bank_s = time.perf_counter() - start
     steps = 10_000 if quick else 30_000
     sizes = sizes or ((16, 1024) if quick else (1, 16, 256, 1024))
     sync_sizes = (16, 1024) if quick else (16, 256, 1024)
@@ -164,7 +173,8 @@ def run(quick: bool = False, repeats: int = 3, seed: int = 0, ppo_steps: int | N
                "cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
                "processor": platform.processor() or platform.machine(),
                "load_average": os.getloadavg()}
-    return {"rows": rows, "summary": summary, "machine": machine, "quick": quick, "seed": seed}
+    return {"rows": rows, "summary": summary, "machine": machine, "quick": quick, "seed": seed,
+            "terrain_bank": "cold" if cold_bank else f"filled in {bank_s:.1f} s before timing"}
 
 
 def format_table(result: dict) -> str:
@@ -182,6 +192,7 @@ def format_table(result: dict) -> str:
     lines.append(f"median of {result['rows'][0]['repeats']} timed windows each, round-robin; "
                  "x Pendulum: to Pendulum-v1 single (env rows) or PPO on Pendulum-v1 (ppo rows), "
                  "same run")
+    lines.append(f"TerrainFollowRandom-v0 vector rows: terrain bank {result['terrain_bank']}")
     lines.append(f"python {m['python']}, numpy {m['numpy']}, gymnasium {m['gymnasium']}, "
                  f"numba {m['numba']} ({m['numba_threads']} threads), {m['cpus']} CPUs, "
                  f"load average {m['load_average'][0]:.1f}")
@@ -195,9 +206,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="timed windows per row")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--ppo-steps", type=int, default=None, help="PPO timesteps per run")
+    parser.add_argument("--cold-bank", action="store_true",
+                        help="time the random-terrain batch with an empty terrain bank")
     args = parser.parse_args(argv)
     result = run(quick=args.quick, repeats=args.repeats, seed=args.seed,
-                 ppo_steps=args.ppo_steps)
+                 ppo_steps=args.ppo_steps, cold_bank=args.cold_bank)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
 

@@ -123,7 +123,7 @@ def test_generator_is_reproducible_by_split_and_index():
 def test_train_and_test_splits_never_share_a_terrain():
     generator = TerrainGenerator()
     test = {generator.sample("test", i).fingerprint() for i in range(SPLITS["test"][1])}
-    train = {generator.sample("train", i).fingerprint() for i in range(300)}
+    train = {generator.sample("train", i).fingerprint() for i in range(2000)}
     assert len(test) == SPLITS["test"][1]
     assert not test & train
 

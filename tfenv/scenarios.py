@@ -107,6 +107,13 @@ def paper_terrain(clearance_ft: float | None = None) -> Terrain:
                    name="paper")
 
 
+def initial_height_above_reference_ft(name: str) -> float:
+    """y0 - F(0) [ft] of a paper case (0 for paper-1 and paper-3, 300 for paper-2): the height
+    above its own F(0) at which :func:`get_scenario` starts the case on any terrain."""
+    case = paper_data()["cases"][name]
+    return case["initial_altitude_ft"] - float(paper_terrain().reference(0.0))
+
+
 def get_scenario(name: str = "paper-1", terrain: Terrain | None = None,
                  clearance_ft: float | None = None) -> Scenario:
     """A named paper case, optionally on another terrain or with another clearance.
@@ -126,7 +133,7 @@ def get_scenario(name: str = "paper-1", terrain: Terrain | None = None,
     paper = paper_terrain(clearance_ft)
     # The initial state is stored relative to F(0), so that a case flown on another terrain (or
     # with another clearance) starts at the same height above its own reference.
-    offset_ft = case["initial_altitude_ft"] - float(paper_terrain().reference(0.0))
+    offset_ft = initial_height_above_reference_ft(name)
     if terrain is None:
         terrain = paper
     elif clearance_ft is not None:

@@ -43,10 +43,13 @@ Terrains
 --------
 ``TerrainFollowRandom-v0`` draws, at every reset of sub-environment i, the terrain index from that
 sub-environment's own RNG exactly as the single environment does
-(``np_random.integers(split_size)``). Terrains differ in their number of knots, so the batch keeps
-them padded in ``(N, K)`` / ``(N, K - 1, 4)`` arrays with a per-row knot count, and grows K when a
-terrain with more knots arrives. Each vector env caches the terrains it has drawn, by index
-(:meth:`tfenv.terrain.TerrainGenerator.sample` is a pure function of split and index).
+(``np_random.integers(split_size)``). The terrains come from the process's
+:class:`tfenv.terrain.TerrainBank` of the split (padded knot and coefficient arrays, each row
+generated on first use and bit for bit ``TerrainGenerator.sample``), so a reset is an array copy:
+the batch keeps them padded in ``(N, K)`` / ``(N, K - 1, 4)`` arrays with a per-row knot count.
+``TerrainBank.of(generator, split).fill()`` packs the whole split up front (train: ~10-20 s).
+Resets without options take the scenario's start, computed for all rows at once; reset options go
+through the single environment's checks row by row.
 """
 
 from __future__ import annotations
@@ -65,9 +68,9 @@ from tfenv import stepper
 from tfenv._jit import njit
 from tfenv.cost import C_PHI
 from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, N_STATE, S_DEV, S_GAMMA, S_T, S_V, S_X, S_Y
-from tfenv.env import TerrainFollowEnv
-from tfenv.scenarios import Scenario, get_scenario
-from tfenv.terrain import Terrain, TerrainGenerator
+from tfenv.env import STEP_LIMIT_MARGIN, TerrainFollowEnv
+from tfenv.scenarios import Scenario, get_scenario, initial_height_above_reference_ft
+from tfenv.terrain import Terrain, TerrainBank, TerrainGenerator
 
 __all__ = ["TerrainFollowVectorEnv", "batch_step", "batch_step_parallel", "RESET"]
 
@@ -238,7 +241,22 @@ class TerrainFollowVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._seeds: list[int | None] = [None] * n
         self._no_actions = np.zeros((n, 2))
-        if not self.random_terrain:
+        # The scenario's start, the same for every terrain (see _default_start).
+        sc = t.scenario
+        self._start_v0 = sc.initial_mach * self._a0  # as TerrainFollowEnv.reset
+        self._start_gamma0 = math.radians(float(sc.initial_flight_path_deg))
+        self._fixed_start: tuple[float, float, float, float, float] | None = None
+        self._start_checked = False
+        if self.random_terrain:
+            gen: TerrainGenerator = t.terrain_generator
+            self._bank = TerrainBank.of(gen, t.split)
+            self._terrain_index = np.full(n, -1, np.int64)
+            self._knots = np.zeros((n, self._bank.max_knots))
+            self._coeffs = np.zeros((n, self._bank.max_knots - 1, 4))
+            self._bank_clearance = float(gen.clearance_ft if t.clearance_ft is None else t.clearance_ft)
+            self._start_offset = initial_height_above_reference_ft(t.scenario_name)
+            self._ep_base = setup.ep.copy()  # the terrain's columns are overwritten per row
+        else:
             episode = self._episode_of(t.scenario)
             for i in range(n):
                 self._load(i, episode)
@@ -248,17 +266,6 @@ class TerrainFollowVectorEnv(VectorEnv):
         setup = self._template.episode_setup(scenario)
         limit = self._template.episode_step_limit(float(setup.ep[stepper.E_XF]))
         return _Episode(setup.scenario, setup.ep, np.iinfo(np.int64).max if limit is None else limit)
-
-    def _random_episode(self, rng: np.random.Generator) -> _Episode:
-        t = self._template
-        gen: TerrainGenerator = t.terrain_generator
-        index = int(rng.integers(gen.split_size(t.split)))  # as TerrainFollowEnv.reset
-        episode = self._cache.get(index)
-        if episode is None:
-            scenario = get_scenario(t.scenario_name, terrain=gen.sample(t.split, index),
-                                    clearance_ft=t.clearance_ft)
-            episode = self._cache[index] = self._episode_of(scenario)
-        return episode
 
     def _load(self, i: int, episode: _Episode) -> None:
         """Put an episode's terrain and conditions into row i."""
@@ -304,13 +311,88 @@ class TerrainFollowVectorEnv(VectorEnv):
 
     def _begin_episodes(self, rows: Sequence[int] | np.ndarray, options: dict | None) -> None:
         """Draw the terrain (random terrain) and set the initial state of the rows to reset."""
-        for i in rows:
-            i = int(i)
-            if self.random_terrain:
+        rows = np.asarray(rows, np.int64)
+        if self.random_terrain:
+            size = self._bank.size
+            indices = np.empty(rows.size, np.int64)
+            for j, i in enumerate(rows.tolist()):
                 if self._rngs[i] is None:
                     self._rngs[i], self._seeds[i] = seeding.np_random()
-                self._load(i, self._random_episode(self._rngs[i]))
-            self._prepare_initial(i, self._episodes[i], options)
+                indices[j] = self._rngs[i].integers(size)  # as TerrainFollowEnv.reset
+            self._load_bank_rows(rows, indices)
+        if options:
+            for i in rows.tolist():
+                self._prepare_initial(i, self._episode_of_row(i), options)
+        else:
+            self._default_start(rows)
+
+    def _load_bank_rows(self, rows: np.ndarray, indices: np.ndarray) -> None:
+        """Put the bank's terrains ``indices`` and their episode vectors into ``rows``."""
+        bank = self._bank
+        bank.ensure(indices)
+        t = self._template
+        self._knots[rows] = bank.knots_ft[indices]
+        self._coeffs[rows] = bank.coeffs[indices]
+        self._n_knots[rows] = bank.n_knots[indices]
+        self._clearance[rows] = self._bank_clearance
+        xf = bank.length_ft[indices]
+        ep = np.repeat(self._ep_base[None, :], rows.size, axis=0)
+        # the values of TerrainFollowEnv.episode_setup for these terrains, in the same float64 ops
+        ep[:, stepper.E_XF] = xf
+        ep[:, stepper.E_YF] = bank.ground_end_ft[indices] + self._bank_clearance
+        if t._ceiling_ft is None:
+            ep[:, stepper.E_CEILING] = bank.highest_ground_ft[indices] + 5000.0
+        self._ep[rows] = ep
+        setting = t._step_limit_setting
+        if isinstance(setting, str):  # "auto": per terrain, as default_max_episode_steps
+            stall = t.stall_mach * t.aircraft.speed_of_sound_fps
+            self._limits[rows] = np.ceil(STEP_LIMIT_MARGIN * xf / stall / t.decision_interval_s)
+        else:
+            self._limits[rows] = np.iinfo(np.int64).max if setting is None else int(setting)
+        self._terrain_index[rows] = indices
+
+    def _episode_of_row(self, i: int) -> _Episode:
+        """The episode of row i (for the per-row checks of reset options)."""
+        if not self.random_terrain:
+            return self._episodes[i]
+        index = int(self._terrain_index[i])
+        episode = self._cache.get(index)
+        if episode is None:
+            t = self._template
+            scenario = get_scenario(t.scenario_name, clearance_ft=t.clearance_ft,
+                                    terrain=t.terrain_generator.sample(t.split, index))
+            episode = self._cache[index] = self._episode_of(scenario)
+        return episode
+
+    def _default_start(self, rows: np.ndarray) -> None:
+        """The scenario's start (no reset options) for ``rows``, all at once."""
+        if self.random_terrain:
+            ground0 = self._bank.ground_start_ft[self._terrain_index[rows]]
+            # get_scenario's y0 = float(terrain.reference(0.0)) + offset, in the same float64 ops
+            y0 = (ground0 + self._bank_clearance) + self._start_offset
+            if not self._start_checked:  # the speed and angle checks, terrain-independent
+                self._prepare_initial(int(rows[0]), self._episode_of_row(int(rows[0])), {})
+                self._start_checked = True
+            if not np.all((ground0 <= y0) & (y0 < self._ep[rows, stepper.E_CEILING])):
+                for i in rows.tolist():  # raises the single environment's error
+                    self._prepare_initial(i, self._episode_of_row(i), {})
+            self._x0[rows] = 0.0
+            self._y0[rows] = y0
+            self._v0[rows] = self._start_v0
+            self._gamma0[rows] = self._start_gamma0
+            self._ground0[rows] = ground0
+            return
+        if self._fixed_start is None:
+            episode = self._episodes[0]
+            x0, y0, mach0, gamma0_deg, ground0 = self._template._check_start(
+                episode.scenario, episode.terrain, {}, float(episode.ep[stepper.E_CEILING]))
+            self._fixed_start = (x0, y0, mach0 * self._a0, math.radians(gamma0_deg), ground0)
+        x0, y0, v0, gamma0, ground0 = self._fixed_start
+        self._x0[rows] = x0
+        self._y0[rows] = y0
+        self._v0[rows] = v0
+        self._gamma0[rows] = gamma0
+        self._ground0[rows] = ground0
 
     def _run(self, actions: np.ndarray, mode: np.ndarray) -> None:
         self._kernel(self._ac, self._cp, self._knots, self._coeffs, self._n_knots, self._clearance,
@@ -468,8 +550,18 @@ class TerrainFollowVectorEnv(VectorEnv):
 
     @property
     def terrains(self) -> tuple[Terrain | None, ...]:
-        """The terrain each sub-environment flies now."""
-        return tuple(None if e is None else e.terrain for e in self._episodes)
+        """The terrain each sub-environment flies now (None before its first reset)."""
+        if not self.random_terrain:
+            return tuple(None if e is None else e.terrain for e in self._episodes)
+        t = self._template
+        terrains = []
+        for index in self._terrain_index.tolist():
+            if index < 0:
+                terrains.append(None)
+                continue
+            terrain = t.terrain_generator.sample(t.split, index)
+            terrains.append(terrain if t.clearance_ft is None else terrain.with_clearance(t.clearance_ft))
+        return tuple(terrains)
 
     def close_extras(self, **kwargs: Any) -> None:
         self._template.close()
