@@ -31,6 +31,9 @@ __all__ = [
     "TerrainArrays",
     "TerrainGenerator",
     "TerrainBank",
+    "TerrainDifficulty",
+    "terrain_difficulty",
+    "DIFFICULTIES",
     "terrain_eval",
     "terrain_eval_from",
     "terrain_piece",
@@ -455,6 +458,16 @@ def flyability_bounds(
     return max_slope, kappa
 
 
+#: Difficulty presets of :class:`TerrainGenerator`: name -> (relief_ft range [ft], bound_fraction,
+#: seed tag, knot_spacing_ft range [ft]). The default generator (difficulty None) is relief
+#: (150, 500) ft, knot spacing (3000, 7000) ft, at 0.98 of the bounds.
+DIFFICULTIES = {
+    "easy": ((50.0, 150.0), 0.35, 1, (3_000.0, 7_000.0)),
+    "medium": ((150.0, 400.0), 0.7, 2, (3_000.0, 7_000.0)),
+    "hard": ((500.0, 1500.0), 0.98, 3, (4_000.0, 9_000.0)),
+}
+
+
 @dataclasses.dataclass(frozen=True)
 class TerrainGenerator:
     """Seeded procedural ground profiles: hills and valleys with zero end slopes.
@@ -469,6 +482,11 @@ class TerrainGenerator:
     Every terrain is a pure function of (split, index): :meth:`sample` seeds a fresh
     ``numpy.random.Generator`` with the split's key and the index, so the splits are frozen and
     disjoint by construction.
+
+    ``difficulty`` ("easy", "medium" or "hard"; :data:`DIFFICULTIES`) picks a preset of
+    ``relief_ft`` and ``bound_fraction`` and adds the preset to the seed, so each difficulty has
+    frozen train and test splits of its own, disjoint from the default ones (docs/terrain.md).
+    None (default) is the original generator: its splits are unchanged.
     """
 
     length_ft: tuple[float, float] = (50_000.0, 80_000.0)  # range of Xf [ft]
@@ -477,8 +495,25 @@ class TerrainGenerator:
     clearance_ft: float = 200.0  # F - G [ft]
     max_slope: float | None = None  # [-]; None: flyability_bounds()
     max_curvature_per_ft: float | None = None  # [1/ft]; None: flyability_bounds()
+    bound_fraction: float = 0.98  # the relief is scaled to stay within this fraction of the bounds
+    difficulty: str | None = None  # a preset of DIFFICULTIES, or None
 
     def __post_init__(self):
+        if self.difficulty is not None:
+            if self.difficulty not in DIFFICULTIES:
+                raise ValueError(f"TerrainGenerator.difficulty must be one of {sorted(DIFFICULTIES)} "
+                                 f"or None, got {self.difficulty!r}")
+            if (self.relief_ft != (150.0, 500.0) or self.bound_fraction != 0.98
+                    or self.knot_spacing_ft != (3_000.0, 7_000.0)):
+                raise ValueError("give TerrainGenerator either difficulty or relief_ft / "
+                                 "knot_spacing_ft / bound_fraction, not both")
+            relief, fraction, _, spacing = DIFFICULTIES[self.difficulty]
+            object.__setattr__(self, "relief_ft", relief)
+            object.__setattr__(self, "bound_fraction", fraction)
+            object.__setattr__(self, "knot_spacing_ft", spacing)
+        if not (0.0 < self.bound_fraction <= 1.0):
+            raise ValueError("TerrainGenerator.bound_fraction must be in (0, 1], "
+                             f"got {self.bound_fraction!r}")
         for name in ("length_ft", "knot_spacing_ft", "relief_ft"):
             lo, hi = getattr(self, name)
             if not (0 < lo <= hi and math.isfinite(hi)):
@@ -505,7 +540,10 @@ class TerrainGenerator:
         index = int(index)
         if not 0 <= index < size:
             raise ValueError(f"terrain index must be in [0, {size}) for split {split!r}, got {index}")
-        rng = np.random.default_rng([GENERATOR_VERSION, key, index])
+        seed = [GENERATOR_VERSION, key, index]
+        if self.difficulty is not None:
+            seed.append(DIFFICULTIES[self.difficulty][2])
+        rng = np.random.default_rng(seed)
         length = rng.uniform(*self.length_ft)
         xs = [0.0]
         while True:
@@ -524,13 +562,14 @@ class TerrainGenerator:
         raw = clamped_spline_coeffs(x, heights, 0.0, 0.0)
         scale = min(
             1.0,
-            0.98 * self.max_slope / max(_max_slope(x, raw), 1e-12),
-            0.98 * self.max_curvature_per_ft / max(_max_curvature(x, raw), 1e-12),
+            self.bound_fraction * self.max_slope / max(_max_slope(x, raw), 1e-12),
+            self.bound_fraction * self.max_curvature_per_ft / max(_max_curvature(x, raw), 1e-12),
         )
         ground = heights * scale
         lowest = scale * float(evaluate_spline(x, raw, np.linspace(0, length, 2001)).min())
+        prefix = "" if self.difficulty is None else f"{self.difficulty}-"
         return Terrain(x, ground - lowest, clearance_ft=self.clearance_ft,
-                       name=f"{split}-{index:05d}")
+                       name=f"{prefix}{split}-{index:05d}")
 
     def split_size(self, split: str) -> int:
         """Number of terrains in ``split``."""
@@ -691,3 +730,53 @@ class TerrainBank:
                 self._pack(int(index))
             self._save_cache()
         return self
+
+
+# --------------------------------------------------------------------------------------------
+# Difficulty
+# --------------------------------------------------------------------------------------------
+
+#: Relief [ft] at which the relief part of the difficulty score reaches 1.
+RELIEF_REFERENCE_FT = 2000.0
+
+
+@dataclasses.dataclass(frozen=True)
+class TerrainDifficulty:
+    """How hard a terrain is to follow (:func:`terrain_difficulty`).
+
+    Attributes
+    ----------
+    max_slope_ratio : float
+        max |G'| over the slope bound of :func:`flyability_bounds` [-]; above 1 the paper
+        aircraft cannot follow F exactly everywhere.
+    max_curvature_ratio : float
+        max |G''| over the curvature bound of :func:`flyability_bounds` [-].
+    relief_ft : float
+        Highest minus lowest ground [ft].
+    score : float
+        In [0, 1]: the mean of ``min(max_slope_ratio, 1)``, ``min(max_curvature_ratio, 1)``
+        and ``min(relief_ft / 2000 ft, 1)``. 0 is flat; 1 is at both flyability bounds with
+        2,000 ft of relief or more.
+    """
+
+    max_slope_ratio: float
+    max_curvature_ratio: float
+    relief_ft: float
+    score: float
+
+
+def terrain_difficulty(terrain: Terrain) -> TerrainDifficulty:
+    """The :class:`TerrainDifficulty` of ``terrain`` against the paper aircraft's bounds."""
+    slope_bound, curvature_bound = _default_bounds()
+    slope = terrain.max_slope() / slope_bound
+    curvature = terrain.max_curvature() / curvature_bound
+    grid = np.linspace(0.0, terrain.length_ft, 16 * terrain.x_ft.size + 1)
+    lowest = float(min(terrain.ground(grid).min(), terrain.ground_ft.min()))
+    relief = terrain.highest_ground_ft - lowest
+    score = (min(slope, 1.0) + min(curvature, 1.0) + min(relief / RELIEF_REFERENCE_FT, 1.0)) / 3.0
+    return TerrainDifficulty(float(slope), float(curvature), float(relief), float(score))
+
+
+@functools.lru_cache(maxsize=1)
+def _default_bounds() -> tuple[float, float]:
+    return flyability_bounds()
