@@ -175,7 +175,8 @@ def optimal_solution(env, cache_dir=None):
                 result = None
     if result is None:
         result = optimal.solve(base.scenario, objective="tf", phi=float(cm.phi),
-                               length_scale_ft=float(cm.length_scale_ft))
+                               length_scale_ft=float(cm.length_scale_ft), terminal="env",
+                               cost_model=cm)
         if stem is not None and getattr(result, "success", False):
             stem.parent.mkdir(parents=True, exist_ok=True)
             result.save(str(stem))
@@ -238,7 +239,8 @@ def evaluate(policies=BUILTIN_POLICIES, runs=(), scenarios: str = "paper", n_tes
     for label, kwargs in cases:  # J* first: every score needs it
         env = make_env(kwargs, phi, length_scale_ft)
         try:
-            optimum[label] = float(optimal_solution(env, cache_dir).cost)
+            # J* = min J + P_f over the env's terminal set (optimal.solve, terminal="env")
+            optimum[label] = float(optimal_solution(env, cache_dir).priced_cost)
         except Exception:
             optimum[label] = None  # reported through the optimal policy's records
         env.close()

@@ -59,7 +59,7 @@ def main() -> None:
         hyperparams = Path(args.out) / f"{args.name or args.algo}.yml"
         hyperparams.parent.mkdir(parents=True, exist_ok=True)
         hyperparams.write_text(yaml.safe_dump(table))
-    optimum = {case: float(optimal_solution(make_env({"scenario": case}), "runs/cache").cost)
+    optimum = {case: float(optimal_solution(make_env({"scenario": case}), "runs/cache").priced_cost)
                for case in CASES}
     print(f"{args.algo}+{args.aid}: J* = " + ", ".join(f"{c} {j:.3f}" for c, j in optimum.items()))
     for seed in args.seeds:

@@ -2,6 +2,13 @@
 
     python benchmarks/solver.py                 # every case, 5 runs each
     python benchmarks/solver.py --runs 3 --case paper-1/tf
+    python benchmarks/solver.py --reflight 20   # the re-flight error eps (SCORE_TOLERANCE)
+
+``--reflight N`` solves the paper cases and the first N test terrains with the environment's
+defaults (phi 0.5, ell 30 ft, terminal="env"; the paper-1 start on test terrains), flies each
+optimum with :class:`optimal.OptimalPolicy` in TerrainFollow-v0 and reports the re-flight error
+eps = J_env / J* - 1 (J_env = J + P_f of the flight, J* = ``priced_cost``) and the score
+J* / J_env of the classical controller on the same terrain.
 
 Each case is solved once untimed first (so Numba's compilation and cache loading are not timed),
 then ``--runs`` times. Target (issue 3): paper-1 TF in 1 s or less on a 2-core machine.
@@ -15,7 +22,11 @@ import platform
 import statistics
 import time
 
+import gymnasium as gym
+import numpy as np
+
 import optimal
+import tfenv
 
 #: name -> solve() keyword arguments
 CASES = {
@@ -32,12 +43,57 @@ CASES = {
 }
 
 
+def _env_price(env, policy) -> tuple[float, str]:
+    """(J + P_f of one deterministic episode, its event)."""
+    from optimal.policy import fly_in_env
+
+    out = fly_in_env(policy, env)
+    return -out["return"], out["info"]["event"]
+
+
+def reflight(n_test: int) -> int:
+    """Re-flight error of the optimum and classical scores, paper cases + N test terrains."""
+    from baselines.aids import classical_for
+
+    generator = tfenv.TerrainGenerator()
+    cases = [(case, {"scenario": case}) for case in tfenv.PAPER_CASES]
+    cases += [(f"test-{i:04d}", {"scenario": "paper-1", "terrain": generator.sample("test", i)})
+              for i in range(n_test)]
+    print("| terrain | J* (s) | solve (s) | iterations | eps = J_env/J* - 1 | classical score |")
+    print("|---|---|---|---|---|---|")
+    eps, classical, times = [], [], []
+    for label, kwargs in cases:
+        env = gym.make("TerrainFollow-v0", **kwargs)
+        started = time.perf_counter()
+        r = optimal.solve(env.unwrapped.scenario, "tf", cost_model=env.unwrapped.cost_model)
+        times.append(time.perf_counter() - started)
+        j_env, event = _env_price(env, optimal.OptimalPolicy(r, scenario=env.unwrapped.scenario))
+        j_classical, event_c = _env_price(env, classical_for(env))
+        env.close()
+        e = j_env / r.priced_cost - 1.0 if event == "arrived" else float("nan")
+        score = r.priced_cost / j_classical if event_c == "arrived" else 0.0
+        eps.append(e)
+        classical.append(score)
+        print(f"| {label} | {r.priced_cost:.4f} | {times[-1]:.2f} | {r.nit} | {e:+.2e} "
+              f"| {score:.5f} |{'' if r.success else ' solve FAILED: ' + r.message}", flush=True)
+    eps_a = np.abs(np.array(eps))
+    print(f"# eps: max |J_env/J* - 1| = {np.nanmax(eps_a):.2e}, median {np.nanmedian(eps_a):.2e}, "
+          f"most negative {np.nanmin(eps):+.2e} (a policy below J*); classical max score "
+          f"{max(classical):.5f}; solve time median {statistics.median(times):.2f} s, max "
+          f"{max(times):.2f} s")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--case", action="append", choices=sorted(CASES),
                         help="case(s) to run (default: all)")
+    parser.add_argument("--reflight", type=int, default=None, metavar="N",
+                        help="re-flight error over the paper cases and N test terrains")
     args = parser.parse_args(argv)
+    if args.reflight is not None:
+        return reflight(args.reflight)
     names = args.case or list(CASES)
     print(f"# optimal.solve benchmark: {args.runs} runs per case, median; "
           f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, "

@@ -13,7 +13,7 @@ import os
 import sys
 
 from optimal.result import _atomic_write
-from optimal.solver import OBJECTIVES, THROTTLE_MODES, solve
+from optimal.solver import OBJECTIVES, TERMINAL_MODES, THROTTLE_MODES, solve
 from tfenv.scenarios import PAPER_CASES
 
 __all__ = ["add_parser", "run_solve", "run_paper", "PAPER_RUNS"]
@@ -33,6 +33,9 @@ def add_parser(subparsers):
     p.add_argument("--length-scale-ft", type=float, default=30.0,
                    help="deviation length scale ell [ft] (default 30, the environment's; 1 = paper)")
     p.add_argument("--throttle", default="auto", choices=THROTTLE_MODES)
+    p.add_argument("--terminal", default="env", choices=TERMINAL_MODES,
+                   help="env: the environment's terminal set, J + terminal penalty (default); "
+                        "exact: the paper's terminal conditions as equalities")
     p.add_argument("--terrain", default=None, help="CSV of x_ft,ground_ft (default: the paper's)")
     p.add_argument("--json", default=None, help="write the scalar fields here")
     p.add_argument("--save", default=None, help="save the full result (<stem>.npz + <stem>.json)")
@@ -52,7 +55,7 @@ def run_solve(args) -> int:
     terrain = Terrain.from_csv(args.terrain) if args.terrain else None
     scenario = get_scenario(args.scenario, terrain=terrain)
     result = solve(scenario, args.objective, phi=args.phi, length_scale_ft=args.length_scale_ft,
-                   throttle=args.throttle)
+                   throttle=args.throttle, terminal=args.terminal)
     summary = result.summary()
     if args.json:
         text = json.dumps(summary, indent=1, sort_keys=True) + "\n"
@@ -106,10 +109,11 @@ def run_paper(args) -> int:
     from optimal.plots import paper_figures
 
     # untimed warm-up: Numba's compilation or cache load would otherwise be timed in the first row
-    solve(PAPER_RUNS[0][0], PAPER_RUNS[0][1], length_scale_ft=PAPER_LENGTH_SCALE_FT, verify=False)
+    solve(PAPER_RUNS[0][0], PAPER_RUNS[0][1], length_scale_ft=PAPER_LENGTH_SCALE_FT, verify=False,
+          terminal="exact")
     results = {}
-    for case, objective in PAPER_RUNS:
-        r = solve(case, objective, length_scale_ft=PAPER_LENGTH_SCALE_FT)
+    for case, objective in PAPER_RUNS:  # the paper's terminal conditions, as equalities
+        r = solve(case, objective, length_scale_ft=PAPER_LENGTH_SCALE_FT, terminal="exact")
         results[(case, objective)] = r
         if not args.quiet:
             print(r, flush=True)

@@ -71,14 +71,15 @@ class OptimalPolicy:
         nodes = np.asarray(solution.node_x_ft, dtype=float)
         dev = np.asarray(solution.node_deviation_ft, dtype=float)
         terrain = self.scenario.terrain
-        spline = DeviationSpline(
-            nodes, dev[0],
-            math.tan(math.radians(self.scenario.initial_flight_path_deg))
-            - float(terrain.reference(0.0, 1)),
-            dev[-1],
-            math.tan(math.radians(self.scenario.final_flight_path_deg))
-            - float(terrain.reference(self.xf, 1)),
-        )
+        if "node_end_slopes" in solution.parameters:  # the spline's own end slopes
+            slopes = np.asarray(solution.parameters["node_end_slopes"], dtype=float)
+        else:  # a result saved before terminal="env": the scenario's terminal conditions
+            slopes = np.array([
+                math.tan(math.radians(self.scenario.initial_flight_path_deg))
+                - float(terrain.reference(0.0, 1)),
+                math.tan(math.radians(self.scenario.final_flight_path_deg))
+                - float(terrain.reference(self.xf, 1))])
+        spline = DeviationSpline(nodes, dev[0], slopes[0], dev[-1], slopes[1])
         self._knots = spline.nodes_ft
         self._coeffs = spline.coefficients(dev[1:-1])
         tx = np.asarray(solution.throttle_x_ft, dtype=float)

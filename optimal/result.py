@@ -37,13 +37,16 @@ ARRAY_FIELDS = (
 PARAMETER_FIELDS = (
     "node_x_ft",  # altitude spline nodes [ft]
     "node_deviation_ft",  # d = z - F at the nodes [ft] (end values included)
+    "node_end_slopes",  # [d'(0), d'(Xf)] of the deviation spline [-]
     "throttle_x_ft",  # throttle schedule points [ft] (a repeated x is a jump)
     "throttle_values",  # eta at those points [-]
 )
 #: Scalar and small fields written to the JSON summary.
 SCALAR_FIELDS = (
     "success", "status", "message", "nit", "nfev", "njev", "scenario", "objective",
-    "throttle_mode", "phi", "length_scale_ft", "cost", "time_of_flight_s", "deviation_cost",
+    "throttle_mode", "phi", "length_scale_ft", "cost", "terminal", "terminal_penalty",
+    "priced_cost", "terminal_mach_error", "terminal_flight_path_error_deg",
+    "terminal_altitude_error_ft", "time_of_flight_s", "deviation_cost",
     "switch_points_ft", "switch_levels", "solve_time_s", "final_speed_fps",
     "final_speed_error_fps", "max_alpha_violation_deg", "min_deviation_ft", "max_abs_deviation_ft",
     "n_altitude_nodes", "n_throttle_parameters", "n_parameters", "integration_step_ft",
@@ -69,6 +72,16 @@ class OptimalResult:
         SQP iterations, function and Jacobian evaluations (summed over the stages of ``auto``).
     cost : float
         J of Eq. (16) [s], integrated along x on the fine grid.
+    terminal : str
+        ``env``: solved over the environment's terminal set (min J + P_f, terminal state free);
+        ``exact``: the paper's terminal conditions as equalities.
+    terminal_penalty : float
+        P_f of :func:`tfenv.cost.terminal_penalty` at the arrival [s] (0 inside the box).
+    priced_cost : float
+        ``cost + terminal_penalty`` [s]: the environment's price of this arrival, the yardstick
+        J* that a policy's J + P_f is divided by.
+    terminal_mach_error, terminal_flight_path_error_deg, terminal_altitude_error_ft : float
+        The arrival's misses of the terminal conditions (14), (45) [-, deg, ft].
     time_of_flight_s, deviation_cost : float
         t_f [s] and the deviation part of J [s].
     switch_points_ft, switch_levels : list
@@ -99,6 +112,12 @@ class OptimalResult:
     phi: float
     length_scale_ft: float
     cost: float
+    terminal: str
+    terminal_penalty: float
+    priced_cost: float
+    terminal_mach_error: float
+    terminal_flight_path_error_deg: float
+    terminal_altitude_error_ft: float
     time_of_flight_s: float
     deviation_cost: float
     switch_points_ft: list
@@ -182,9 +201,14 @@ def _from_parts(summary, stored, prefix):
     x = stored[prefix + "x_ft"]
     # (results saved before the chattering brake existed have no brake arrays: none was used)
     arrays = {name: stored.get(prefix + name, np.zeros_like(x)) for name in ARRAY_FIELDS}
-    parameters = {name: stored[prefix + name] for name in PARAMETER_FIELDS}
+    # (results saved before terminal="env" existed: fixed end slopes, exact terminal conditions)
+    parameters = {name: stored[prefix + name] for name in PARAMETER_FIELDS if prefix + name in stored}
     alt = _from_parts(nested, stored, "piecewise_linear/") if nested is not None else None
-    fields = {name: summary[name] for name in SCALAR_FIELDS}
+    legacy = {"terminal": "exact", "terminal_penalty": 0.0,
+              "priced_cost": summary.get("cost"),
+              "terminal_mach_error": None, "terminal_flight_path_error_deg": None,
+              "terminal_altitude_error_ft": None}
+    fields = {name: summary[name] if name in summary else legacy[name] for name in SCALAR_FIELDS}
     return OptimalResult(**fields, arrays=arrays, parameters=parameters, piecewise_linear=alt)
 
 

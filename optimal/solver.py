@@ -28,6 +28,7 @@ the bang-bang result is returned with the piecewise-linear one attached
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -53,16 +54,21 @@ from optimal.inverse_dynamics import (
     integration_grid,
 )
 from optimal.result import OptimalResult
-from optimal.spline import DeviationSpline, node_grid
+from optimal.spline import END_SLOPE_LENGTH_FT, DeviationSpline, node_grid
 from tfenv.aircraft import aero_forces
-from tfenv.cost import validate_length_scale, validate_phi
+from tfenv.cost import CostModel, terminal_penalty, validate_length_scale, validate_phi
 from tfenv.scenarios import Scenario, get_scenario
 
-__all__ = ["solve", "OBJECTIVES", "THROTTLE_MODES", "Tolerances", "detect_switching",
-           "departure_zone_ft"]
+__all__ = ["solve", "OBJECTIVES", "THROTTLE_MODES", "TERMINAL_MODES", "Tolerances",
+           "detect_switching", "departure_zone_ft"]
 
 OBJECTIVES = ("tf", "min-time", "ptf")
 THROTTLE_MODES = ("auto", "piecewise-linear", "bang-bang")
+#: ``env``: the optimum over the environment's terminal set, min J + P_f with the terminal
+#: speed, flight-path angle and altitude free and priced by :func:`tfenv.cost.terminal_penalty`
+#: (the yardstick of every score); ``exact``: the paper's terminal conditions (14), (45) as
+#: equalities (``tfbench paper``).
+TERMINAL_MODES = ("env", "exact")
 
 _DEG = 180.0 / math.pi
 # Scales of the NLP's constraint rows (to make one unit of violation comparable).
@@ -74,6 +80,7 @@ _STALL_MACH = 0.2  # the environment's stall limit [-]
 _SPEED_CONSTRAINT_STRIDE = 4  # the speed floor is checked on every 4th grid point
 _FD_STEP = 1e-7  # forward-difference step in scaled parameters
 _UNREACHABLE_MAXITER = 30  # SQP iterations when vf looks out of reach
+_END_SLOPE_BOUND = 1.0  # terminal="env": bound on the offset of the end slope d'(Xf) [-]
 # Min-time is solved in curvature-scaled variables (_Problem.curvature_scaling). SLSQP starts
 # from an identity Hessian; the time's curvature in the deviation parameters (100 ft units) is
 # ~1e-3 of t_f while in the switch point it is ~1, so unscaled the BFGS update needs hundreds of
@@ -98,6 +105,9 @@ class Tolerances:
     final_speed_fps = 0.5  # |v(Xf) - vf| on the fine grid [ft/s]
     alpha_deg = 0.02  # largest excursion of alpha beyond its admissible interval [deg]
     min_deviation_ft = 0.5  # min-time: the largest y < F [ft]
+    # terminal="env": the arrival may miss each terminal condition by at most this many of the
+    # environment's tolerances (beyond, the penalty says the terminal set is out of reach)
+    terminal_box_factor = 2.0
     # re-simulation in time through tfenv.dynamics.rk4_step with the found alpha(t), eta(t)
     resim_altitude_gap_ft = 3.0  # largest |y_sim(x) - z(x)| [ft]
     resim_final_speed_fps = 3.0  # |v_sim(Xf) - vf| [ft/s]
@@ -110,8 +120,11 @@ class _Problem:
 
     def __init__(self, scenario: Scenario, phi, ell, min_time, nodes, step_ft, mode,
                  throttle_nodes_ft=None, levels=None, dev_scale_ft=1.0, chatter=False,
-                 scaled=False, fine_until_ft=0.0, fine_step_ft=None):
+                 scaled=False, fine_until_ft=0.0, fine_step_ft=None, terminal_cost=None):
         self.scenario = scenario
+        # terminal="env": the packed CostModel whose terminal penalty is added to J
+        self.terminal_cost = terminal_cost
+        self.free_end = terminal_cost is not None
         self.chatter = 1.0 if chatter else 0.0
         self.ac = scenario.aircraft.arrays()
         self.ta = scenario.terrain.arrays()
@@ -131,7 +144,11 @@ class _Problem:
             scenario.final_altitude_ft - float(terrain.reference(self.xf)),
             math.tan(math.radians(scenario.final_flight_path_deg))
             - float(terrain.reference(self.xf, 1)),
+            free_end=self.free_end,
         )
+        self.a0 = scenario.aircraft.speed_of_sound_fps
+        self.yf = scenario.final_altitude_ft
+        self.gamma_f = math.radians(scenario.final_flight_path_deg)
         self.step_ft = step_ft
         self.fine_until_ft = float(fine_until_ft)
         self.fine_step_ft = fine_step_ft
@@ -174,7 +191,20 @@ class _Problem:
     def bounds(self):
         big = 5000.0 / self.dev_scale
         lo_dev = 0.0 if self.min_time else -big
-        return [(lo_dev, big)] * self.n_dev + [(0.0, 1.0)] * self.n_thr
+        dev = [(lo_dev, big)] * self.n_dev
+        if self.free_end:  # the end slope's offset is signed (a slope of +-1 at most)
+            slope = _END_SLOPE_BOUND * END_SLOPE_LENGTH_FT / self.dev_scale
+            dev[-1] = (-slope, slope)
+        return dev + [(0.0, 1.0)] * self.n_thr
+
+    def terminal_penalties(self, scalars, records):
+        """P_f of :func:`tfenv.cost.terminal_penalty` per batch row (zeros for ``exact``)."""
+        if not self.free_end:
+            return np.zeros(scalars.shape[0])
+        return np.array([
+            terminal_penalty(self.terminal_cost, (scalars[b, 2] - self.vf) / self.a0,
+                             records[b, -1, R_GAMMA] - self.gamma_f, records[b, -1, R_Z] - self.yf)
+            for b in range(scalars.shape[0])])
 
     # ------------------------------------------------------------------ evaluation
     def fly(self, p, xg=None):
@@ -191,8 +221,9 @@ class _Problem:
     def _outputs(self, scalars, records, p_batch):
         """Rows [objective, equality, inequalities...] for a batch, shape (B, 2 + m)."""
         alpha = records[..., R_ALPHA]
+        priced = scalars[:, 0] + self.terminal_penalties(scalars, records)
         parts = [
-            scalars[:, :1] / self.j_scale,
+            priced[:, None] / self.j_scale,
             (scalars[:, 2:3] - self.vf) / _FINAL_SPEED_SCALE_FPS,
             (alpha - records[..., R_ALPHA_LO]) * _ALPHA_SCALE,
             (records[..., R_ALPHA_HI] - alpha) * _ALPHA_SCALE,
@@ -262,7 +293,7 @@ class _Problem:
         c = out[:, 1].reshape(3, n)
         _, jac = self.evaluate(p0, True)
         g, a = jac[0], jac[1]
-        lam = float(g @ a / max(a @ a, 1e-300))
+        lam = 0.0 if self.free_end else float(g @ a / max(a @ a, 1e-300))
         curv = np.abs((f[0] - 2 * f[1] + f[2]) - lam * (c[0] - 2 * c[1] + c[2])) / (h * h)
         floor = max(curv.max() * _CURVATURE_FLOOR, 1e-12)
         return np.clip(1.0 / np.sqrt(np.maximum(curv, floor)), _SCALE_MIN, _SCALE_MAX)
@@ -293,7 +324,12 @@ class _Problem:
         Besides SLSQP's own test, stops on stagnation (:class:`_Stagnation`) and returns the
         best feasible iterate then.
         """
-        self.j_scale = max(abs(self.fly(p0)[0]), 1e-3)
+        if self.free_end:  # J + P_f
+            self.j_scale = 1.0
+            self._cache.clear()
+            self.j_scale = max(abs(self.objective(p0)), 1e-3)
+        else:
+            self.j_scale = max(abs(self.fly(p0)[0]), 1e-3)
         self._cache.clear()
         p0 = np.asarray(p0, dtype=float)
         scale = self.curvature_scaling(p0) if self.scaled else np.ones(self.n)
@@ -301,14 +337,15 @@ class _Problem:
         lo, hi = np.array(self.bounds(), dtype=float).T
         stall_rtol = _STALL_RTOL if stall_rtol is None else stall_rtol
         monitor = _Stagnation(self, scale, stall_rtol)
+        constraints = [{"type": "ineq", "fun": lambda u: self.ineq(u * scale),
+                        "jac": lambda u: self.ineq_jac(u * scale) * scale}]
+        if not self.free_end:  # exact terminal conditions: v(Xf) = vf
+            constraints.insert(0, {"type": "eq", "fun": lambda u: self.eq(u * scale),
+                                   "jac": lambda u: self.eq_jac(u * scale) * scale})
         res = minimize(
             lambda u: self.objective(u * scale), p0 / scale,
             jac=lambda u: self.objective_grad(u * scale) * scale, method="SLSQP",
-            bounds=list(zip(lo / scale, hi / scale)),
-            constraints=[{"type": "eq", "fun": lambda u: self.eq(u * scale),
-                          "jac": lambda u: self.eq_jac(u * scale) * scale},
-                         {"type": "ineq", "fun": lambda u: self.ineq(u * scale),
-                          "jac": lambda u: self.ineq_jac(u * scale) * scale}],
+            bounds=list(zip(lo / scale, hi / scale)), constraints=constraints,
             options={"maxiter": maxiter, "ftol": ftol}, callback=monitor,
         )
         res.x = np.asarray(res.x, dtype=float) * scale
@@ -341,17 +378,26 @@ class _Stagnation:
         self.best_f = math.inf
         self.best_p = None
         self.history = []
+        self.iterates = []
         self.stalled = False
 
     def __call__(self, intermediate_result):
         p = np.asarray(intermediate_result.x, dtype=float) * self.scale
         out = self.problem.evaluate(p, False)[0]
-        violation = max(abs(out[1]), -min(out[2:].min(), 0.0))
+        equality = 0.0 if self.problem.free_end else abs(out[1])
+        violation = max(equality, -min(out[2:].min(), 0.0))
         if violation <= _STALL_FEASIBILITY and out[0] < self.best_f:
             self.best_f = float(out[0])
             self.best_p = p.copy()
         self.history.append(self.best_f)
-        if len(self.history) > _STALL_WINDOW and math.isfinite(self.history[-1 - _STALL_WINDOW]):
+        self.iterates.append(float(out[0]))
+        # infeasible iterates far below the best feasible one: SLSQP is still descending along
+        # the constraints (paper-2 with terminal="env": ten slightly infeasible iterates in a row
+        # while J fell by a quarter), not stalled
+        recent = min(self.iterates[-_STALL_WINDOW:])
+        descending = recent < self.best_f - _STALL_WINDOW * self.rtol * abs(self.best_f)
+        if (len(self.history) > _STALL_WINDOW and math.isfinite(self.history[-1 - _STALL_WINDOW])
+                and not descending):
             if self.history[-1 - _STALL_WINDOW] - self.best_f <= self.rtol * abs(self.best_f):
                 self.stalled = True
                 raise StopIteration
@@ -402,12 +448,15 @@ def departure_zone_ft(scenario: Scenario) -> float:
 
 
 def _initial_deviation(spline: DeviationSpline, taper_ft: float) -> np.ndarray:
-    """Start the path at y0 and join F smoothly (a cosine taper over ``taper_ft``)."""
+    """Start the path at y0 and join F smoothly (a cosine taper over ``taper_ft``).
+
+    A free end (``terminal="env"``) starts at the exact terminal conditions (zero offsets).
+    """
     x = spline.nodes_ft
     d0 = spline.start_value_ft
     w = np.where(x < taper_ft, 0.5 * (1.0 + np.cos(np.pi * np.minimum(x / taper_ft, 1.0))), 0.0)
     d = d0 * w
-    return d[1:-1]
+    return np.concatenate([d[1:-1], np.zeros(spline.n_free - spline.n_interior)])
 
 
 def _switch_for_final_speed(problem: _Problem, free_dev) -> float:
@@ -524,6 +573,8 @@ def solve(
     ftol: float = 1e-10,
     verify: bool = True,
     chattering: bool | None = None,
+    terminal: str = "env",
+    cost_model: CostModel | None = None,
 ) -> OptimalResult:
     """The optimal trajectory of a scenario by inverse dynamics and SQP (SPEC section 7).
 
@@ -563,6 +614,18 @@ def solve(
     maxiter, ftol : SLSQP options.
     verify : bool
         Re-simulate through tfenv's integrator (recommended; ``success`` requires it).
+    chattering : bool, optional
+        Allow the load-factor chattering brake on coasting arcs; default: min-time only.
+    terminal : {"env", "exact"}
+        ``env`` (default): the optimum over the environment's terminal set, min J + P_f with
+        P_f of :func:`tfenv.cost.terminal_penalty` (zero inside the tolerance box, C1 outside)
+        and the terminal speed, flight-path angle and altitude free; its ``priced_cost`` is the
+        yardstick J* that every policy's J + P_f is divided by, so no arrival can beat it.
+        ``exact``: the paper's terminal conditions (14), (45) as equalities (``tfbench paper``).
+    cost_model : tfenv.cost.CostModel, optional
+        The environment's cost model whose terminal tolerances and weight price the arrival
+        (``terminal="env"``); default ``CostModel()`` (TerrainFollow-v0's). Its phi and ell are
+        replaced by the objective's.
 
     Returns
     -------
@@ -585,6 +648,11 @@ def solve(
         raise ValueError(f"throttle_nodes must be an integer >= 2, got {throttle_nodes!r}")
     if not (step_ft > 0 and output_step_ft > 0):
         raise ValueError("step_ft and output_step_ft must be > 0")
+    if terminal not in TERMINAL_MODES:
+        raise ValueError(f"unknown terminal mode {terminal!r}; choose one of {', '.join(TERMINAL_MODES)}")
+    if cost_model is not None and not isinstance(cost_model, CostModel):
+        raise ValueError(f"cost_model must be a tfenv.cost.CostModel, got {type(cost_model).__name__}")
+    pricing = dataclasses.replace(cost_model or CostModel(), phi=phi_eff, length_scale_ft=ell)
     zone = departure_zone_ft(sc) if departure_nodes else 0.0
     nodes = node_grid(sc.terrain.x_ft, node_subdivisions, zone, int(departure_nodes))
     fine_step = zone / max(int(departure_nodes), 1) / _DEPARTURE_STEP_PER_NODE if zone else None
@@ -594,13 +662,16 @@ def solve(
         chattering = min_time
     common = dict(scenario=sc, phi=phi_eff, ell=ell, min_time=min_time, nodes=nodes,
                   step_ft=float(step_ft), dev_scale_ft=dev_scale, chatter=bool(chattering),
-                  scaled=min_time or zone > 0.0, fine_until_ft=zone, fine_step_ft=fine_step)
+                  scaled=min_time or zone > 0.0, fine_until_ft=zone, fine_step_ft=fine_step,
+                  terminal_cost=pricing.arrays() if terminal == "env" else None)
     settings = dict(objective=objective, output_step_ft=float(output_step_ft), maxiter=maxiter,
-                    ftol=ftol, verify=verify)
+                    ftol=ftol, verify=verify, pricing=pricing)
 
     # initial path and a full-to-zero throttle that meets vf on it
     probe = _Problem(mode="bang-bang", levels=[1.0, 0.0], **common)
     taper = min(15_000.0, 0.3 * probe.xf)
+    if terminal == "env" and zone > 0.0:
+        taper = zone  # join F within the departure zone, as the optimum does
     dev0 = _initial_deviation(probe.spline, taper)
     s0 = _switch_for_final_speed(probe, dev0)
     full = probe.fly(probe.pack(dev0, [probe.xf]))[2]
@@ -652,14 +723,14 @@ def solve(
 
 
 def _run(problem: _Problem, p0, started, objective, output_step_ft, maxiter, ftol, verify,
-         stall_rtol=None):
+         pricing, stall_rtol=None):
     res = problem.run_slsqp(p0, maxiter, ftol, stall_rtol)
     p = np.asarray(res.x, dtype=float)
-    result = _build_result(problem, p, res, objective, output_step_ft, started, verify)
+    result = _build_result(problem, p, res, objective, output_step_ft, started, verify, pricing)
     return result, p
 
 
-def _build_result(problem: _Problem, p, res, objective, output_step_ft, started, verify):
+def _build_result(problem: _Problem, p, res, objective, output_step_ft, started, verify, pricing):
     sc = problem.scenario
     terrain = sc.terrain
     ac = problem.ac
@@ -694,9 +765,10 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
         "chatter_high_fraction": rec[:, R_CHATTER_HIGH].copy(),
     }
     tx, tv = problem.schedule(p)
-    node_dev = np.concatenate([[problem.spline.start_value_ft], problem.free_dev(p),
-                               [problem.spline.end_value_ft]])
+    node_dev = problem.spline.node_values(problem.free_dev(p))
+    end_slope = problem.spline.end_data(problem.free_dev(p))[1]
     parameters = {"node_x_ft": problem.spline.nodes_ft.copy(), "node_deviation_ft": node_dev,
+                  "node_end_slopes": np.array([problem.spline.start_slope, end_slope]),
                   "throttle_x_ft": tx, "throttle_values": tv}
     if problem.mode == "bang-bang":
         switches = [float(s) for s in tx[1:-1:2]]
@@ -756,7 +828,18 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
     if problem.min_time and deviation.min() < -tol.min_deviation_ft:
         i = int(np.argmin(deviation))
         problems.append(f"min-time path is {-deviation[i]:.1f} ft below F at x = {xg[i]:,.0f} ft")
-    if abs(speed_error) > tol.final_speed_fps:
+    terminal_errors = {
+        "terminal_mach_error": float(speed_error / a0),
+        "terminal_flight_path_error_deg": float(arrays["flight_path_deg"][-1]
+                                                - sc.final_flight_path_deg),
+        "terminal_altitude_error_ft": float(z[-1] - sc.final_altitude_ft),
+    }
+    penalty = float(terminal_penalty(pricing.arrays(), terminal_errors["terminal_mach_error"],
+                                     math.radians(terminal_errors["terminal_flight_path_error_deg"]),
+                                     terminal_errors["terminal_altitude_error_ft"]))
+    if problem.free_end:
+        problems += _terminal_set_problems(problem, pricing, terminal_errors, vf)
+    elif abs(speed_error) > tol.final_speed_fps:
         problems.append(
             f"terminal speed vf = {problem.vf:.1f} ft/s (Mach {problem.vf / a0:.3f}) unreachable: "
             f"the best trajectory found arrives at x = {problem.xf:,.0f} ft with "
@@ -772,7 +855,8 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
         from optimal.verify import resimulate
 
         verification = resimulate(sc, problem.phi, problem.ell, arrays, switches, levels,
-                                  problem.mode, cost)
+                                  problem.mode, cost,
+                                  terminal_state=_path_end(arrays) if problem.free_end else None)
         if status == 0 and not verification["agrees"]:
             status = 3
             message = "re-simulation disagrees with the path: " + verification["disagreement"]
@@ -789,6 +873,10 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
         phi=problem.phi,
         length_scale_ft=problem.ell,
         cost=float(cost),
+        terminal="env" if problem.free_end else "exact",
+        terminal_penalty=penalty,
+        priced_cost=float(cost + penalty),
+        **terminal_errors,
         time_of_flight_s=float(tf),
         deviation_cost=float(cost - problem.phi * tf),
         switch_points_ft=switches,
@@ -808,3 +896,31 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
         arrays=arrays,
         parameters=parameters,
     )
+
+
+def _path_end(arrays) -> dict:
+    """The path's own arrival state (speed [ft/s], flight-path angle [deg], altitude [ft])."""
+    return {"speed_fps": float(arrays["speed_fps"][-1]),
+            "flight_path_deg": float(arrays["flight_path_deg"][-1]),
+            "altitude_ft": float(arrays["altitude_ft"][-1])}
+
+
+def _terminal_set_problems(problem: _Problem, pricing: CostModel, errors: dict, vf: float) -> list:
+    """terminal="env": the terminal conditions the arrival misses by more than
+    :attr:`Tolerances.terminal_box_factor` of the environment's tolerances (out of reach)."""
+    factor = Tolerances.terminal_box_factor
+    a0 = problem.a0
+    out = []
+    if abs(errors["terminal_mach_error"]) > factor * pricing.terminal_tolerance_mach:
+        out.append(
+            f"terminal speed vf = {problem.vf:.1f} ft/s (Mach {problem.vf / a0:.3f}) unreachable "
+            f"within {factor:g} x the environment's tolerance (Mach "
+            f"{pricing.terminal_tolerance_mach:g}): the best trajectory found arrives at "
+            f"x = {problem.xf:,.0f} ft with v = {vf:.1f} ft/s (Mach {vf / a0:.3f})")
+    if abs(errors["terminal_flight_path_error_deg"]) > factor * pricing.terminal_tolerance_gamma_deg:
+        out.append(f"terminal flight-path angle missed by "
+                   f"{errors['terminal_flight_path_error_deg']:.2f} deg at x = {problem.xf:,.0f} ft")
+    if abs(errors["terminal_altitude_error_ft"]) > factor * pricing.terminal_tolerance_altitude_ft:
+        out.append(f"terminal altitude missed by {errors['terminal_altitude_error_ft']:.1f} ft "
+                   f"at x = {problem.xf:,.0f} ft")
+    return out

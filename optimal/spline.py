@@ -9,7 +9,11 @@ of d are fixed so that the boundary conditions hold by construction,
     d(0) = y_0 - F(0), \\quad d'(0) = \\tan\\gamma_0 - F'(0), \\quad
     d(X_f) = 0, \\quad d'(X_f) = \\tan\\gamma_f - F'(X_f),
 
-and the interior node values d_1 .. d_{n-1} are the optimization parameters. The nodes contain the
+and the interior node values d_1 .. d_{n-1} are the optimization parameters. With a free end
+(``free_end=True``: the environment's terminal set, where the arrival altitude and flight-path
+angle are priced by :func:`tfenv.cost.terminal_penalty` instead of fixed) two more parameters
+move the end: an offset of d(X_f) [ft] and an offset of d'(X_f) times
+:data:`END_SLOPE_LENGTH_FT` [ft], both zero at the exact terminal conditions. The nodes contain the
 terrain's own knots, so the spline space contains F itself: d = 0 (z = F) is representable
 exactly, which a parametrization of z through other nodes would not allow.
 
@@ -23,7 +27,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-__all__ = ["DeviationSpline", "node_grid"]
+__all__ = ["DeviationSpline", "node_grid", "END_SLOPE_LENGTH_FT"]
+
+#: Length [ft] by which the end-slope parameter of a free end is scaled to feet (1 deg of
+#: flight-path angle, the environment's tolerance, is ~17 ft): the parameter is comparable with
+#: the node values in the optimizer's units.
+END_SLOPE_LENGTH_FT = 1000.0
 
 
 def node_grid(terrain_knots_ft, subdivisions: int = 2, dense_until_ft: float = 0.0,
@@ -68,36 +77,49 @@ class DeviationSpline:
     nodes_ft : array_like
         Strictly increasing nodes [ft], at least 3.
     start_value_ft, start_slope, end_value_ft, end_slope : float
-        The fixed end data of d.
+        The fixed end data of d (with ``free_end``: the end data at zero offsets).
+    free_end : bool
+        Two more parameters after the interior values: the offset of d(Xf) [ft] and the offset
+        of d'(Xf) times :data:`END_SLOPE_LENGTH_FT` [ft]. Default False.
     """
 
-    def __init__(self, nodes_ft, start_value_ft, start_slope, end_value_ft, end_slope):
+    def __init__(self, nodes_ft, start_value_ft, start_slope, end_value_ft, end_slope,
+                 free_end=False):
         nodes = np.ascontiguousarray(nodes_ft, dtype=float)
         if nodes.ndim != 1 or nodes.size < 3 or not np.all(np.diff(nodes) > 0):
             raise ValueError("spline nodes must be strictly increasing, at least 3")
         self.nodes_ft = nodes
         n = nodes.size
-        self.n_free = n - 2
+        self.free_end = bool(free_end)
+        self.n_interior = n - 2
+        self.n_free = self.n_interior + (2 if self.free_end else 0)
         nseg = n - 1
-        # Basis coefficients: one (nseg, 4) block per interior value, plus the fixed part.
+        # Basis coefficients: one (nseg, 4) block per parameter, plus the fixed part.
         self.basis = np.empty((self.n_free, nseg, 4))
-        for j in range(self.n_free):
+        for j in range(self.n_interior):
             values = np.zeros(n)
             values[j + 1] = 1.0
             self.basis[j] = self._coefficients(values, 0.0, 0.0)
+        if self.free_end:
+            values = np.zeros(n)
+            values[-1] = 1.0
+            self.basis[-2] = self._coefficients(values, 0.0, 0.0)
+            self.basis[-1] = self._coefficients(np.zeros(n), 0.0, 1.0 / END_SLOPE_LENGTH_FT)
         values = np.zeros(n)
         values[0] = start_value_ft
         values[-1] = end_value_ft
         self.fixed = self._coefficients(values, start_slope, end_slope)
         self.start_value_ft = float(start_value_ft)
         self.end_value_ft = float(end_value_ft)
+        self.start_slope = float(start_slope)
+        self.end_slope = float(end_slope)
 
     def _coefficients(self, values, s0, s1):
         spline = CubicSpline(self.nodes_ft, values, bc_type=((1, s0), (1, s1)))
         return np.ascontiguousarray(spline.c[::-1].T)  # ascending powers of (x - x_i)
 
     def coefficients(self, free_values_ft) -> np.ndarray:
-        """Piecewise coefficients (nseg, 4) of d for the interior node values [ft]."""
+        """Piecewise coefficients (nseg, 4) of d for the parameters [ft] (see the class)."""
         free = np.asarray(free_values_ft, dtype=float)
         return self.fixed + np.tensordot(free, self.basis, axes=1)
 
@@ -111,7 +133,16 @@ class DeviationSpline:
         b = np.einsum("pk,pk->p", self.fixed[idx], powers)
         return a, b
 
-    def free_values_for(self, target_ft) -> np.ndarray:
-        """Interior node values that interpolate ``target_ft`` (an array over all nodes)."""
-        target = np.asarray(target_ft, dtype=float)
-        return np.array(target[1:-1], dtype=float)
+    def end_data(self, free_values_ft) -> tuple[float, float]:
+        """(d(Xf) [ft], d'(Xf) [-]) for the parameters."""
+        if not self.free_end:
+            return self.end_value_ft, self.end_slope
+        free = np.asarray(free_values_ft, dtype=float)
+        return (self.end_value_ft + float(free[-2]),
+                self.end_slope + float(free[-1]) / END_SLOPE_LENGTH_FT)
+
+    def node_values(self, free_values_ft) -> np.ndarray:
+        """d at every node [ft] (the end values included) for the parameters."""
+        free = np.asarray(free_values_ft, dtype=float)
+        return np.concatenate([[self.start_value_ft], free[: self.n_interior],
+                               [self.end_data(free)[0]]])

@@ -37,8 +37,12 @@ _ARRIVAL_ITERATIONS = 20
 
 
 def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode, cost,
-               step_s: float = RESIM_STEP_S) -> dict:
+               step_s: float = RESIM_STEP_S, terminal_state: dict | None = None) -> dict:
     """Fly the solution's controls open loop in time; compare with the path.
+
+    ``terminal_state`` (``speed_fps``, ``flight_path_deg``, ``altitude_ft``) is the arrival
+    the terminal errors are measured from: default the scenario's terminal conditions; the
+    path's own arrival for a free terminal state (``terminal="env"``).
 
     Returns
     -------
@@ -147,6 +151,10 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
                                                 share * h)
         return y, xx, v, gamma, dev
 
+    if terminal_state is None:
+        terminal_state = {"speed_fps": scenario.final_speed_fps,
+                          "flight_path_deg": scenario.final_flight_path_deg,
+                          "altitude_ft": scenario.final_altitude_ft}
     y = scenario.initial_altitude_ft
     xx = 0.0
     v = scenario.initial_speed_fps
@@ -190,9 +198,9 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
         "arrived": arrived,
         "max_altitude_gap_ft": float(gap),
         "max_altitude_gap_at_ft": float(xs[int(np.argmax(gaps))]),
-        "terminal_speed_error_fps": float(v - scenario.final_speed_fps),
-        "terminal_flight_path_deg": float(math.degrees(gamma) - scenario.final_flight_path_deg),
-        "terminal_altitude_error_ft": float(y - scenario.final_altitude_ft),
+        "terminal_speed_error_fps": float(v - terminal_state["speed_fps"]),
+        "terminal_flight_path_deg": float(math.degrees(gamma) - terminal_state["flight_path_deg"]),
+        "terminal_altitude_error_ft": float(y - terminal_state["altitude_ft"]),
         "time_of_flight_s": float(time_s),
         "time_of_flight_gap_s": float(time_s - tf),
         "resim_cost": float(resim_cost),

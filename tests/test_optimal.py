@@ -25,16 +25,18 @@ from tfenv.scenarios import get_scenario
 from tfenv.terrain import Terrain
 
 PAPER_TOLERANCE_S = 0.5  # SPEC section 6: "more than half a second means something to find"
+# The paper regressions solve with the paper's terminal conditions (terminal="exact"); the
+# environment's yardstick (terminal="env", the default) is tested below.
 
 
 @pytest.fixture(scope="module")
 def paper1_tf():
-    return optimal.solve("paper-1", "tf", phi=0.5, length_scale_ft=1.0)
+    return optimal.solve("paper-1", "tf", phi=0.5, length_scale_ft=1.0, terminal="exact")
 
 
 @pytest.fixture(scope="module")
 def paper3_tf():
-    return optimal.solve("paper-3", "tf", phi=0.5, length_scale_ft=1.0)
+    return optimal.solve("paper-3", "tf", phi=0.5, length_scale_ft=1.0, terminal="exact")
 
 
 # ---------------------------------------------------------------------- kernels
@@ -109,7 +111,7 @@ def test_paper1_min_time_flight_time():
     # a 200-interval direct collocation); an independent trapezoidal collocation of tfenv's model
     # (python -m optimal.collocation) gives 61.08 s, with the same load-factor chattering after
     # the throttle cut that the solver represents as a relaxed speed brake.
-    r = optimal.solve("paper-1", "min-time", throttle="bang-bang")
+    r = optimal.solve("paper-1", "min-time", throttle="bang-bang", terminal="exact")
     assert r.success, r.message
     assert r.nit < 100
     assert abs(r.time_of_flight_s - 61.1) < PAPER_TOLERANCE_S
@@ -131,7 +133,7 @@ def test_paper3_min_time_converges():
     # re-simulation interpolated the chattering share w across the throttle switch (4.4 ft
     # altitude gap at Xf). Fixed by curvature-scaled variables, a stagnation stop and per-piece
     # interpolation. 43.185 s is this solver's own converged value (no paper reference exists).
-    r = optimal.solve("paper-3", "min-time", throttle="bang-bang")
+    r = optimal.solve("paper-3", "min-time", throttle="bang-bang", terminal="exact")
     assert r.success, r.message
     assert r.nit < 100
     assert abs(r.time_of_flight_s - 43.185) < 0.05
@@ -140,7 +142,7 @@ def test_paper3_min_time_converges():
 
 
 def test_min_time_faster_than_tf_and_stays_above_f(paper1_tf):
-    r = optimal.solve("paper-1", "min-time", throttle="bang-bang", maxiter=40)
+    r = optimal.solve("paper-1", "min-time", throttle="bang-bang", maxiter=40, terminal="exact")
     assert r.time_of_flight_s < paper1_tf.time_of_flight_s
     assert r.min_deviation_ft > -optimal.Tolerances.min_deviation_ft
     assert r.throttle[-1] == 0.0  # ends coasting
@@ -161,7 +163,7 @@ def test_resimulation_agrees(paper1_tf, paper3_tf):
 
 def test_refinement_changes_cost_little(paper1_tf):
     fine = optimal.solve("paper-1", "tf", length_scale_ft=1.0, node_subdivisions=4,
-                         throttle_nodes=32)
+                         throttle_nodes=32, terminal="exact")
     assert fine.success, fine.message
     assert abs(fine.cost - paper1_tf.cost) / paper1_tf.cost < 0.005
 
@@ -173,8 +175,9 @@ def test_optimal_policy_return_matches_optimum(env_default_solutions):
     out = fly_in_env(OptimalPolicy(r), env)
     env.close()
     assert out["info"]["event"] == "arrived"
-    assert out["info"]["terminal_penalty"] == 0.0
-    assert abs(out["return"] + r.cost) / r.cost < 0.005
+    # the env prices the arrival as the solver does: J + P_f (terminal="env")
+    assert r.terminal == "env" and r.priced_cost == r.cost + r.terminal_penalty
+    assert abs(out["return"] + r.priced_cost) / r.priced_cost < 0.005
 
 
 def test_policy_predict_signature(paper1_tf):
@@ -301,4 +304,4 @@ def test_env_default_optimum_refined_and_not_beaten(case, env_default_solutions)
     out = fly_in_env(OptimalPolicy(r), env)
     env.close()
     assert out["info"]["event"] == "arrived"
-    assert -r.cost * (1 + 0.005) <= out["return"] <= -r.cost * (1 - 0.002)
+    assert -r.priced_cost * (1 + 0.005) <= out["return"] <= -r.priced_cost * (1 - 0.002)
