@@ -535,11 +535,22 @@ def _interior_intervals(x, eta, low=0.02, high=0.98):
 
 
 def _resolve_scenario(scenario) -> Scenario:
-    if isinstance(scenario, Scenario):
-        return scenario
     if isinstance(scenario, str):
-        return get_scenario(scenario)
-    raise ValueError(f"scenario must be a Scenario or a scenario name, got {type(scenario).__name__}")
+        scenario = get_scenario(scenario)
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario must be a Scenario or a scenario name, got {type(scenario).__name__}")
+    _check_start(scenario)
+    return scenario
+
+
+def _check_start(scenario: Scenario) -> None:
+    """Reject a start below the ground, as the environment's reset does (issue 12 item 7)."""
+    y0 = scenario.initial_altitude_ft
+    ground0 = float(scenario.terrain.ground(0.0))
+    if not (math.isfinite(y0) and y0 >= ground0):
+        raise ValueError(f"the start of scenario {scenario.name!r} is below the ground: "
+                         f"initial_altitude_ft must be >= the ground at x = 0 ({ground0:g} ft), "
+                         f"got {y0!r}")
 
 
 def _objective_weights(objective, phi, length_scale_ft):

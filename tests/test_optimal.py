@@ -208,8 +208,17 @@ def test_terrain_too_steep():
     assert "too steep" in r.message and "x = 11," in r.message
 
 
+@pytest.mark.parametrize("altitude_ft", [-1.0, -5000.0])
+def test_start_below_the_ground_rejected(altitude_ft):
+    # issue 12 item 7: y0 = -1 ft on paper-1 gave success=True with the path underground
+    sc = get_scenario("paper-1").replace(initial_altitude_ft=altitude_ft)
+    with pytest.raises(ValueError, match=r"start of scenario 'paper-1' is below the ground.*"
+                                         r"initial_altitude_ft must be >= the ground"):
+        optimal.solve(sc)
+
+
 @pytest.mark.parametrize("kwargs", [
-    {"objective": "fastest"}, {"throttle": "smooth"}, {"objective": "tf", "phi": 1.0},
+    {"objective": "fastest"}, {"terminal": "free"}, {"throttle": "smooth"}, {"objective": "tf", "phi": 1.0},
     {"length_scale_ft": 0.0}, {"throttle_nodes": 1},
 ])
 def test_bad_arguments_raise(kwargs):
