@@ -16,6 +16,7 @@ import sys
 COMMAND_MODULES = (
     "baselines.fly",
     "optimal.cli",
+    "optimal.optima",
     "baselines.train",
     "baselines.evaluate",
     "baselines.report",
