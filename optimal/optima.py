@@ -399,7 +399,7 @@ def solve_terrains(ids, out_dir, phi: float = DEFAULT_PHI, length_scale_ft: floa
     done: dict[str, dict] = {}
     bar = _Progress(len(ids), progress, "optima")
     try:
-        for record in _records(ids, out_dir, phi, length_scale_ft, min(jobs, len(ids))):
+        for record in _records(ids, out_dir, phi, length_scale_ft, jobs):
             done[record["terrain"]] = record
             _write_optima(out_dir, ids, done, phi, length_scale_ft, started)
             bar.update(record)
@@ -412,15 +412,23 @@ def solve_terrains(ids, out_dir, phi: float = DEFAULT_PHI, length_scale_ft: floa
 
 def _records(ids, out_dir, phi, ell, jobs):
     """Yield the records as they complete (serially for one job, else from a spawned pool)."""
-    if jobs <= 1:
-        for t in ids:
+    todo = []
+    for t in ids:  # the cached ones first, here: no worker needed to read them
+        cached = load_solution(out_dir, t, phi, ell)
+        if cached is not None:
+            yield result_record(t, cached, True)
+        else:
+            todo.append(t)
+    if jobs <= 1 or len(todo) <= 1:
+        for t in todo:
             yield _work(t, out_dir, phi, ell)
         return
+    jobs = min(jobs, len(todo))
     threads = max(1, default_jobs() // jobs)
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(jobs, mp_context=context, initializer=_init_worker,
                              initargs=(threads,)) as pool:
-        pending = {pool.submit(_work, t, str(out_dir), phi, ell): t for t in ids}
+        pending = {pool.submit(_work, t, str(out_dir), phi, ell): t for t in todo}
         try:
             while pending:
                 finished, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -484,6 +492,8 @@ def write_bundle(results: dict, directory=DATA_DIR) -> tuple[Path, Path]:
     _atomic_write(str(npz_path), lambda handle: np.savez_compressed(handle, **arrays), binary=True)
     text = json.dumps(manifest, indent=0, sort_keys=True) + "\n"
     _atomic_write(str(json_path), lambda handle: handle.write(text), binary=False)
+    for path in (npz_path, json_path):  # package data: readable by all (mkstemp makes 0600)
+        os.chmod(path, 0o644)
     _bundle.cache_clear()
     return json_path, npz_path
 

@@ -1,0 +1,240 @@
+"""The solver on procedural terrains: success, solve time, J* against the re-flight and collocation.
+
+    python benchmarks/solver_procedural.py                     # 100 test terrains, --jobs 2
+    python benchmarks/solver_procedural.py --n 10 --crosscheck 3 --out /tmp/sp
+
+Over the first ``--n`` terrains of the frozen test split (the ``paper-1`` start, the env's phi,
+ell and terminal set, throttle ``auto``: what ``tfbench optima`` solves), from an empty cache:
+
+- success rate, wall time of the whole split with ``--jobs`` workers, median and max solve time,
+  iterations (goal: all 100 solved in <= 1 min on 2 cores);
+- J* against the re-flight: ``OptimalPolicy`` flies each optimum in ``TerrainFollow-v0`` and
+  the episode's J + terminal penalty is compared with the priced J* (goal within 0.5%);
+- the shipped optima (``optimal.optima.shipped_optimum``) against this fresh solve;
+- the cross-check against ``optimal.collocation`` on ``--crosscheck`` terrains (goal within
+  0.05%), when the installed collocation solves the TF problem;
+- every failure with its reason (left out of the scores, never dropped).
+
+Writes ``docs/results/solver_procedural.md`` and ``.json`` (``--results`` to change).
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import json
+import math
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import tfenv  # noqa: F401  (registers the environments)
+from baselines.io import write_json, write_text
+from optimal import optima
+from optimal.policy import OptimalPolicy, fly_in_env
+
+REFLIGHT_GOAL = 5e-3
+CROSSCHECK_GOAL = 5e-4
+TIME_GOAL_S = 60.0
+
+
+def reflight(terrain: str, result) -> dict:
+    """Fly the optimum with OptimalPolicy in the env: its J + penalty against the priced J*."""
+    sc = optima.scenario_for(terrain)
+    kwargs = {"scenario": sc.name} if terrain.startswith("paper") else \
+        {"scenario": optima.TERRAIN_START, "terrain": sc.terrain}
+    env = gym.make("TerrainFollow-v0", **kwargs)
+    try:
+        out = fly_in_env(OptimalPolicy(result, scenario=sc), env)
+    finally:
+        env.close()
+    j_star = optima.priced_cost(result)
+    flown = -float(out["return"])
+    arrived = out["info"].get("event") == "arrived"
+    return {"event": out["info"].get("event"), "flown_priced_cost": flown,
+            "flown_terminal_penalty": float(out["info"].get("terminal_penalty", math.nan)),
+            "relative_difference": (flown - j_star) / j_star,
+            "score": j_star / flown if arrived and flown > 0 else 0.0}
+
+
+def collocation_check(terrain: str, result) -> dict:
+    """The collocation's J of the same problem against J* (a reason instead when unavailable)."""
+    from optimal import collocation
+
+    solver = getattr(collocation, "solve_collocation", None)
+    params = inspect.signature(solver).parameters if solver is not None else {}
+    if "phi" not in params:
+        return {"available": False,
+                "reason": "optimal.collocation on this code solves min-time only (no phi/ell)"}
+    wanted = {"phi": result.phi, "length_scale_ft": result.length_scale_ft, "terminal": "env",
+              "initial": result}
+    kwargs = {k: v for k, v in wanted.items() if k in params}
+    started = time.perf_counter()
+    out = solver(optima.scenario_for(terrain), **kwargs)
+    get = out.get if isinstance(out, dict) else (lambda k, d=None: getattr(out, k, d))
+    cost = get("priced_cost", get("cost"))
+    j_star = optima.priced_cost(result)
+    return {"available": True, "success": bool(get("success", True)), "cost": cost,
+            "relative_difference": None if cost is None else (j_star - cost) / cost,
+            "time_s": time.perf_counter() - started, "message": str(get("message", ""))}
+
+
+def run(n: int, jobs: int, out_dir: Path, crosscheck: int) -> dict:
+    load_before = os.getloadavg()
+    started = time.perf_counter()
+    records = optima.solve_split("test", n, 0, out_dir, jobs=jobs)
+    wall = time.perf_counter() - started
+    load_after = os.getloadavg()
+    ok = [r for r in records if r["success"]]
+    rows = []
+    shipped_ids = set()
+    try:
+        shipped_ids = set(optima.shipped_ids())
+        shipped_error = None
+    except optima.StaleOptimaError as exc:
+        shipped_error = str(exc)
+    for k, r in enumerate(records):
+        row = dict(r)
+        if r["success"]:
+            result = optima.load_solution(out_dir, r["terrain"])
+            row["reflight"] = reflight(r["terrain"], result)
+            if r["terrain"] in shipped_ids:
+                ship = optima.priced_cost(optima.shipped_optimum(r["terrain"]))
+                row["shipped_relative_difference"] = (r["priced_cost"] - ship) / ship
+            if k < crosscheck:
+                row["collocation"] = collocation_check(r["terrain"], result)
+        rows.append(row)
+    times = np.array([r["solve_time_s"] for r in ok]) if ok else np.array([np.nan])
+    its = np.array([r["iterations"] for r in ok]) if ok else np.array([0])
+    refl = np.array([row["reflight"]["relative_difference"] for row in rows if "reflight" in row])
+    return {
+        "command": f"python benchmarks/solver_procedural.py --n {n} --jobs {jobs} --crosscheck {crosscheck}",
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, load average "
+                   f"{load_before[0]:.1f} before, {load_after[0]:.1f} after",
+        "python": platform.python_version(), "terminal": optima._terminal_kwargs().get("terminal", "exact"),
+        "problem_fingerprint": optima.problem_fingerprint(), "n": n, "jobs": jobs,
+        "wall_time_s": wall, "succeeded": len(ok), "success_rate": len(ok) / len(records),
+        "solve_time_s": {"median": float(np.median(times)), "max": float(np.max(times)),
+                         "sum": float(np.sum(times))},
+        "iterations": {"median": float(np.median(its)), "max": int(np.max(its))},
+        "reflight_relative_difference": _distribution(refl),
+        "reflight_within_goal": int(np.sum(np.abs(refl) <= REFLIGHT_GOAL)),
+        "max_optimal_policy_score": max((row["reflight"]["score"] for row in rows if "reflight" in row),
+                                        default=None),
+        "shipped_error": shipped_error,
+        "failures": [{"terrain": r["terrain"], "message": r["message"]} for r in records if not r["success"]],
+        "records": rows,
+    }
+
+
+def _distribution(values) -> dict:
+    values = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if values.size == 0:
+        return {"count": 0}
+    q = np.quantile(values, [0.0, 0.05, 0.5, 0.95, 1.0])
+    return {"count": int(values.size), "min": q[0], "p05": q[1], "median": q[2], "p95": q[3],
+            "max": q[4], "max_abs": float(np.abs(values).max())}
+
+
+def _pct(x) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{100 * x:+.3f}%"
+
+
+def markdown(s: dict) -> str:
+    d = s["reflight_relative_difference"]
+    lines = [
+        "# The solver on procedural terrains",
+        "",
+        f"Produced by `{s['command']}` ({s['machine']}; Python {s['python']}; terminal set: "
+        f"`{s['terminal']}`; problem fingerprint `{s['problem_fingerprint'][:12]}`). Each run "
+        "starts from an empty cache; the wall time includes spawning the workers and loading "
+        "Numba's cache in them.",
+        "",
+        "| measure | value | goal |",
+        "|---|---|---|",
+        f"| solved | {s['succeeded']}/{s['n']} ({100 * s['success_rate']:.0f}%) | 100% |",
+        f"| wall time, {s['n']} terrains, {s['jobs']} workers | {s['wall_time_s']:.1f} s | "
+        f"<= {TIME_GOAL_S:.0f} s on 2 cores |",
+        f"| solve time per terrain, median / max | {s['solve_time_s']['median']:.2f} s / "
+        f"{s['solve_time_s']['max']:.2f} s | |",
+        f"| SQP iterations, median / max | {s['iterations']['median']:.0f} / {s['iterations']['max']} | |",
+        f"| re-flight (OptimalPolicy in the env) vs J*, median / max abs | {_pct(d.get('median'))} / "
+        f"{_pct(d.get('max_abs'))} | within 0.5% |",
+        f"| terrains whose re-flight is within 0.5% | {s['reflight_within_goal']}/{d.get('count', 0)} "
+        "| all |",
+        f"| largest score J*/(J + penalty) of the re-flown optimum | "
+        f"{'-' if s['max_optimal_policy_score'] is None else format(s['max_optimal_policy_score'], '.5f')} "
+        "| <= 1 + SCORE_TOLERANCE |",
+    ]
+    ship = [r["shipped_relative_difference"] for r in s["records"] if "shipped_relative_difference" in r]
+    if ship:
+        lines.append(f"| this solve vs the shipped optima, max abs | {_pct(float(np.max(np.abs(ship))))} | "
+                     "within 0.1% |")
+    elif s["shipped_error"]:
+        lines.append(f"| shipped optima | not compared: {s['shipped_error']} | |")
+    lines += ["", "## Re-flight: (J + penalty of the flight) / J* - 1", "",
+              "| min | 5% | median | 95% | max |", "|---|---|---|---|---|",
+              "| " + " | ".join(_pct(d.get(k)) for k in ("min", "p05", "median", "p95", "max")) + " |"]
+    lines += _crosscheck_lines(s)
+    lines += ["", "## Failures", ""]
+    lines += [f"- {f['terrain']}: {f['message']}" for f in s["failures"]] or ["None."]
+    lines += ["", "## Per terrain", "",
+              "| terrain | J* [s] | t_f [s] | switches [ft] | solve [s] | its | re-flight |",
+              "|---|---|---|---|---|---|---|"]
+    for r in s["records"]:
+        if not r["success"]:
+            lines.append(f"| {r['terrain']} | failed | | | | | {r['message']} |")
+            continue
+        sw = ", ".join(f"{x:,.0f}" for x in r["switch_points_ft"])
+        lines.append(f"| {r['terrain']} | {r['priced_cost']:.4f} | {r['time_of_flight_s']:.3f} | {sw} "
+                     f"| {r['solve_time_s']:.2f} | {r['iterations']} | "
+                     f"{_pct(r['reflight']['relative_difference'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def _crosscheck_lines(s: dict) -> list[str]:
+    checks = [(r["terrain"], r["collocation"]) for r in s["records"] if "collocation" in r]
+    lines = ["", "## Cross-check against optimal.collocation: J* / J_collocation - 1", ""]
+    if not checks:
+        return lines + ["Not run (`--crosscheck 0`)."]
+    if not checks[0][1]["available"]:
+        return lines + [f"Not available: {checks[0][1]['reason']}."]
+    diffs = [c["relative_difference"] for _, c in checks if c.get("success")]
+    d = _distribution(diffs)
+    lines += [f"{d.get('count', 0)} of {len(checks)} terrains solved by the collocation; goal: "
+              f"|difference| <= {100 * CROSSCHECK_GOAL:.2f}% (a positive one: the SQP's J* is above "
+              "the collocation's, a local optimum).", "",
+              "| min | 5% | median | 95% | max |", "|---|---|---|---|---|",
+              "| " + " | ".join(_pct(d.get(k)) for k in ("min", "p05", "median", "p95", "max")) + " |",
+              "", "| terrain | J* / J_collocation - 1 | collocation time [s] |", "|---|---|---|"]
+    lines += [f"| {t} | {_pct(c['relative_difference']) if c.get('success') else 'failed: ' + c['message']} "
+              f"| {c['time_s']:.1f} |" for t, c in checks]
+    return lines
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=100, help="test terrains (default 100)")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--crosscheck", type=int, default=20,
+                        help="terrains cross-checked by collocation (default 20)")
+    parser.add_argument("--out", default=None, help="cache directory (default: a fresh temporary one)")
+    parser.add_argument("--results", default="docs/results/solver_procedural",
+                        help="stem of the .md and .json written")
+    args = parser.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="solver_procedural-") as tmp:
+        summary = run(args.n, args.jobs, Path(args.out or tmp), args.crosscheck)
+    write_json(f"{args.results}.json", json.loads(json.dumps(summary, default=float)))
+    text = markdown(summary)
+    write_text(f"{args.results}.md", text)
+    print(text)
+    return 0 if summary["succeeded"] == args.n else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
