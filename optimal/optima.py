@@ -477,7 +477,8 @@ def write_bundle(results: dict, directory=DATA_DIR) -> tuple[Path, Path]:
         summary.pop("piecewise_linear", None)
         summaries[terrain] = summary
         for name in PARAMETER_FIELDS:
-            arrays[f"{terrain}/{name}"] = np.asarray(result.parameters[name], dtype=np.float64)
+            if name in result.parameters:
+                arrays[f"{terrain}/{name}"] = np.asarray(result.parameters[name], dtype=np.float64)
         keep = _coarse_indices(len(result.arrays["x_ft"]))
         for name in ARRAY_FIELDS:
             if name not in DERIVED_ARRAYS:
@@ -563,7 +564,8 @@ def shipped_optimum(terrain: str, directory=DATA_DIR) -> OptimalResult:
                          f"test-{SHIPPED_TEST_TERRAINS - 1:04d} and {', '.join(PAPER_CASES)}")
     _, stored = _bundle(str(directory))
     summary = dict(manifest["summaries"][terrain])
-    parameters = {name: stored[f"{terrain}/{name}"].copy() for name in PARAMETER_FIELDS}
+    parameters = {name: stored[f"{terrain}/{name}"].copy() for name in PARAMETER_FIELDS
+                  if f"{terrain}/{name}" in stored}
     arrays = {name: stored[f"{terrain}/{name}"].astype(np.float64) for name in ARRAY_FIELDS
               if name not in DERIVED_ARRAYS}
     sc = scenario_for(terrain)
