@@ -438,9 +438,13 @@ def _records(ids, out_dir, phi, ell, jobs):
                         yield future.result()
                     except Exception as exc:  # a worker that died (killed, out of memory)
                         yield _error_record(terrain, exc)
-        finally:
-            for future in pending:
-                future.cancel()
+        except BaseException:  # interrupted: stop the solves under way (their files are atomic)
+            processes = list((getattr(pool, "_processes", None) or {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for process in processes:
+                with contextlib.suppress(Exception):
+                    process.terminate()
+            raise
 
 
 def solve_split(split: str = "test", n: int = 100, start: int = 0, out_dir="runs/optima",
@@ -605,7 +609,7 @@ def add_parser(subparsers):
     p.add_argument("--split", default="test", help="terrain split: test or train (default test)")
     p.add_argument("--n", type=int, default=100, help="number of terrains (default 100)")
     p.add_argument("--start", type=int, default=0, help="first terrain index (default 0)")
-    p.add_argument("--out", default="runs/optima", help="output and cache directory")
+    p.add_argument("--out", default="runs/optima", help="output and cache directory (default runs/optima)")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: one per CPU)")
     p.add_argument("--ship", action="store_true",
                    help="solve the shipped set and write the package's optimal/data/optima.*")
