@@ -29,7 +29,9 @@ import json
 import multiprocessing
 import os
 import re
+import signal
 import sys
+import threading
 import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -618,10 +620,16 @@ def add_parser(subparsers):
     return p
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def run(args) -> int:
     """Run ``tfbench optima``; exit 0 when every terrain solved, 1 otherwise."""
     started = time.perf_counter()
     progress = False if args.quiet else None
+    if threading.current_thread() is threading.main_thread():  # `kill`: stop the workers too
+        signal.signal(signal.SIGTERM, _interrupt)
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     if args.ship:
