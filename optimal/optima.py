@@ -318,6 +318,12 @@ def _work(terrain: str, out_dir, phi: float, ell: float) -> dict:
         return _error_record(terrain, exc)
 
 
+def _task(terrain: str, out_dir, phi: float, ell: float, threads: int) -> dict:
+    """One task on a backend of :mod:`baselines.backends` (Ray): :func:`_work` on ``threads``."""
+    _init_worker(threads)
+    return _work(terrain, out_dir, phi, ell)
+
+
 def _init_worker(threads: int) -> None:
     """Pool initializer: share the cores between the workers (Numba's parallel kernels)."""
     with contextlib.suppress(Exception):
@@ -373,7 +379,7 @@ def _write_optima(out_dir, ids, done: dict, phi, ell, started) -> Path:
 
 
 def solve_terrains(ids, out_dir, phi: float = DEFAULT_PHI, length_scale_ft: float = DEFAULT_LENGTH_SCALE_FT,
-                   jobs: int | None = None, progress: bool | None = None) -> list[dict]:
+                   jobs: int | None = None, progress: bool | None = None, backend=None) -> list[dict]:
     """Solve (or load from the cache) the optimum of every id; return their records in order.
 
     Parameters
@@ -387,6 +393,8 @@ def solve_terrains(ids, out_dir, phi: float = DEFAULT_PHI, length_scale_ft: floa
         Worker processes (spawned); default one per CPU; 1 solves in this process.
     progress : bool, optional
         A progress bar; default only when stderr is a terminal.
+    backend : baselines.backends.RayBackend, optional
+        Solve the terrains as its tasks (``jobs`` is then unused) instead of local processes.
     """
     ids = list(ids)
     for t in ids:
@@ -401,7 +409,7 @@ def solve_terrains(ids, out_dir, phi: float = DEFAULT_PHI, length_scale_ft: floa
     done: dict[str, dict] = {}
     bar = _Progress(len(ids), progress, "optima")
     try:
-        for record in _records(ids, out_dir, phi, length_scale_ft, jobs):
+        for record in _records(ids, out_dir, phi, length_scale_ft, jobs, backend):
             done[record["terrain"]] = record
             _write_optima(out_dir, ids, done, phi, length_scale_ft, started)
             bar.update(record)
@@ -412,7 +420,7 @@ def solve_terrains(ids, out_dir, phi: float = DEFAULT_PHI, length_scale_ft: floa
     return [done[t] for t in ids]
 
 
-def _records(ids, out_dir, phi, ell, jobs):
+def _records(ids, out_dir, phi, ell, jobs, backend=None):
     """Yield the records as they complete (serially for one job, else from a spawned pool)."""
     todo = []
     for t in ids:  # the cached ones first, here: no worker needed to read them
@@ -421,6 +429,12 @@ def _records(ids, out_dir, phi, ell, jobs):
             yield result_record(t, cached, True)
         else:
             todo.append(t)
+    if backend is not None:  # Ray: every terrain a task of the declared CPUs
+        task = functools.partial(_task, out_dir=str(out_dir), phi=phi, ell=ell,
+                                 threads=max(1, int(backend.num_cpus)))
+        for _, record in backend.map(task, todo):
+            yield record
+        return
     if jobs <= 1 or len(todo) <= 1:
         for t in todo:
             yield _work(t, out_dir, phi, ell)
@@ -451,7 +465,7 @@ def _records(ids, out_dir, phi, ell, jobs):
 
 def solve_split(split: str = "test", n: int = 100, start: int = 0, out_dir="runs/optima",
                 phi: float = DEFAULT_PHI, length_scale_ft: float = DEFAULT_LENGTH_SCALE_FT,
-                jobs: int | None = None, progress: bool | None = None) -> list[dict]:
+                jobs: int | None = None, progress: bool | None = None, backend=None) -> list[dict]:
     """:func:`solve_terrains` on terrains [start, start + n) of a frozen split.
 
     Raises
@@ -461,7 +475,7 @@ def solve_split(split: str = "test", n: int = 100, start: int = 0, out_dir="runs
     """
     _check_range(split, int(start), int(n))
     ids = [terrain_id(split, i) for i in range(int(start), int(start) + int(n))]
-    return solve_terrains(ids, out_dir, phi, length_scale_ft, jobs, progress)
+    return solve_terrains(ids, out_dir, phi, length_scale_ft, jobs, progress, backend)
 
 
 # ---------------------------------------------------------------------- the shipped optima
@@ -587,9 +601,9 @@ def shipped_optimum(terrain: str, directory=DATA_DIR) -> OptimalResult:
 
 
 def ship(out_dir="runs/optima", jobs: int | None = None, progress: bool | None = None,
-         directory=DATA_DIR) -> tuple[list[dict], tuple[Path, Path]]:
+         directory=DATA_DIR, backend=None) -> tuple[list[dict], tuple[Path, Path]]:
     """Solve every :data:`SHIPPED_IDS` (cached under ``out_dir``) and write the bundle."""
-    records = solve_terrains(SHIPPED_IDS, out_dir, jobs=jobs, progress=progress)
+    records = solve_terrains(SHIPPED_IDS, out_dir, jobs=jobs, progress=progress, backend=backend)
     results = {}
     for record in records:
         result = load_solution(out_dir, record["terrain"])
@@ -616,6 +630,9 @@ def add_parser(subparsers):
     p.add_argument("--ship", action="store_true",
                    help="solve the shipped set and write the package's optimal/data/optima.*")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no table")
+    from baselines.backends import add_backend_arguments  # local: optimal needs no baselines
+
+    add_backend_arguments(p)
     p.set_defaults(func=run)
     return p
 
@@ -632,11 +649,16 @@ def run(args) -> int:
         signal.signal(signal.SIGTERM, _interrupt)
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+    backend = None
+    if getattr(args, "backend", "local") == "ray" or getattr(args, "address", None):
+        from baselines.backends import backend_from_args
+
+        backend = backend_from_args(args)  # connects (or fails) before anything is written
     if args.ship:
-        records, paths = ship(args.out, args.jobs, progress)
+        records, paths = ship(args.out, args.jobs, progress, backend=backend)
     else:
         records = solve_split(args.split, args.n, args.start, args.out, jobs=args.jobs,
-                              progress=progress)
+                              progress=progress, backend=backend)
         paths = (Path(args.out) / "optima.json",)
     failed = [r for r in records if not r["success"]]
     if not args.quiet:

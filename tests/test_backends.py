@@ -49,6 +49,8 @@ def test_unanswered_ray_address_is_a_clear_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and f"the Ray cluster at {address} does not answer" in err
     assert not out.exists()  # nothing half-written
+    code = cli_main(["optima", "--n", "1", "--backend", "ray", "--address", address, "--out", str(out)])
+    assert code == 2 and "does not answer" in capsys.readouterr().err and not out.exists()
     assert cli_main(["run", "--address", address, "--out", str(out)]) == 2
     assert "--address needs --backend ray" in capsys.readouterr().err
     with pytest.raises(UserError, match="--address must be HOST:PORT"):
@@ -95,9 +97,18 @@ def _metrics(out):
     return records
 
 
-@pytest.mark.slow
-def test_ray_backend_equals_local(tiny_budget, tmp_path):
+@pytest.fixture(scope="module")
+def local_ray():
+    """A local Ray of 2 CPUs for the module's tests."""
     ray = pytest.importorskip("ray", reason="the ray extra is not installed")
+    ray.init(num_cpus=2, object_store_memory=100 * 2**20, include_dashboard=False,
+             logging_level="warning")
+    yield ray
+    ray.shutdown()
+
+
+@pytest.mark.slow
+def test_ray_backend_equals_local(tiny_budget, tmp_path, local_ray):
     local, remote = tmp_path / "local", tmp_path / "ray"
     lines = []
     run_mod.run_benchmark(tiny_budget, local, log=lines.append, jobs=1)
@@ -105,18 +116,13 @@ def test_ray_backend_equals_local(tiny_budget, tmp_path):
     # the Ray run starts with the optimum's cache and one finished run (an interrupted job)
     shutil.copytree(local / "cache", remote / "cache")
     shutil.copytree(local / "runs" / "ppo-none-seed0", remote / "runs" / "ppo-none-seed0")
-    ray.init(num_cpus=2, object_store_memory=100 * 2**20, include_dashboard=False,
-             logging_level="warning")
-    try:
-        lines.clear()
-        backend = RayBackend()  # the Ray this process started
-        assert "Ray tasks of 1 CPU each on a cluster of 2 CPUs" in backend.describe(3)
-        assert list(backend.map(int, ["7"])) == [("7", 7)]
-        with pytest.raises(ValueError, match="invalid literal"):  # the task's own exception
-            list(backend.map(int, ["x"]))
-        run_mod.run_benchmark(tiny_budget, remote, log=lines.append, backend=backend)
-    finally:
-        ray.shutdown()
+    lines.clear()
+    backend = RayBackend()  # the Ray this process started
+    assert "Ray tasks of 1 CPU each on a cluster of 2 CPUs" in backend.describe(3)
+    assert list(backend.map(int, ["7"])) == [("7", 7)]
+    with pytest.raises(ValueError, match="invalid literal"):  # the task's own exception
+        list(backend.map(int, ["x"]))
+    run_mod.run_benchmark(tiny_budget, remote, log=lines.append, backend=backend)
     assert sum(line.startswith("reused") for line in lines) == 1
     assert sum(line.startswith("trained") for line in lines) == 3
     assert _files(remote) == _files(local)
@@ -128,3 +134,26 @@ def test_ray_backend_equals_local(tiny_budget, tmp_path):
             for point in curve:
                 point.pop("wall_time_s")
         assert curves[0] == curves[1] and len(curves[0]) >= 1
+
+
+@pytest.mark.slow
+def test_ray_optima_equal_local(tmp_path, local_ray):
+    """The optimum solved as a Ray task equals the local one, to the BLAS threads' rounding.
+
+    Ray runs a 1-CPU task with OMP_NUM_THREADS=1, so OpenBLAS sums in another order than in this
+    process; the SQP then stops a hair apart (measured on test-0001: 2e-10 relative in the
+    priced J*, 2e-8 in J, 1e-4 in its small deviation part); with OMP_NUM_THREADS=1 locally the
+    deviation part agrees to the last digit.
+    """
+    from optimal import optima
+
+    local = optima.solve_terrains(["test-0001"], tmp_path / "local", jobs=1, progress=False)[0]
+    remote = optima.solve_terrains(["test-0001"], tmp_path / "ray", progress=False,
+                                   backend=RayBackend())[0]
+    assert not remote["cached"] and remote["success"], remote["message"]
+    assert (remote["terrain"], remote["status"]) == (local["terrain"], local["status"])
+    for key in ("priced_cost", "cost", "time_of_flight_s"):
+        assert remote[key] == pytest.approx(local[key], rel=1e-6), key
+    names = [sorted(p.name for p in (tmp_path / d / "solutions").iterdir()) for d in ("local", "ray")]
+    assert names[0] == names[1] and names[0]
+    assert json.loads((tmp_path / "ray" / "optima.json").read_text())["completed"] == 1
