@@ -6,10 +6,17 @@
 
 from __future__ import annotations
 
+from tfenv import terrain as _terrain
 from tfenv.aircraft import Aircraft
 from tfenv.cost import CostModel
+from tfenv.dem import from_dem  # rasterio and pyproj are imported only when it is called
 from tfenv.scenarios import PAPER_CASES, Scenario, get_scenario, paper_aircraft, paper_terrain
 from tfenv.terrain import Terrain, TerrainGenerator
+
+# tfenv.terrain.from_dem as well: attached here rather than written in terrain.py, whose source
+# is part of optimal.optima's problem fingerprint (a new function there would mark the shipped
+# optima stale although it changes no terrain).
+_terrain.from_dem = from_dem
 
 __version__ = "0.1.0"
 
@@ -20,6 +27,7 @@ __all__ = [
     "Scenario",
     "Terrain",
     "TerrainGenerator",
+    "from_dem",
     "get_scenario",
     "paper_aircraft",
     "paper_terrain",

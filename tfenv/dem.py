@@ -7,9 +7,9 @@ elevations to feet and returns the profile, x from 0 ft at the start point. A pr
 more curved than the aircraft can follow (:func:`tfenv.terrain.flyability_bounds`) is lifted to
 the bounds by the lowest-lift filter :func:`lift_to_bounds` (``flyability="smooth"``, the default,
 never below the real ground), or rejected with the position and the excess
-(``flyability="reject"``). :func:`from_dem` (also ``tfenv.terrain.from_dem``) returns only the
-:class:`~tfenv.terrain.Terrain`. Needs the ``dem`` extra (``pip install -e ".[dem]"``); see
-docs/terrain_dem.md.
+(``flyability="reject"``). :func:`from_dem` (also ``tfenv.terrain.from_dem`` and
+``tfenv.from_dem``) returns only the :class:`~tfenv.terrain.Terrain`. Needs the ``dem`` extra
+(``pip install -e ".[dem]"``); see docs/terrain_dem.md.
 """
 
 from __future__ import annotations

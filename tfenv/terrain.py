@@ -38,7 +38,6 @@ __all__ = [
     "terrain_eval_from",
     "terrain_piece",
     "flyability_bounds",
-    "from_dem",
     "SPLITS",
 ]
 
@@ -781,13 +780,3 @@ def terrain_difficulty(terrain: Terrain) -> TerrainDifficulty:
 @functools.lru_cache(maxsize=1)
 def _default_bounds() -> tuple[float, float]:
     return flyability_bounds()
-
-
-def from_dem(path, start, end, spacing_ft: float = 100.0, **kwargs) -> Terrain:
-    """The ground along a great-circle track across a GeoTIFF DEM; see :func:`tfenv.dem.sample_dem`.
-
-    Needs the ``dem`` extra (rasterio, pyproj).
-    """
-    from tfenv.dem import from_dem as _from_dem  # local: rasterio and pyproj are optional
-
-    return _from_dem(path, start, end, spacing_ft, **kwargs)
