@@ -612,8 +612,8 @@ class TerrainBank:
         self.generator = generator
         self.split = split
         self.size = size
-        #: Most knots a terrain of this generator can have (Xf / shortest spacing + 2).
-        self.max_knots = int(generator.length_ft[1] // generator.knot_spacing_ft[0]) + 2
+        #: Knots per row of the padded arrays: the most of any packed terrain (grows on demand).
+        self.max_knots = 4
         self.knots_ft = np.zeros((size, self.max_knots))
         self.coeffs = np.zeros((size, self.max_knots - 1, 4))
         self.n_knots = np.zeros(size, np.int64)
@@ -667,6 +667,9 @@ class TerrainBank:
 
             warnings.warn(f"ignoring the terrain bank cache {path}: {exc}", stacklevel=3)
             return
+        if arrays["knots_ft"].ndim != 2 or arrays["knots_ft"].shape[1] < 4:
+            return
+        self._widen(arrays["knots_ft"].shape[1])
         if any(arrays[name].shape != getattr(self, name).shape for name in self._FIELDS):
             return
         for name in self._FIELDS:
@@ -684,6 +687,9 @@ class TerrainBank:
             fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
             with os.fdopen(fd, "wb") as handle:
                 np.savez(handle, **{name: getattr(self, name) for name in self._FIELDS})
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)  # the mode of a normal write, not mkstemp's 0600
             os.replace(tmp, path)
         except OSError:  # a read-only or full disk: the bank still works, only slower next time
             try:
@@ -695,8 +701,8 @@ class TerrainBank:
         terrain = self.generator.sample(self.split, index)
         ta = terrain.arrays()
         m = ta.knots_ft.shape[0]
-        if m > self.max_knots:  # cannot happen with the generator's spacing rule; guard anyway
-            raise RuntimeError(f"terrain {terrain.name} has {m} knots, more than {self.max_knots}")
+        if m > self.max_knots:
+            self._widen(m)
         self.knots_ft[index, :m] = ta.knots_ft
         self.coeffs[index, :m - 1] = ta.coeffs
         self.n_knots[index] = m
@@ -705,6 +711,13 @@ class TerrainBank:
         self.ground_end_ft[index] = terrain.ground(terrain.length_ft)
         self.highest_ground_ft[index] = terrain.highest_ground_ft
         self.filled[index] = True
+
+    def _widen(self, max_knots: int) -> None:
+        knots = np.zeros((self.size, max_knots))
+        coeffs = np.zeros((self.size, max_knots - 1, 4))
+        knots[:, :self.max_knots] = self.knots_ft
+        coeffs[:, :self.max_knots - 1] = self.coeffs
+        self.knots_ft, self.coeffs, self.max_knots = knots, coeffs, max_knots
 
     def ensure(self, indices) -> None:
         """Generate and pack the rows of ``indices`` that are not packed yet."""

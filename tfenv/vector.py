@@ -251,8 +251,6 @@ class TerrainFollowVectorEnv(VectorEnv):
             gen: TerrainGenerator = t.terrain_generator
             self._bank = TerrainBank.of(gen, t.split)
             self._terrain_index = np.full(n, -1, np.int64)
-            self._knots = np.zeros((n, self._bank.max_knots))
-            self._coeffs = np.zeros((n, self._bank.max_knots - 1, 4))
             self._bank_clearance = float(gen.clearance_ft if t.clearance_ft is None else t.clearance_ft)
             self._start_offset = initial_height_above_reference_ft(t.scenario_name)
             self._ep_base = setup.ep.copy()  # the terrain's columns are overwritten per row
@@ -331,6 +329,14 @@ class TerrainFollowVectorEnv(VectorEnv):
         bank = self._bank
         bank.ensure(indices)
         t = self._template
+        k = bank.max_knots
+        if self._knots.shape[1] != k:  # the bank's padding grew (or this is the first load)
+            knots = np.zeros((self.num_envs, k))
+            coeffs = np.zeros((self.num_envs, k - 1, 4))
+            old = self._knots.shape[1]
+            knots[:, :old] = self._knots
+            coeffs[:, :max(old - 1, 0)] = self._coeffs
+            self._knots, self._coeffs = knots, coeffs
         self._knots[rows] = bank.knots_ft[indices]
         self._coeffs[rows] = bank.coeffs[indices]
         self._n_knots[rows] = bank.n_knots[indices]
