@@ -143,6 +143,22 @@ def test_slow_flight_at_dt_001_is_not_truncated_before_it_could_arrive():
     assert fine.unwrapped.episode_step_limit() * 0.01 >= xf / (0.2 * 1114.9)  # >= the stall-speed time
 
 
+def test_the_classical_controller_arrives_at_dt_001():
+    """The repro of issue 12.8: with the old fixed 4,000 steps it was truncated at 40 s."""
+    from baselines.classical import ClassicalController
+
+    env = gym.make("TerrainFollow-v0", dt=0.01)
+    obs, _ = env.reset(seed=0)
+    controller = ClassicalController()
+    steps = 0
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, _, terminated, truncated, info = env.step(controller.act(obs))
+        steps += 1
+    assert terminated and not truncated and info["event"] == "arrived"
+    assert steps > 4000
+
+
 def test_a_long_terrain_gets_a_long_limit():
     x = np.linspace(0.0, 1e6, 201)
     terrain = tfenv.Terrain(x, 100.0 * np.sin(x / 2e4))

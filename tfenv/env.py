@@ -212,7 +212,8 @@ class TerrainFollowEnv(gym.Env):
     | render_mode                 | str, None           | None       | "rgb_array" or "human"                        |
 
     ``info`` at every step: ``x_ft``, ``altitude_ft``, ``speed_fps``, ``mach``,
-    ``flight_path_deg``, ``alpha_deg``, ``throttle``, ``time_s``, ``reference_altitude_ft`` (F),
+    ``flight_path_deg``, ``alpha_deg`` (flown in the decision's last physics step), ``throttle``,
+    ``time_s``, ``reference_altitude_ft`` (F),
     ``ground_ft`` (G), ``deviation_ft``, ``cost`` (J so far, in the optimizer's units),
     ``cost_time``, ``cost_deviation``; on the last step also ``event`` and ``terminal_penalty``.
 
