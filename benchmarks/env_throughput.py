@@ -16,7 +16,7 @@ round-robin, so that a change of load on the machine hits them alike. Modes:
 
 Actions are uniform random in [-1, 1], drawn beforehand from a seeded generator, so the episodes
 end (mostly by crashing) and the timing includes the resets. ``TerrainFollowRandom-v0``'s batched
-env draws its terrains from the train split's :class:`tfenv.terrain.TerrainBank`, which is filled
+env draws its terrains from the train split's :class:`tfenv.terrain_bank.TerrainBank`, which is filled
 first (or read from its disk cache), as it is after the first ~0.5 M steps of any training run;
 ``--cold-bank`` times it empty instead (each new terrain generated on first use). Usage::
 
@@ -122,7 +122,8 @@ def _measure(windows: dict[tuple[str, str, int], object], repeats: int) -> list[
 def run(quick: bool = False, repeats: int = 3, seed: int = 0, ppo_steps: int | None = None,
         sizes: tuple[int, ...] | None = None, cold_bank: bool = False) -> dict:
     """All measurements, as a dict with ``rows`` (one per table line) and ``machine``."""
-    from tfenv.terrain import TerrainBank, TerrainGenerator
+    from tfenv.terrain import TerrainGenerator
+    from tfenv.terrain_bank import TerrainBank
 
     start = time.perf_counter()
     if not cold_bank:

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tfenv.terrain import TerrainBank, TerrainGenerator
+from tfenv.terrain import TerrainGenerator
+from tfenv.terrain_bank import TerrainBank
 
 #: Fingerprint prefixes of terrains of the frozen splits (GENERATOR_VERSION 1), recorded before
 #: the bank and the difficulty settings were added: any change to the splits fails here.

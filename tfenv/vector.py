@@ -44,7 +44,7 @@ Terrains
 ``TerrainFollowRandom-v0`` draws, at every reset of sub-environment i, the terrain index from that
 sub-environment's own RNG exactly as the single environment does
 (``np_random.integers(split_size)``). The terrains come from the process's
-:class:`tfenv.terrain.TerrainBank` of the split (padded knot and coefficient arrays, each row
+:class:`tfenv.terrain_bank.TerrainBank` of the split (padded knot and coefficient arrays, each row
 generated on first use and bit for bit ``TerrainGenerator.sample``), so a reset is an array copy:
 the batch keeps them padded in ``(N, K)`` / ``(N, K - 1, 4)`` arrays with a per-row knot count.
 ``TerrainBank.of(generator, split).fill()`` packs the whole split up front (train: ~10-20 s).
@@ -70,7 +70,8 @@ from tfenv.cost import C_PHI
 from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, N_STATE, S_DEV, S_GAMMA, S_T, S_V, S_X, S_Y
 from tfenv.env import STEP_LIMIT_MARGIN, TerrainFollowEnv
 from tfenv.scenarios import Scenario, get_scenario, initial_height_above_reference_ft
-from tfenv.terrain import Terrain, TerrainBank, TerrainGenerator
+from tfenv.terrain import Terrain, TerrainGenerator
+from tfenv.terrain_bank import TerrainBank
 
 __all__ = ["TerrainFollowVectorEnv", "batch_step", "batch_step_parallel", "RESET"]
 
