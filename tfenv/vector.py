@@ -44,7 +44,7 @@ Terrains
 ``TerrainFollowRandom-v0`` draws, at every reset of sub-environment i, the terrain index from that
 sub-environment's own RNG exactly as the single environment does
 (``np_random.integers(split_size)``). The terrains come from the process's
-:class:`tfenv.terrain.TerrainBank` of the split (padded knot and coefficient arrays, each row
+:class:`tfenv.terrain_bank.TerrainBank` of the split (padded knot and coefficient arrays, each row
 generated on first use and bit for bit ``TerrainGenerator.sample``), so a reset is an array copy:
 the batch keeps them padded in ``(N, K)`` / ``(N, K - 1, 4)`` arrays with a per-row knot count.
 ``TerrainBank.of(generator, split).fill()`` packs the whole split up front (train: ~10-20 s).
@@ -70,7 +70,8 @@ from tfenv.cost import C_PHI
 from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, N_STATE, S_DEV, S_GAMMA, S_T, S_V, S_X, S_Y
 from tfenv.env import STEP_LIMIT_MARGIN, TerrainFollowEnv
 from tfenv.scenarios import Scenario, get_scenario, initial_height_above_reference_ft
-from tfenv.terrain import Terrain, TerrainBank, TerrainGenerator
+from tfenv.terrain import Terrain, TerrainGenerator
+from tfenv.terrain_bank import TerrainBank
 
 __all__ = ["TerrainFollowVectorEnv", "batch_step", "batch_step_parallel", "RESET"]
 
@@ -251,8 +252,6 @@ class TerrainFollowVectorEnv(VectorEnv):
             gen: TerrainGenerator = t.terrain_generator
             self._bank = TerrainBank.of(gen, t.split)
             self._terrain_index = np.full(n, -1, np.int64)
-            self._knots = np.zeros((n, self._bank.max_knots))
-            self._coeffs = np.zeros((n, self._bank.max_knots - 1, 4))
             self._bank_clearance = float(gen.clearance_ft if t.clearance_ft is None else t.clearance_ft)
             self._start_offset = initial_height_above_reference_ft(t.scenario_name)
             self._ep_base = setup.ep.copy()  # the terrain's columns are overwritten per row
@@ -331,6 +330,14 @@ class TerrainFollowVectorEnv(VectorEnv):
         bank = self._bank
         bank.ensure(indices)
         t = self._template
+        k = bank.max_knots
+        if self._knots.shape[1] != k:  # the bank's padding grew (or this is the first load)
+            knots = np.zeros((self.num_envs, k))
+            coeffs = np.zeros((self.num_envs, k - 1, 4))
+            old = self._knots.shape[1]
+            knots[:, :old] = self._knots
+            coeffs[:, :max(old - 1, 0)] = self._coeffs
+            self._knots, self._coeffs = knots, coeffs
         self._knots[rows] = bank.knots_ft[indices]
         self._coeffs[rows] = bank.coeffs[indices]
         self._n_knots[rows] = bank.n_knots[indices]
