@@ -198,6 +198,7 @@ def test_reject_names_position_and_excess(ridge_tif):
         sample_dem(ridge_tif, start, end, spacing_ft=100.0, flyability="reject")
 
 
+@pytest.mark.slow
 def test_cli_csv_flown_by_env_and_solver(ridge_tif, tmp_path, capsys):
     import optimal
     from tfenv.scenarios import get_scenario
