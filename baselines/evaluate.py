@@ -1,24 +1,39 @@
-"""``tfbench evaluate``: fly policies on a scenario set; per-episode metrics as JSON and CSV.
+"""``tfbench evaluate``: fly every policy on the benchmark's tracks; per-episode metrics as JSON and CSV.
 
 Policies: ``optimal`` (the exact optimum of package ``optimal``, re-flown through the env),
-``classical``, ``random`` and every finished training run found under ``--runs``. Scenario
-sets: ``paper`` (the three paper cases) and ``test`` (the first N terrains of the frozen test
-split of ``TerrainFollowRandom-v0``, flown as paper-1). Every policy flies the plain environment
-(default arguments) and is scored with the env's own cost.
+``classical``, ``random`` and every training run found under ``--runs`` (a run's identity is its
+directory). Tracks (one protocol for all of them):
 
-Each record (one per policy, seed and scenario) holds ``policy``, ``scenario``, ``seed``,
-``status`` (``ok``, ``missing`` or ``broken``, with ``error``) and, when ok, the metrics of
-:func:`episode_metrics`. The normalized score is :math:`J^*/J` for an arrival and 0 otherwise,
-with :math:`J^*` the optimizer's cost for the same scenario, phi and ell.
+- ``test``: the first N terrains of the frozen test split (never seen in training), flown from
+  the paper-1 start; scenario labels ``test-0007``;
+- ``paper``: the three paper cases on the paper terrain; labels ``paper-1`` .. ``paper-3``;
+- ``train``: the first 20 terrains of the train split, for the generalization gap
+  (``train-0042``).
+
+Every policy flies deterministically, the built-ins in the plain environment (phi 0.5, ell
+30 ft), a learned run with the env arguments it was trained with (its decision interval), and is
+scored with the env's own cost: :math:`J^*/(J + \\text{terminal penalty})` for an arrival, 0
+otherwise, with :math:`J^*` the optimum's priced cost (J plus the terminal penalty of the
+optimum over the environment's terminal set) on the same terrain, start, phi and ell. An
+episode scoring above ``1 + optimal.SCORE_TOLERANCE`` is flagged ``yardstick_defect``.
+
+Each record (one per policy, seed and scenario) holds ``policy``, ``run``, ``run_id``,
+``track``, ``scenario``, ``seed``, ``decision_interval_s``, ``difficulty``, ``status`` (``ok``,
+``missing`` or ``broken``, with ``error``) and, when ok, the metrics of :func:`episode_metrics`.
 """
 
 from __future__ import annotations
 
+import copy
 import csv
+import dataclasses
 import hashlib
 import io
 import json
 import math
+import re
+import sys
+import time
 import traceback
 from pathlib import Path
 
@@ -26,62 +41,120 @@ import gymnasium as gym
 import numpy as np
 
 import tfenv
+from baselines.batch_rollout import fly_batch
 from baselines.cli import UserError
 from baselines.io import atomic_path, write_json, write_text
-from baselines.rollout import rollout
 
-__all__ = ["episode_metrics", "scenario_set", "optimal_solution", "evaluate", "METRICS",
-           "find_runs"]
+__all__ = ["episode_metrics", "scenario_set", "track_cases", "optimal_solution", "evaluate",
+           "METRICS", "find_runs", "TRACKS", "Case", "priced_cost", "shipped_optimum",
+           "run_env_kwargs", "terrain_difficulty_score", "score_tolerance"]
 
-SCENARIO_SETS = ("paper", "test")
+TRACKS = ("test", "paper", "train")
+SCENARIO_SETS = TRACKS  # the former name of the tracks
 BUILTIN_POLICIES = ("optimal", "classical", "random")
+#: Terrains of the train track (the generalization gap) [-].
+N_TRAIN = 20
+#: Environment arguments of the built-in policies and of J* (the env's defaults).
+DEFAULT_PHI, DEFAULT_LENGTH_SCALE_FT, DEFAULT_DT_S = 0.5, 30.0, 0.1
 # Per-episode metrics, in the order of the CSV.
 METRICS = (
-    "event", "arrived", "ground_strike", "cost", "normalized_score", "optimal_cost", "return",
-    "terminal_penalty", "time_of_flight_s", "rms_deviation_ft", "max_abs_deviation_ft",
-    "min_height_above_ground_ft", "time_below_reference_s", "final_mach_error",
-    "final_flight_path_error_deg", "final_altitude_error_ft", "throttle_switches",
-    "alpha_saturation_fraction", "throttle_saturation_fraction", "steps",
+    "event", "arrived", "success", "ground_strike", "cost", "normalized_score", "optimal_cost",
+    "yardstick_defect", "return", "terminal_penalty", "time_of_flight_s", "rms_deviation_ft",
+    "max_abs_deviation_ft", "min_height_above_ground_ft", "time_below_reference_s",
+    "final_mach_error", "final_flight_path_error_deg", "final_altitude_error_ft",
+    "throttle_switches", "alpha_saturation_fraction", "throttle_saturation_fraction", "steps",
 )
+# Fields of every record besides the metrics, in the order of the CSV.
+IDENTITY = ("policy", "run_id", "track", "scenario", "seed", "decision_interval_s", "difficulty",
+            "status", "optimum_source")
 
 
-# ---------------------------------------------------------------- scenarios
+# ---------------------------------------------------------------- tracks
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """One scenario of a track: its label, the paper case whose start it flies, its terrain."""
+
+    track: str
+    scenario: str
+    """``test-0007``, ``train-0042`` or ``paper-1``."""
+    case: str
+    """The paper case of the start and terminal conditions."""
+    split: str | None = None
+    index: int | None = None
+
+    def terrain(self):
+        """The procedural terrain (None: the paper terrain)."""
+        return None if self.split is None else tfenv.TerrainGenerator().sample(self.split, self.index)
+
+    def env(self, **kwargs):
+        """A (never stepped) single environment of this case; kwargs as TerrainFollowEnv."""
+        from tfenv.env import TerrainFollowEnv
+
+        return TerrainFollowEnv(scenario=self.case, terrain=self.terrain(), **kwargs)
+
+
+def track_cases(track: str, n_test: int = 20, n_train: int = N_TRAIN) -> list[Case]:
+    """The cases of one track (see the module docs).
+
+    Raises
+    ------
+    UserError
+        Unknown track, or ``n_test`` / ``n_train`` outside the split.
+    """
+    if track == "paper":
+        return [Case("paper", case, case) for case in tfenv.PAPER_CASES]
+    if track not in ("test", "train"):
+        raise UserError(f"unknown track {track!r}; choose from {', '.join(TRACKS)}")
+    n = n_test if track == "test" else n_train
+    size = tfenv.TerrainGenerator().split_size(track)
+    if isinstance(n, bool) or int(n) != n or not 1 <= n <= size:
+        raise UserError(f"--n-{track} must be an integer in [1, {size}], got {n!r}")
+    return [Case(track, f"{track}-{i:04d}", "paper-1", track, i) for i in range(int(n))]
+
+
+def parse_tracks(tracks) -> tuple[str, ...]:
+    """``"test,paper"`` or a sequence of names -> a tuple of known track names (in TRACKS order)."""
+    names = [t.strip() for t in tracks.split(",")] if isinstance(tracks, str) else list(tracks)
+    names = [t for t in names if t]
+    for name in names:
+        if name not in TRACKS:
+            raise UserError(f"unknown track {name!r}; choose from {', '.join(TRACKS)}")
+    if not names:
+        raise UserError(f"no track given; choose from {', '.join(TRACKS)}")
+    return tuple(t for t in TRACKS if t in names)
+
+
 def scenario_set(name: str, n_test: int = 5) -> list[tuple[str, dict]]:
-    """``(scenario label, gym.make kwargs of TerrainFollow-v0)`` for a scenario set."""
-    if name == "paper":
-        return [(case, {"scenario": case}) for case in tfenv.PAPER_CASES]
-    if name == "test":
-        generator = tfenv.TerrainGenerator()
-        size = generator.split_size("test")
-        if not 1 <= n_test <= size:
-            raise UserError(f"--n-test must be in [1, {size}], got {n_test}")
-        return [(f"test-{i:03d}", {"scenario": "paper-1", "terrain": generator.sample("test", i)})
-                for i in range(n_test)]
-    raise UserError(f"unknown scenario set {name!r}; choose one of {', '.join(SCENARIO_SETS)}")
+    """``(scenario label, gym.make kwargs of TerrainFollow-v0)`` of a track."""
+    return [(c.scenario, {"scenario": c.case} | ({"terrain": c.terrain()} if c.split else {}))
+            for c in track_cases(name, n_test)]
 
 
-def make_env(kwargs: dict, phi: float = 0.5, length_scale_ft: float = 30.0):
+def make_env(kwargs: dict, phi: float = DEFAULT_PHI, length_scale_ft: float = DEFAULT_LENGTH_SCALE_FT):
     return gym.make("TerrainFollow-v0", phi=phi, length_scale_ft=length_scale_ft, **kwargs)
 
 
+def terrain_difficulty_score(terrain) -> float | None:
+    """``tfenv.terrain.terrain_difficulty(terrain).score`` in [0, 1]; None where tfenv lacks it."""
+    from tfenv import terrain as terrain_module
+
+    measure = getattr(terrain_module, "terrain_difficulty", None)
+    return None if measure is None else float(measure(terrain).score)
+
+
 # ---------------------------------------------------------------- metrics
-class _Recorder:
-    """Wraps a policy and keeps the actions it returns (clipped as the env clips them)."""
-
-    def __init__(self, policy):
-        self.policy = policy
-        self.actions: list[np.ndarray] = []
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        action, state = self.policy.predict(observation, state, episode_start, deterministic)
-        self.actions.append(np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1, 1))
-        return action, state
+def score_tolerance() -> float:
+    """``optimal.SCORE_TOLERANCE``: a score above 1 + it is a yardstick defect [-]."""
+    try:
+        from optimal import SCORE_TOLERANCE
+    except Exception:  # no optimal package: no J*, no score, nothing to flag
+        return 1e-3
+    return float(SCORE_TOLERANCE)
 
 
 def episode_metrics(trajectory, env, actions=None, optimal_cost: float | None = None) -> dict:
-    """The per-episode metrics of a trajectory flown in ``env`` (plain TerrainFollow)."""
-    base = env.unwrapped
-    scenario = base.scenario
+    """The per-episode metrics of a trajectory flown in ``env`` (an env or its Scenario)."""
+    scenario = getattr(getattr(env, "unwrapped", env), "scenario", env)
     a = trajectory.arrays
     summary = trajectory.summary()
     deviation = a["deviation_ft"]
@@ -98,10 +171,13 @@ def episode_metrics(trajectory, env, actions=None, optimal_cost: float | None = 
     return {
         "event": trajectory.event,
         "arrived": arrived,
+        # arrived inside the terminal tolerances (no terminal penalty)
+        "success": bool(arrived and trajectory.terminal_penalty <= 0.0),
         "ground_strike": trajectory.event == "ground_strike",
         "cost": cost,
         "normalized_score": score,
         "optimal_cost": optimal_cost,
+        "yardstick_defect": bool(score is not None and score > 1.0 + score_tolerance()),
         "return": trajectory.episode_return,
         "terminal_penalty": trajectory.terminal_penalty,
         "time_of_flight_s": trajectory.time_of_flight_s,
@@ -186,6 +262,50 @@ def optimal_solution(env, cache_dir=None):
     return result
 
 
+# The adapters to the solver and optima branches' contracts: J* is the optimum's priced cost, a
+# shipped optimum is used where the package ships one for the env's defaults.
+def priced_cost(result) -> float:
+    """J* of an optimum: ``result.priced_cost`` (J + terminal penalty), else ``result.cost``."""
+    priced = getattr(result, "priced_cost", None)
+    if priced is None:
+        priced = float(result.cost) + float(getattr(result, "terminal_penalty", 0.0) or 0.0)
+    return float(priced)
+
+
+def shipped_optimum(terrain_id: str):
+    """The package's shipped optimum of ``terrain_id``; None where none is shipped.
+
+    Raises
+    ------
+    UserError
+        The shipped table is stale (``optimal.optima.StaleOptimaError``: it names the command
+        that regenerates it).
+    """
+    try:
+        from optimal import optima
+    except ImportError:
+        return None
+    if terrain_id not in set(optima.shipped_ids()):
+        return None
+    try:
+        return optima.shipped_optimum(terrain_id)
+    except ValueError as exc:  # StaleOptimaError is a ValueError
+        raise UserError(str(exc)) from None
+
+
+def optimum_for(case: Case, env, cache_dir=None, defaults: bool = True):
+    """``(result, source)`` of the optimum of ``case`` in ``env``: ``shipped`` or ``solved``.
+
+    The shipped optima hold for the env's default phi, ell and start; elsewhere (and for
+    terrains not shipped) the optimum is solved and cached (:func:`optimal_solution`).
+    """
+    if defaults:
+        result = shipped_optimum(case.scenario)
+        if result is not None:
+            return result, "shipped"
+    return optimal_solution(env, cache_dir), "solved"
+
+
 # ---------------------------------------------------------------- policies
 def find_runs(runs_dir) -> list[Path]:
     """Run directories (with a ``settings.json``) under ``runs_dir``, finished or not."""
@@ -205,80 +325,202 @@ def run_label(run_dir) -> tuple[str, int]:
     return label, int(s["seed"])
 
 
-def _builtin_policy(name: str, env, seed: int, cache_dir):
-    from baselines.aids import classical_for
-    from baselines.fly import RandomPolicy
+def run_env_kwargs(run_dir) -> dict:
+    """The env kwargs a trained run flies with (``baselines.train.run_env_kwargs``).
 
-    if name == "classical":
-        return classical_for(env)
-    if name == "random":
-        return RandomPolicy(env.action_space, seed)
-    if name == "optimal":
-        solution = optimal_solution(env, cache_dir)
+    Until that contract exists: ``decision_interval_s`` of the run's
+    ``settings.json -> hyperparams.env_kwargs`` (absent: the env's default).
+    """
+    from baselines import train
+
+    if hasattr(train, "run_env_kwargs"):
+        kwargs = dict(train.run_env_kwargs(run_dir))
+    else:
+        meta = json.loads((Path(run_dir) / "settings.json").read_text())
+        interval = ((meta.get("hyperparams") or {}).get("env_kwargs") or {}).get("decision_interval_s")
+        kwargs = {} if interval is None else {"decision_interval_s": interval}
+    for key in ("scenario", "terrain", "random_terrain", "split"):  # the cases set these
+        kwargs.pop(key, None)
+    return kwargs
+
+
+def run_id(run_dir) -> str:
+    """A run's identity in file names: its directory name and a hash of its full path."""
+    path = Path(run_dir).resolve()
+    return f"{path.name}-{hashlib.sha256(str(path).encode()).hexdigest()[:8]}"
+
+
+def _family(run_dir) -> str:
+    """The run directory's name without its seed: the runs of one policy share it."""
+    return re.sub(r"[-_]?seed\d+", "", Path(run_dir).name) or Path(run_dir).name
+
+
+@dataclasses.dataclass
+class _Entry:
+    """A policy to fly: a built-in name or a run directory, with its label, seed and env kwargs."""
+
+    label: str
+    seed: int
+    source: str | Path
+    env_kwargs: dict = dataclasses.field(default_factory=dict)
+    error: str | None = None
+
+
+def _interval_s(env_kwargs: dict) -> float:
+    """The decision interval flown [s]: ``decision_interval_s``, or the physics step dt."""
+    value = env_kwargs.get("decision_interval_s")
+    return float(value if value is not None else env_kwargs.get("dt", DEFAULT_DT_S))
+
+
+def policy_entries(policies, runs) -> list[_Entry]:
+    """The built-ins, then one entry per run directory (its identity is the directory).
+
+    Runs of one label (``algo[+aid]``) whose directories differ by more than their seed (two
+    runs of one algo, aid and seed, or runs flown at another decision interval) stay separate
+    policies: their label gets the directory family, ``ppo [ppo-none-dt0.5]``.
+    """
+    entries = [_Entry(name, 0, name) for name in policies]
+    found = []
+    for run_dir in runs:
+        run_dir = Path(run_dir)
+        try:
+            label, seed = run_label(run_dir)
+            kwargs = run_env_kwargs(run_dir)
+        except Exception as exc:
+            entries.append(_Entry(run_dir.name, -1, run_dir, error=f"unreadable settings.json ({exc})"))
+            continue
+        found.append((label, seed, run_dir, kwargs))
+    families: dict[str, set] = {}
+    for label, _, run_dir, kwargs in found:
+        families.setdefault(label, set()).add((_family(run_dir), _interval_s(kwargs)))
+    for label, seed, run_dir, kwargs in found:
+        name = label if len(families[label]) == 1 else f"{label} [{_family(run_dir)}]"
+        entries.append(_Entry(name, seed, run_dir, kwargs))
+    return entries
+
+
+def _classical(scenario, cache: dict):
+    from baselines.classical import ClassicalController
+
+    key = (id(scenario.aircraft), scenario.final_speed_fps)
+    if key not in cache:
+        cache[key] = ClassicalController(aircraft=scenario.aircraft,
+                                         final_speed_fps=scenario.final_speed_fps)
+    return cache[key]
+
+
+def _row_policies(entry: _Entry, scenarios, optima: dict, cases) -> list:
+    """One policy per row (the same object where rows can share one batched predict)."""
+    from baselines.fly import RandomPolicy
+    from baselines.train import load_run_policy
+
+    if isinstance(entry.source, Path):
+        if entry.error:
+            raise UserError(entry.error)
+        policy = load_run_policy(entry.source)
+        return [policy] * len(scenarios)
+    if entry.source == "classical":
+        cache: dict = {}
+        return [_classical(s, cache) for s in scenarios]
+    if entry.source == "random":
+        space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        return [RandomPolicy(copy.deepcopy(space), entry.seed) for _ in scenarios]
+    if entry.source == "optimal":
         import optimal
 
-        return optimal.OptimalPolicy(solution, scenario=env.unwrapped.scenario)
-    raise UserError(f"unknown policy {name!r}; choose from {', '.join(BUILTIN_POLICIES)} "
+        return [optimal.OptimalPolicy(optima[c.scenario][0], scenario=s)
+                for c, s in zip(cases, scenarios)]
+    raise UserError(f"unknown policy {entry.source!r}; choose from {', '.join(BUILTIN_POLICIES)} "
                     "or give training runs with --runs")
 
 
 # ---------------------------------------------------------------- evaluation
-def evaluate(policies=BUILTIN_POLICIES, runs=(), scenarios: str = "paper", n_test: int = 5,
-             cache_dir=None, trajectories_dir=None, phi: float = 0.5,
-             length_scale_ft: float = 30.0) -> list[dict]:
-    """Fly every policy on every scenario of the set; one record each (see module docs)."""
-    from baselines.train import load_run_policy
+def _progress(iterable, desc: str, total=None):
+    from tqdm.auto import tqdm
 
+    return tqdm(iterable, desc=desc, total=total, disable=not sys.stderr.isatty(), leave=False)
+
+
+def _optima(cases, envs, cache_dir, defaults: bool) -> dict:
+    """J* of every case: scenario -> (result, source, priced cost) or (None, error, None)."""
+    out = {}
+    for case, env in _progress(list(zip(cases, envs)), "optima (J*)"):
+        try:
+            result, source = optimum_for(case, env, cache_dir, defaults)
+            out[case.scenario] = (result, source, priced_cost(result))
+        except UserError as exc:
+            if "stale" in str(exc).lower():
+                raise
+            out[case.scenario] = (None, str(exc), None)
+        except Exception as exc:  # reported through the records of that scenario
+            out[case.scenario] = (None, f"{type(exc).__name__}: {exc}", None)
+    return out
+
+
+def evaluate(policies=BUILTIN_POLICIES, runs=(), scenarios: str | None = None, n_test: int = 20,
+             cache_dir=None, trajectories_dir=None, phi: float = DEFAULT_PHI,
+             length_scale_ft: float = DEFAULT_LENGTH_SCALE_FT, tracks=None,
+             n_train: int = N_TRAIN) -> list[dict]:
+    """Fly every policy on every case of the tracks; one record each (see the module docs).
+
+    ``tracks`` (names or ``"test,paper,train"``; default ``paper``) replaces ``scenarios``,
+    its former name. A learned run's cases fly in one batch of tfenv's vector env.
+    """
     for name in policies:
         if name not in BUILTIN_POLICIES:
             raise UserError(f"unknown policy {name!r}; choose from {', '.join(BUILTIN_POLICIES)}")
-    cases = scenario_set(scenarios, n_test)
+    names = parse_tracks(tracks if tracks is not None else (scenarios or "paper"))
+    cases = [c for t in names for c in track_cases(t, n_test, n_train)]
+    flight = {"phi": phi, "length_scale_ft": length_scale_ft}
+    envs = [c.env(**flight) for c in cases]
+    scen = [e.scenario for e in envs]
+    difficulty = {c.scenario: _difficulty(e) for c, e in zip(cases, envs)}
+    defaults = (phi, length_scale_ft) == (DEFAULT_PHI, DEFAULT_LENGTH_SCALE_FT)
+    optima = _optima(cases, envs, cache_dir, defaults)
     records: list[dict] = []
-    optimum: dict[str, float | None] = {}
-    for label, kwargs in cases:  # J* first: every score needs it
-        env = make_env(kwargs, phi, length_scale_ft)
-        try:
-            optimum[label] = float(optimal_solution(env, cache_dir).cost)
-        except Exception:
-            optimum[label] = None  # reported through the optimal policy's records
-        env.close()
+    for entry in _progress(policy_entries(policies, runs), "policies"):
+        records += _fly_entry(entry, cases, scen, optima, difficulty, flight, trajectories_dir)
+    return records
 
-    entries: list[tuple[str, int, object]] = [(name, 0, name) for name in policies]
-    for run_dir in runs:
-        try:
-            label, seed = run_label(run_dir)
-        except Exception as exc:
-            records.append({"policy": Path(run_dir).name, "scenario": "*", "seed": None,
-                            "status": "broken", "error": f"unreadable settings.json ({exc})"})
-            continue
-        entries.append((label, seed, Path(run_dir)))
 
-    for label, seed, source in entries:
-        run_policy, run_error = None, None
-        if isinstance(source, Path):
-            try:
-                run_policy = load_run_policy(source)
-            except Exception as exc:
-                run_error = exc
-        for scenario, kwargs in cases:
-            env = make_env(kwargs, phi, length_scale_ft)
-            record = {"policy": label, "scenario": scenario, "seed": seed,
-                      "run": str(source) if isinstance(source, Path) else None}
-            try:
-                if run_error is not None:
-                    raise run_error
-                policy = run_policy if isinstance(source, Path) else \
-                    _builtin_policy(source, env, seed, cache_dir)
-                recorder = _Recorder(policy)
-                trajectory = rollout(env, recorder, seed=seed)
-                record["status"] = "ok"
-                record.update(episode_metrics(trajectory, env, recorder.actions, optimum[scenario]))
-                if trajectories_dir is not None:
-                    save_trajectory(Path(trajectories_dir), label, seed, scenario, trajectory)
-            except Exception as exc:
-                record.update(_failure(exc))
-            records.append(record)
-            env.close()
+def _difficulty(env):
+    try:
+        return terrain_difficulty_score(env.terrain)
+    except Exception:  # a measure that fails on one terrain leaves only that terrain unrated
+        return None
+
+
+def _fly_entry(entry: _Entry, cases, scenarios, optima, difficulty, flight, trajectories_dir):
+    """The records of one policy on every case (one batched flight)."""
+    is_run = isinstance(entry.source, Path)
+    base = {"policy": entry.label, "run": str(entry.source) if is_run else None,
+            "run_id": run_id(entry.source) if is_run else f"{entry.label}-seed{entry.seed}",
+            "seed": entry.seed, "decision_interval_s": _interval_s(entry.env_kwargs)}
+    records = [dict(base, track=c.track, scenario=c.scenario, difficulty=difficulty[c.scenario],
+                    optimum_source=optima[c.scenario][1] if optima[c.scenario][0] is not None else None)
+               for c in cases]
+    fly = [i for i, c in enumerate(cases)
+           if entry.source != "optimal" or optima[c.scenario][0] is not None]
+    for i in set(range(len(cases))) - set(fly):
+        records[i].update(status="broken", error=f"no optimum: {optima[cases[i].scenario][1]}")
+    try:
+        policies = _row_policies(entry, [scenarios[i] for i in fly], optima, [cases[i] for i in fly])
+        trajectories, actions = fly_batch([scenarios[i] for i in fly], policies,
+                                          flight | entry.env_kwargs, seed=entry.seed)
+    except Exception as exc:
+        for i in fly:
+            records[i].update(_failure(exc))
+        return records
+    for i, trajectory, acts in zip(fly, trajectories, actions):
+        case = cases[i]
+        record = records[i]
+        record["status"] = "ok"
+        record.update(episode_metrics(trajectory, scenarios[i], acts, optima[case.scenario][2]))
+        if optima[case.scenario][0] is None:
+            record["optimum_error"] = optima[case.scenario][1]
+        if trajectories_dir is not None:
+            record["trajectory"] = save_trajectory(Path(trajectories_dir), record["run_id"],
+                                                   case.scenario, trajectory)
     return records
 
 
@@ -290,13 +532,20 @@ def _failure(exc: Exception) -> dict:
     return {"status": "missing" if missing else "broken", "error": detail}
 
 
-def save_trajectory(directory: Path, policy: str, seed: int, scenario: str, trajectory) -> None:
+def trajectory_name(run_id: str, scenario: str) -> str:
+    """File name of a trajectory: unique per run directory (or built-in and seed) and scenario."""
+    return f"{run_id}__{scenario}.npz"
+
+
+def save_trajectory(directory: Path, run_id: str, scenario: str, trajectory) -> str:
+    """Write one trajectory (compressed npz, atomically); return its file name."""
     directory.mkdir(parents=True, exist_ok=True)
     buffer = io.BytesIO()
     np.savez_compressed(buffer, **trajectory.arrays)
-    path = directory / f"{policy}__seed{seed}__{scenario}.npz"
-    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+    name = trajectory_name(run_id, scenario)
+    with atomic_path(directory / name) as tmp, open(tmp, "wb") as handle:
         handle.write(buffer.getvalue())
+    return name
 
 
 def _json_safe(value):
@@ -311,7 +560,7 @@ def write_records(records: list[dict], json_path, csv_path=None) -> None:
     clean = [{k: _json_safe(v) for k, v in r.items()} for r in records]
     write_json(json_path, clean)
     if csv_path is not None:
-        fields = ["policy", "scenario", "seed", "status", *METRICS, "run", "error"]
+        fields = [*IDENTITY, *METRICS, "run", "error"]
         text = io.StringIO()
         writer = csv.DictWriter(text, fieldnames=fields, extrasaction="ignore", lineterminator="\n")
         writer.writeheader()
@@ -323,14 +572,20 @@ def write_records(records: list[dict], json_path, csv_path=None) -> None:
 # ---------------------------------------------------------------- CLI
 def add_parser(subparsers):
     parser = subparsers.add_parser(
-        "evaluate", help="fly policies on a scenario set and write per-episode metrics",
-        description="Roll out the optimal, classical and random policies and every training run "
-                    "under --runs on a scenario set; write metrics.json and metrics.csv.")
+        "evaluate", help="fly every policy on the test, paper and train tracks; per-episode metrics",
+        description="Fly the optimal, classical and random policies and every training run under "
+                    "--runs deterministically on the tracks (test: unseen terrains of the test "
+                    "split; paper: the three paper cases; train: 20 train-split terrains), score "
+                    "each episode against the optimum, write metrics.json and metrics.csv.")
     parser.add_argument("--policies", default="optimal,classical,random",
                         help="comma-separated built-in policies (optimal, classical, random; '' for none)")
     parser.add_argument("--runs", default=None, help="directory of training runs to evaluate")
-    parser.add_argument("--scenarios", default="paper", help="scenario set: paper or test")
-    parser.add_argument("--n-test", type=int, default=5, help="terrains of the test split")
+    parser.add_argument("--tracks", default=None,
+                        help="comma-separated tracks: test, paper, train (default: test,paper)")
+    parser.add_argument("--scenarios", default=None, help=argparse_suppress())
+    parser.add_argument("--n-test", type=int, default=20,
+                        help="terrains of the test track (smoke 3, quick 20, full 100)")
+    parser.add_argument("--n-train", type=int, default=N_TRAIN, help="terrains of the train track")
     parser.add_argument("--out", default="evaluation", help="output directory")
     parser.add_argument("--cache", default=None,
                         help="cache of optimal solutions (default: OUT/cache)")
@@ -338,24 +593,39 @@ def add_parser(subparsers):
     return parser
 
 
+def argparse_suppress():
+    import argparse
+
+    return argparse.SUPPRESS  # --scenarios: the former name of --tracks
+
+
 def run(args) -> int:
     policies = [p for p in args.policies.split(",") if p]
     out = Path(args.out)
-    records = evaluate(policies, find_runs(args.runs), args.scenarios, args.n_test,
-                       cache_dir=Path(args.cache) if args.cache else out / "cache",
+    tracks = args.tracks or args.scenarios or "test,paper"
+    t0 = time.perf_counter()
+    records = evaluate(policies, find_runs(args.runs), n_test=args.n_test, n_train=args.n_train,
+                       tracks=tracks, cache_dir=Path(args.cache) if args.cache else out / "cache",
                        trajectories_dir=out / "trajectories")
     write_records(records, out / "metrics.json", out / "metrics.csv")
     print_table(records)
-    print(f"wrote {out / 'metrics.json'} and {out / 'metrics.csv'}")
+    defects = [r for r in records if r.get("yardstick_defect")]
+    if defects:
+        print(f"YARDSTICK DEFECT: {len(defects)} episode(s) score above 1 + {score_tolerance():g}: "
+              + ", ".join(f"{r['policy']} {r['scenario']} {r['normalized_score']:.5f}" for r in defects[:10]))
+    print(f"wrote {out / 'metrics.json'} and {out / 'metrics.csv'} ({time.perf_counter() - t0:.1f} s)")
     return 0
 
 
 def print_table(records: list[dict]) -> None:
-    print(f"{'policy':18s} {'seed':>4s} {'scenario':10s} {'event':14s} {'J [s]':>9s} {'J*/J':>7s}")
+    """One line per policy and track: episodes, arrivals, mean score."""
+    groups: dict[tuple[str, str], list[dict]] = {}
     for r in records:
-        if r["status"] != "ok":
-            print(f"{r['policy']:18s} {str(r['seed']):>4s} {r['scenario']:10s} {r['status']:14s}")
-            continue
-        score = "-" if r["normalized_score"] is None else f"{r['normalized_score']:.4f}"
-        print(f"{r['policy']:18s} {r['seed']:>4d} {r['scenario']:10s} {r['event']:14s} "
-              f"{r['cost']:9.3f} {score:>7s}")
+        groups.setdefault((r["policy"], r.get("track", "?")), []).append(r)
+    print(f"{'policy':24s} {'track':6s} {'episodes':>8s} {'ok':>5s} {'arrived':>7s} {'mean score':>10s}")
+    for (policy, track), group in groups.items():
+        ok = [r for r in group if r["status"] == "ok"]
+        values = [r["normalized_score"] for r in ok if r.get("normalized_score") is not None]
+        mean = f"{np.mean(values):.4f}" if values else "-"
+        print(f"{policy:24s} {track:6s} {len(group):8d} {len(ok):5d} "
+              f"{sum(bool(r['arrived']) for r in ok):7d} {mean:>10s}")
