@@ -22,8 +22,12 @@ def _vector_env(scenarios, env_kwargs: dict):
     """A vector env with one row per scenario (a fixed terrain each)."""
     from tfenv.vector import TerrainFollowVectorEnv
 
+    # The step limit gym.make applies: a registered TimeLimit where there is one, else the
+    # env's own per-episode limit (the vector env's default).
     limit = gym.spec("TerrainFollow-v0").max_episode_steps
-    venv = TerrainFollowVectorEnv(num_envs=len(scenarios), max_episode_steps=limit, **env_kwargs)
+    if limit is not None:
+        env_kwargs = {"max_episode_steps": limit} | env_kwargs
+    venv = TerrainFollowVectorEnv(num_envs=len(scenarios), **env_kwargs)
     for i, scenario in enumerate(scenarios):
         # Row i flies `scenario` with the env's own settings (its template's episode set-up).
         venv._load(i, venv._episode_of(scenario))

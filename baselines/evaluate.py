@@ -47,7 +47,7 @@ from baselines.io import atomic_path, write_json, write_text
 
 __all__ = ["episode_metrics", "scenario_set", "track_cases", "optimal_solution", "evaluate",
            "METRICS", "find_runs", "TRACKS", "Case", "priced_cost", "shipped_optimum",
-           "run_env_kwargs", "terrain_difficulty_score", "score_tolerance"]
+           "run_env_kwargs", "terrain_difficulty_score", "score_tolerance", "case_of"]
 
 TRACKS = ("test", "paper", "train")
 SCENARIO_SETS = TRACKS  # the former name of the tracks
@@ -66,7 +66,7 @@ METRICS = (
 )
 # Fields of every record besides the metrics, in the order of the CSV.
 IDENTITY = ("policy", "run_id", "track", "scenario", "seed", "decision_interval_s", "difficulty",
-            "status", "optimum_source")
+            "status", "optimum_source", "optimum_terminal")
 
 
 # ---------------------------------------------------------------- tracks
@@ -293,6 +293,22 @@ def shipped_optimum(terrain_id: str):
         raise UserError(str(exc)) from None
 
 
+def optimum_terminal(result) -> str:
+    """The terminal set an optimum was solved over: ``env`` (the env's tolerance box) or ``exact``."""
+    terminal = getattr(result, "terminal", None)
+    return str(terminal) if terminal is not None else "exact"  # before solve(terminal=...)
+
+
+def case_of(label: str) -> Case:
+    """The case of a scenario label: ``test-0007``, ``train-0042``, ``paper-1``."""
+    if label in tfenv.PAPER_CASES:
+        return Case("paper", label, label)
+    match = re.fullmatch(r"(test|train)-(\d+)", str(label))
+    if match is None:
+        raise UserError(f"unknown scenario label {label!r}; expected test-NNNN, train-NNNN or paper-N")
+    return Case(match[1], label, "paper-1", match[1], int(match[2]))
+
+
 def optimum_for(case: Case, env, cache_dir=None, defaults: bool = True):
     """``(result, source)`` of the optimum of ``case`` in ``env``: ``shipped`` or ``solved``.
 
@@ -490,6 +506,13 @@ def _difficulty(env):
         return None
 
 
+def _optimum_fields(optimum) -> dict:
+    result, source, _ = optimum
+    if result is None:
+        return {"optimum_source": None, "optimum_terminal": None}
+    return {"optimum_source": source, "optimum_terminal": optimum_terminal(result)}
+
+
 def _fly_entry(entry: _Entry, cases, scenarios, optima, difficulty, flight, trajectories_dir):
     """The records of one policy on every case (one batched flight)."""
     is_run = isinstance(entry.source, Path)
@@ -497,8 +520,7 @@ def _fly_entry(entry: _Entry, cases, scenarios, optima, difficulty, flight, traj
             "run_id": run_id(entry.source) if is_run else f"{entry.label}-seed{entry.seed}",
             "seed": entry.seed, "decision_interval_s": _interval_s(entry.env_kwargs)}
     records = [dict(base, track=c.track, scenario=c.scenario, difficulty=difficulty[c.scenario],
-                    optimum_source=optima[c.scenario][1] if optima[c.scenario][0] is not None else None)
-               for c in cases]
+                    **_optimum_fields(optima[c.scenario])) for c in cases]
     fly = [i for i, c in enumerate(cases)
            if entry.source != "optimal" or optima[c.scenario][0] is not None]
     for i in set(range(len(cases))) - set(fly):
