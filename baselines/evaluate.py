@@ -357,6 +357,8 @@ def run_env_kwargs(run_dir) -> dict:
         kwargs = {} if interval is None else {"decision_interval_s": interval}
     for key in ("scenario", "terrain", "random_terrain", "split"):  # the cases set these
         kwargs.pop(key, None)
+    if kwargs.get("decision_interval_s", 0) is None:
+        del kwargs["decision_interval_s"]  # the env's default, the physics step
     return kwargs
 
 

@@ -60,26 +60,9 @@ BUDGETS = {
 }
 
 
-def _closing_note(records) -> str:
-    from baselines.report import scores
-
-    score_name, ok = scores(records)
-    lines = [f"**Closing note: measured {score_name} of the learned policies on each paper case** "
-             "(mean over seeds; min-max in brackets; arrivals out of seeds)", ""]
-    learned = sorted({r["policy"] for r in ok if r["policy"] not in ("optimal", "classical", "random")})
-    for policy in ["classical", *learned]:
-        parts = []
-        for case in ("paper-1", "paper-2", "paper-3"):
-            group = [r for r in ok if r["policy"] == policy and r["scenario"] == case]
-            vals = [r["score"] for r in group if r.get("score") is not None]
-            if not vals:
-                parts.append(f"{case} -")
-                continue
-            arrived = sum(bool(r["arrived"]) for r in group)
-            parts.append(f"{case} {sum(vals) / len(vals):.3f} [{min(vals):.3f}-{max(vals):.3f}], "
-                         f"{arrived}/{len(group)} arrived")
-        lines.append(f"- {policy}: " + "; ".join(parts))
-    return "\n".join(lines)
+#: Test terrains each budget evaluates on (the tracks of baselines.evaluate).
+N_TEST = {"smoke": 3, "quick": 20, "full": 100}
+EVAL_TRACKS = ("test", "paper", "train")
 
 
 def vec_env_for(aid: str) -> str:
@@ -153,6 +136,7 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1) -> Path:
     if budget_name not in BUDGETS:
         raise UserError(f"unknown budget {budget_name!r}; choose one of {', '.join(BUDGETS)}")
     budget = BUDGETS[budget_name]
+    n_test = getattr(budget, "n_test", N_TEST.get(budget_name, N_TEST["smoke"]))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     manifest_path = out / "run.json"
@@ -167,7 +151,7 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1) -> Path:
 
     # 1. the optimum (cached by content hash; evaluation reads the cache)
     t0 = time.perf_counter()
-    evaluate(["optimal"], (), "paper", cache_dir=cache)
+    evaluate(["optimal"], (), tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache)
     manifest["steps"]["solve_s"] = round(time.perf_counter() - t0, 1)
 
     # 2. training, resumable run by run, `jobs` runs at a time
@@ -190,7 +174,7 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1) -> Path:
 
     # 3. evaluation of everything, 4. the report
     t0 = time.perf_counter()
-    records = evaluate(BUILTIN_POLICIES, run_dirs, "paper", cache_dir=cache,
+    records = evaluate(BUILTIN_POLICIES, run_dirs, tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache,
                        trajectories_dir=out / "trajectories")
     write_records(records, out / "metrics.json", out / "metrics.csv")
     manifest["steps"]["evaluate_s"] = round(time.perf_counter() - t0, 1)
@@ -199,8 +183,7 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1) -> Path:
     notes = (f"`tfbench run --budget {budget_name}` on {manifest['machine']}: "
              f"{len(budget.seeds)} seeds per learned policy; training steps "
              + ", ".join(f"{a}+{aid} {n:,}" for a, aid, n in budget.runs)
-             + f"; total training wall time {sum(d['wall_time_s'] for d in trained) / 60:.1f} min."
-             + "\n\n" + _closing_note(records))
+             + f"; total training wall time {sum(d['wall_time_s'] for d in trained) / 60:.1f} min.")
     path = build_report(out, out, run_dirs, title=f"tfenv benchmark ({budget_name})", notes=notes)
     write_json(manifest_path, manifest)
     log(f"wrote {path}, {path.with_suffix('.html')} and {out / 'metrics.json'}")

@@ -61,14 +61,16 @@ def test_missing_and_corrupt_runs_are_reported(tmp_path):
 
 def test_test_split_scenarios():
     cases = scenario_set("test", 2)
-    assert [label for label, _ in cases] == ["test-000", "test-001"]
+    assert [label for label, _ in cases] == ["test-0000", "test-0001"]
     assert cases[0][1]["terrain"] != cases[1][1]["terrain"]
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--scenarios", "moon"], "unknown scenario set"),
+    (["--scenarios", "moon"], "unknown track"),
+    (["--tracks", "test,moon"], "unknown track"),
     (["--policies", "genius"], "unknown policy"),
-    (["--scenarios", "test", "--n-test", "0"], "--n-test"),
+    (["--tracks", "test", "--n-test", "0"], "--n-test must be an integer in [1, "),
+    (["--tracks", "train", "--n-train", "100000000"], "--n-train must be an integer in [1, "),
 ])
 def test_bad_input(tmp_path, capsys, argv, message):
     assert main(["evaluate", *argv, "--out", str(tmp_path)]) == 2

@@ -51,7 +51,10 @@ def test_run_end_to_end_and_resume(tmp_path, monkeypatch):
     policies = {r["policy"] for r in records}
     assert {"classical", "random", "ppo", "sac+residual"} <= policies
     assert sum(line.startswith("trained") for line in lines) == 4
-    assert "Closing note" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert "Closing note" not in report and report.index("## Leaderboard") < report.index("## Protocol")
+    assert {r["track"] for r in records} == {"test", "paper", "train"}
+    assert len({r["scenario"] for r in records if r["track"] == "test"}) == run_mod.N_TEST["smoke"]
     lines.clear()
     run_mod.run_benchmark("tiny", out, log=lines.append, jobs=2)  # worker processes
     assert sum(line.startswith("reused") for line in lines) == 4
