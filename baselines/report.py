@@ -183,14 +183,19 @@ def iqm_intervals(ok_records, reps: int = REPS, seed: int = 0, task_bootstrap: b
         iqm, intervals = rly.get_interval_estimates(
             matrices, lambda x: np.array([rmetrics.aggregate_iqm(x)]), reps=reps,
             task_bootstrap=task_bootstrap, random_state=np.random.RandomState(seed))
-    np.random.seed(seed)  # noqa: NPY002  (the profile draws from the global RNG)
-    profiles, _ = rly.create_performance_profile(matrices, taus)
-    return iqm, intervals, profiles, taus, "rliable"
+    return iqm, intervals, _profiles(matrices, taus), taus, "rliable"
+
+
+def _profiles(matrices, taus):
+    """rliable's performance profile of the score distribution: the fraction of runs x tasks
+    scoring above each tau (``create_performance_profile``'s point estimate, without its
+    bootstrap of the profile's own intervals, which the report does not show)."""
+    return {policy: np.array([np.mean(m > tau) for tau in taus]) for policy, m in matrices.items()}
 
 
 def _own_intervals(matrices, reps, seed, task_bootstrap, taus):
     rng = np.random.default_rng(seed)
-    iqm, intervals, profiles = {}, {}, {}
+    iqm, intervals = {}, {}
     for policy, m in matrices.items():
         runs, tasks = m.shape
         boot = np.empty(reps)
@@ -200,8 +205,8 @@ def _own_intervals(matrices, reps, seed, task_bootstrap, taus):
             boot[b] = _iqm(np.take_along_axis(sample, idx, axis=0))
         iqm[policy] = np.array([_iqm(m)])
         intervals[policy] = np.percentile(boot, [2.5, 97.5]).reshape(2, 1)
-        profiles[policy] = np.array([np.mean(m > tau) for tau in taus])
-    return iqm, intervals, profiles, taus, "tfbench's own implementation of rliable's estimators"
+    return iqm, intervals, _profiles(matrices, taus), taus, \
+        "tfbench's own implementation of rliable's estimators"
 
 
 # ---------------------------------------------------------------- the leaderboard

@@ -1,59 +1,54 @@
-"""The README's results table from a `tfbench run` output directory.
+"""The README's two-track leaderboard from a `tfbench run` (or `tfbench evaluate`) output directory.
 
     python benchmarks/results_table.py benchmark-full
 
-Reads ``DIR/metrics.json`` and ``DIR/run.json`` and prints one markdown row per policy: the
-score J*/J (J with the terminal penalty; 0 without arrival) on each paper case as the mean over
-seeds with the min-max and the arrivals, and the IQM over seeds x cases with rliable's 95%
-stratified-bootstrap CI (the same estimators as the report). Not a test.
+Reads ``DIR/metrics.json`` (and ``DIR/run.json`` where there is one) and prints the report's
+leaderboard as markdown, best first: per policy its decision interval, the IQM of J*/(J + terminal
+penalty) on the test track with rliable's 95% stratified-bootstrap CI over seeds x terrains, the
+success rate, the ground strikes, the worst test terrain and the IQM on the paper cases (the same
+estimators as the report). Not a test.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
-from baselines.report import _order, iqm_intervals, scores
-
-CASES = ("paper-1", "paper-2", "paper-3")
+from baselines.cli import UserError
+from baselines.report import leaderboard, leaderboard_markdown, load_records, scores
 
 
 def table(out: Path) -> str:
-    records = json.loads((out / "metrics.json").read_text())
+    """The leaderboard of ``out/metrics.json`` with a line naming the score and the tracks."""
+    records = load_records(out / "metrics.json")
     score_name, ok = scores(records)
-    estimates = iqm_intervals(ok)
-    iqm, intervals = (estimates[0], estimates[1]) if estimates else ({}, {})
-    lines = [f"| policy | {' | '.join(CASES)} | IQM [95% CI] |", "|---|---|---|---|---|"]
-    for policy in _order({r["policy"] for r in ok}):
-        cells = []
-        for case in CASES:
-            group = [r for r in ok if r["policy"] == policy and r["scenario"] == case]
-            values = [r["score"] for r in group if r.get("score") is not None]
-            if not values:
-                cells.append("-")
-            elif len(values) == 1:
-                cells.append(f"{values[0]:.3f}" + ("" if group[0]["arrived"] else " (no arrival)"))
-            else:
-                arrived = sum(bool(r["arrived"]) for r in group)
-                cells.append(f"{sum(values) / len(values):.3f} [{min(values):.3f}-{max(values):.3f}], "
-                             f"{arrived}/{len(group)}")
-        ci = ""
-        if policy in iqm:
-            lo, hi = intervals[policy][:, 0]
-            ci = f"{float(iqm[policy][0]):.3f} [{lo:.3f}, {hi:.3f}]"
-        lines.append(f"| {policy} | {' | '.join(cells)} | {ci} |")
-    return f"Score {score_name}.\n\n" + "\n".join(lines)
+    rows, _ = leaderboard(ok)
+    tracks = {t: len({r["scenario"] for r in ok if r.get("track") == t}) for t in ("test", "paper")}
+    seeds = max((r["seeds"] for r in rows), default=0)
+    return (f"Score {score_name} (J with the terminal penalty; 0 without arrival); test track "
+            f"{tracks['test']} unseen terrains, paper track {tracks['paper']} cases; up to {seeds} "
+            "seeds per policy.\n\n" + leaderboard_markdown(rows))
 
 
-def main() -> None:
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("out", type=Path, help="the --out directory of tfbench run")
+    parser.add_argument("out", type=Path, help="the --out directory of tfbench run or evaluate")
     args = parser.parse_args()
-    manifest = json.loads((args.out / "run.json").read_text())
-    print(f"budget {manifest['budget']} on {manifest['machine']}; steps {manifest['steps']}\n")
-    print(table(args.out))
+    try:
+        manifest_path = args.out / "run.json"
+        if manifest_path.exists():
+            manifest = json.loads(manifest_path.read_text())
+            steps = manifest.get("steps", {})
+            print(f"budget {manifest.get('budget')} on {manifest.get('machine')}; "
+                  f"wall time per step [s] {steps}\n")
+        print(table(args.out))
+    except (UserError, ValueError) as exc:
+        print(f"results_table: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

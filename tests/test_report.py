@@ -40,18 +40,19 @@ def test_report_with_a_missing_run(tmp_path):
     missing.mkdir(parents=True)
     (missing / "settings.json").write_text(json.dumps(
         {"settings": {"algo": "ppo", "aid": "none", "seed": 0}, "hyperparams": {}}))
-    records = evaluate(["classical", "random"], [missing], scenarios="paper",
-                       trajectories_dir=tmp_path / "trajectories")
-    # a second classical "seed" gives the aggregate section something to work on
-    records += [dict(r, seed=1) for r in records if r["policy"] == "classical"]
+    records = evaluate(["classical", "random"], [missing], tracks="test,paper", n_test=2,
+                       cache_dir=tmp_path / "cache", trajectories_dir=tmp_path / "trajectories")
     write_records(records, tmp_path / "metrics.json")
     assert main(["report", "--eval", str(tmp_path), "--runs", str(runs)]) == 0
     md = (tmp_path / "report.md").read_text()
-    assert "missing" in md and "ppo" in md
-    assert "episodes" in md and "seeds" in md
-    assert "IQM" in md
+    assert md.index("## Leaderboard") < md.index("|") < md.index("## Protocol")  # the first table
+    assert "missing" in md and "ppo" in md and "Closing note" not in md
+    assert "## Yardstick defects" in md and "## Every episode" in md
     html = (tmp_path / "report.html").read_text()
+    assert '<table id="leaderboard">' in html
     assert html.count("data:image/png;base64,") >= 2
+    hardest = next(line for line in md.splitlines() if line.startswith("The hardest test terrain"))
+    assert "test-000" in hardest
     assert (tmp_path / "figures" / "flight_paper-1.png").exists()
 
 
@@ -84,3 +85,123 @@ def test_learning_curves_score_as_the_evaluation_with_the_terminal_penalty():
     np.testing.assert_allclose(scores, [(20.0 / 50.0 + 0.0) / 2, (20.0 / 40.0 + 15.0 / 30.0) / 2])
     arrived = curve_scores(curve, {}, ("a", "b"))
     np.testing.assert_allclose(arrived, [0.5, 1.0])
+
+
+def _synthetic(policies, seeds=(0, 1, 2), n_test=8, defect=None):
+    """Records of the tracks: score = base - 0.01 * terrain index - 0.005 * seed."""
+    records = []
+    for policy, base in policies.items():
+        for seed in seeds:
+            for track, names in (("test", [f"test-{i:04d}" for i in range(n_test)]),
+                                 ("paper", ["paper-1", "paper-2", "paper-3"]),
+                                 ("train", [f"train-{i:04d}" for i in range(4)])):
+                for i, scenario in enumerate(names):
+                    score = max(0.0, base - 0.01 * i - 0.005 * seed - (0.05 if track == "test" else 0))
+                    records.append({
+                        "policy": policy, "seed": seed, "track": track, "scenario": scenario,
+                        "status": "ok", "arrived": score > 0, "success": score > 0,
+                        "ground_strike": score == 0, "event": "arrived" if score else "ground_strike",
+                        "cost": 30.0, "terminal_penalty": 0.0, "normalized_score": score,
+                        "optimal_cost": 30.0 * score, "decision_interval_s": 0.1,
+                        "difficulty": i / n_test if track == "test" else None,
+                        "yardstick_defect": (policy, seed, scenario) == defect})
+    return records
+
+
+def test_leaderboard_is_best_first_with_intervals_over_seeds_and_terrains():
+    from baselines.report import leaderboard, leaderboard_markdown, scores
+
+    _, ok = scores(_synthetic({"sac": 0.7, "ppo": 0.9, "random": 0.0}))
+    rows, estimates = leaderboard(ok, reps=300)
+    assert [r["policy"] for r in rows] == ["ppo", "sac", "random"]
+    ppo = rows[0]
+    lo, hi = ppo["test_ci"]
+    assert lo < ppo["test_iqm"] < hi  # terrains resampled: a real interval
+    assert ppo["worst"][0] == "test-0007"
+    assert ppo["success"] == 1.0 and rows[-1]["strikes"] == rows[-1]["episodes"] == 24
+    assert ppo["paper_ci"] is not None and ppo["interval_s"] == [0.1]
+    table = leaderboard_markdown(rows)
+    assert table.splitlines()[0].startswith("| policy | decision interval | test-split IQM [95% CI]")
+    assert table.index("ppo") < table.index("sac")
+
+
+def test_single_seed_ci_needs_the_task_bootstrap():
+    records = [r for r in _fake_records() if r["seed"] == 0]
+    for i, r in enumerate(records):
+        r["score"] = 0.5 + 0.1 * i
+    assert iqm_intervals(records, reps=200) is None
+    iqm, intervals, *_ = iqm_intervals(records, reps=200, task_bootstrap=True)
+    lo, hi = intervals["ppo"][:, 0]
+    assert lo < iqm["ppo"][0] < hi and hi - lo > 0.01
+
+
+def test_gap_terciles_defects_and_reading(tmp_path):
+    from baselines.report import build_report
+
+    records = _synthetic({"ppo": 0.9, "classical": 0.95}, defect=("ppo", 1, "test-0003"))
+    write_records(records, tmp_path / "metrics.json")
+    md = build_report(tmp_path).read_text()
+    gap = md[md.index("## Generalization gap"):md.index("## Scores by terrain difficulty")]
+    assert "| ppo |" in gap and "+0.0" in gap  # train scores 0.05 above test
+    terciles = md[md.index("## Scores by terrain difficulty"):]
+    assert "easiest third" in terciles and "hardest third" in terciles
+    defects = md[md.index("## Yardstick defects"):md.index("## Generalization gap")]
+    assert "1 episode(s) scored above" in defects and "test-0003" in defects
+    reading = md.split("\n\n")[3]
+    assert reading.startswith("Scored against the exact optimum on 8 unseen test terrains")
+    assert "ppo" in reading and "classical" in reading and "defect" in reading
+    assert "(yardstick defect)" in md.split("## Protocol")[0]
+
+
+@pytest.mark.parametrize("content, message", [
+    (b"null", "must hold a list of episode records, got NoneType"),
+    (b"{}", "must hold a list of episode records, got dict"),
+    (b"[1, 2]", "record 0 must be an object, got int"),
+    (b"[{}]", "record 0 lacks 'policy'"),
+    (b"[]", "holds no records"),
+    (b"\x89PNG\r\n\x1a\n\xff\xfe", "not UTF-8 text"),
+    (b"[{", "is not valid JSON"),
+    (json.dumps([{"policy": "ppo", "scenario": "paper-1", "seed": 0, "status": "ok"}]).encode(),
+     "written by an older tfbench"),
+])
+def test_malformed_or_old_metrics_give_a_clear_error(tmp_path, capsys, content, message):
+    (tmp_path / "metrics.json").write_bytes(content)
+    assert main(["report", "--eval", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "metrics.json" in err and "Traceback" not in err
+
+
+def test_a_malformed_learning_curve_drops_only_that_run(tmp_path):
+    from baselines.report import _learning_curves
+
+    good_row = {"steps": 100, "wall_time_s": 1.0, "episodes": 1}
+    for case in ("paper-1", "paper-2", "paper-3"):
+        good_row |= {f"{case}_event": "arrived", f"{case}_cost": 40.0, f"{case}_return": -40.0}
+    runs = []
+    for name, curve in (("ppo-none-seed0", [good_row]), ("ppo-none-seed1", "[{\"steps\": 1}"),
+                        ("ppo-none-seed2", [{"steps": 5}])):
+        run = tmp_path / name
+        run.mkdir()
+        (run / "settings.json").write_text(json.dumps(
+            {"settings": {"algo": "ppo", "aid": "none", "seed": int(name[-1])}, "hyperparams": {}}))
+        (run / "learning_curve.json").write_text(curve if isinstance(curve, str) else json.dumps(curve))
+        runs.append(run)
+    notes = []
+    path = _learning_curves(runs, [], "J*/J", tmp_path / "curves.png", notes)
+    assert path is not None and path.exists()
+    assert len(notes) == 2 and "ppo-none-seed1" in notes[0] and "ppo-none-seed2" in notes[1]
+
+
+def test_results_table_prints_the_two_track_leaderboard(tmp_path):
+    import subprocess
+    import sys
+
+    write_records(_synthetic({"ppo": 0.9, "classical": 0.95}), tmp_path / "metrics.json")
+    (tmp_path / "run.json").write_text(json.dumps({"budget": "quick", "machine": "x86_64, 2 CPUs",
+                                                   "steps": {"evaluate_s": 1.0}}))
+    text = subprocess.run([sys.executable, "benchmarks/results_table.py", str(tmp_path)],
+                          capture_output=True, text=True, check=True).stdout
+    lines = [line for line in text.splitlines() if line.startswith("| ")]
+    assert lines[0].startswith("| policy | decision interval | test-split IQM")
+    assert lines[1].startswith("| classical") and lines[2].startswith("| ppo")
+    assert "budget quick" in text
