@@ -24,6 +24,7 @@ Each record (one per policy, seed and scenario) holds ``policy``, ``run``, ``run
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import dataclasses
@@ -496,9 +497,29 @@ def evaluate(policies=BUILTIN_POLICIES, runs=(), scenarios: str | None = None, n
     defaults = (phi, length_scale_ft) == (DEFAULT_PHI, DEFAULT_LENGTH_SCALE_FT)
     optima = _optima(cases, envs, cache_dir, defaults)
     records: list[dict] = []
-    for entry in _progress(policy_entries(policies, runs), "policies"):
-        records += _fly_entry(entry, cases, scen, optima, difficulty, flight, trajectories_dir)
+    with _one_torch_thread():
+        for entry in _progress(policy_entries(policies, runs), "policies"):
+            records += _fly_entry(entry, cases, scen, optima, difficulty, flight, trajectories_dir)
     return records
+
+
+@contextlib.contextmanager
+def _one_torch_thread():
+    """Batched predicts of small MLPs: one torch thread is ~10x faster than torch's default
+    threads on a shared 2-core machine (measured, docs/evaluation.md); restored afterwards."""
+    torch = sys.modules.get("torch")
+    if torch is None:
+        try:
+            import torch
+        except ImportError:
+            yield
+            return
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
 
 
 def _difficulty(env):

@@ -452,7 +452,10 @@ def _read_curve(run_dir: Path, optimum: dict, cases):
         raise ValueError("not a non-empty list of rows")
     steps = np.array([row["steps"] for row in curve], dtype=float)
     wall = np.array([row["wall_time_s"] for row in curve], dtype=float)
-    return steps, wall, curve_scores(curve, optimum, cases)
+    # rows that score the curve's test terrains themselves (score_test) show that line too
+    test = (np.array([row["score_test"] for row in curve], dtype=float)
+            if all("score_test" in row for row in curve) else None)
+    return steps, wall, curve_scores(curve, optimum, cases), test
 
 
 def _learning_curves(runs, records, score_name, path: Path, notes: list[str]) -> Path | None:
@@ -482,14 +485,17 @@ def _learning_curves(runs, records, score_name, path: Path, notes: list[str]) ->
     figure = _figure(1, height_per_row=3.4)
     ax_steps, ax_wall = figure.subplots(1, 2, sharey=True)
     colors: dict[str, str] = {}
-    for label, _, (steps, wall, mean) in curves:
+    for label, _, (steps, wall, mean, test) in curves:
         first = label not in colors
         color = colors.setdefault(label, f"C{len(colors) % 10}")
         kw = dict(color=color, lw=1.2, marker=".", label=label if first else None)
         ax_steps.plot(steps, mean, **kw)
         ax_wall.plot(wall / 60, mean, **kw)
+        if test is not None:
+            ax_steps.plot(steps, test, color=color, lw=1.0, ls="--")
+            ax_wall.plot(wall / 60, test, color=color, lw=1.0, ls="--")
     what = score_name if optimum else "fraction of paper cases arrived"
-    ax_steps.set_ylabel(f"mean {what} over the paper cases")
+    ax_steps.set_ylabel(f"mean {what}: paper cases (solid), test terrains (dashed)")
     ax_steps.set_xlabel("environment steps")
     ax_wall.set_xlabel("wall time [min]")
     ax_steps.legend(fontsize=8)
