@@ -30,6 +30,10 @@ __all__ = [
     "Terrain",
     "TerrainArrays",
     "TerrainGenerator",
+    "TerrainBank",
+    "TerrainDifficulty",
+    "terrain_difficulty",
+    "DIFFICULTIES",
     "terrain_eval",
     "terrain_eval_from",
     "terrain_piece",
@@ -454,6 +458,16 @@ def flyability_bounds(
     return max_slope, kappa
 
 
+#: Difficulty presets of :class:`TerrainGenerator`: name -> (relief_ft range [ft], bound_fraction,
+#: seed tag, knot_spacing_ft range [ft]). The default generator (difficulty None) is relief
+#: (150, 500) ft, knot spacing (3000, 7000) ft, at 0.98 of the bounds.
+DIFFICULTIES = {
+    "easy": ((50.0, 150.0), 0.35, 1, (3_000.0, 7_000.0)),
+    "medium": ((150.0, 400.0), 0.7, 2, (3_000.0, 7_000.0)),
+    "hard": ((500.0, 1500.0), 0.98, 3, (4_000.0, 9_000.0)),
+}
+
+
 @dataclasses.dataclass(frozen=True)
 class TerrainGenerator:
     """Seeded procedural ground profiles: hills and valleys with zero end slopes.
@@ -468,6 +482,11 @@ class TerrainGenerator:
     Every terrain is a pure function of (split, index): :meth:`sample` seeds a fresh
     ``numpy.random.Generator`` with the split's key and the index, so the splits are frozen and
     disjoint by construction.
+
+    ``difficulty`` ("easy", "medium" or "hard"; :data:`DIFFICULTIES`) picks a preset of
+    ``relief_ft`` and ``bound_fraction`` and adds the preset to the seed, so each difficulty has
+    frozen train and test splits of its own, disjoint from the default ones (docs/terrain.md).
+    None (default) is the original generator: its splits are unchanged.
     """
 
     length_ft: tuple[float, float] = (50_000.0, 80_000.0)  # range of Xf [ft]
@@ -476,8 +495,25 @@ class TerrainGenerator:
     clearance_ft: float = 200.0  # F - G [ft]
     max_slope: float | None = None  # [-]; None: flyability_bounds()
     max_curvature_per_ft: float | None = None  # [1/ft]; None: flyability_bounds()
+    bound_fraction: float = 0.98  # the relief is scaled to stay within this fraction of the bounds
+    difficulty: str | None = None  # a preset of DIFFICULTIES, or None
 
     def __post_init__(self):
+        if self.difficulty is not None:
+            if self.difficulty not in DIFFICULTIES:
+                raise ValueError(f"TerrainGenerator.difficulty must be one of {sorted(DIFFICULTIES)} "
+                                 f"or None, got {self.difficulty!r}")
+            if (self.relief_ft != (150.0, 500.0) or self.bound_fraction != 0.98
+                    or self.knot_spacing_ft != (3_000.0, 7_000.0)):
+                raise ValueError("give TerrainGenerator either difficulty or relief_ft / "
+                                 "knot_spacing_ft / bound_fraction, not both")
+            relief, fraction, _, spacing = DIFFICULTIES[self.difficulty]
+            object.__setattr__(self, "relief_ft", relief)
+            object.__setattr__(self, "bound_fraction", fraction)
+            object.__setattr__(self, "knot_spacing_ft", spacing)
+        if not (0.0 < self.bound_fraction <= 1.0):
+            raise ValueError("TerrainGenerator.bound_fraction must be in (0, 1], "
+                             f"got {self.bound_fraction!r}")
         for name in ("length_ft", "knot_spacing_ft", "relief_ft"):
             lo, hi = getattr(self, name)
             if not (0 < lo <= hi and math.isfinite(hi)):
@@ -504,7 +540,10 @@ class TerrainGenerator:
         index = int(index)
         if not 0 <= index < size:
             raise ValueError(f"terrain index must be in [0, {size}) for split {split!r}, got {index}")
-        rng = np.random.default_rng([GENERATOR_VERSION, key, index])
+        seed = [GENERATOR_VERSION, key, index]
+        if self.difficulty is not None:
+            seed.append(DIFFICULTIES[self.difficulty][2])
+        rng = np.random.default_rng(seed)
         length = rng.uniform(*self.length_ft)
         xs = [0.0]
         while True:
@@ -523,13 +562,14 @@ class TerrainGenerator:
         raw = clamped_spline_coeffs(x, heights, 0.0, 0.0)
         scale = min(
             1.0,
-            0.98 * self.max_slope / max(_max_slope(x, raw), 1e-12),
-            0.98 * self.max_curvature_per_ft / max(_max_curvature(x, raw), 1e-12),
+            self.bound_fraction * self.max_slope / max(_max_slope(x, raw), 1e-12),
+            self.bound_fraction * self.max_curvature_per_ft / max(_max_curvature(x, raw), 1e-12),
         )
         ground = heights * scale
         lowest = scale * float(evaluate_spline(x, raw, np.linspace(0, length, 2001)).min())
+        prefix = "" if self.difficulty is None else f"{self.difficulty}-"
         return Terrain(x, ground - lowest, clearance_ft=self.clearance_ft,
-                       name=f"{split}-{index:05d}")
+                       name=f"{prefix}{split}-{index:05d}")
 
     def split_size(self, split: str) -> int:
         """Number of terrains in ``split``."""
@@ -541,3 +581,202 @@ class TerrainGenerator:
 @functools.lru_cache(maxsize=16384)
 def _sample(generator: TerrainGenerator, split: str, index: int) -> Terrain:
     return generator._generate(split, index)
+
+
+# --------------------------------------------------------------------------------------------
+# The terrain bank: a split packed into padded arrays
+# --------------------------------------------------------------------------------------------
+
+class TerrainBank:
+    """The terrains of one split of a :class:`TerrainGenerator`, packed into padded arrays.
+
+    Row ``index`` holds terrain ``generator.sample(split, index)`` bit for bit: its knots
+    ``knots_ft[index, :n_knots[index]]``, spline coefficients ``coeffs[index, :n_knots[index] - 1]``,
+    and the scalars a reset needs: ``length_ft`` (Xf), ``ground_start_ft`` G(0),
+    ``ground_end_ft`` G(Xf) (both by :func:`terrain_eval`, as ``Terrain.ground`` of a float) and
+    ``highest_ground_ft``. Rows are generated on first use (:meth:`ensure`) or all at once
+    (:meth:`fill`), so a reset becomes an array copy. One bank per (generator, split) and process:
+    :meth:`of`. A full bank is saved to the disk cache (``$TFENV_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/tfenv`` or ``~/.cache/tfenv``; ``TFENV_CACHE_DIR=off`` disables it) and
+    loaded by later processes; its file name hashes the generator's settings, the split, this
+    module's source and the numpy and scipy versions, so a change to any of them builds anew.
+    """
+
+    _FIELDS = ("knots_ft", "coeffs", "n_knots", "length_ft", "ground_start_ft", "ground_end_ft",
+               "highest_ground_ft")
+
+    _banks: dict = {}
+
+    def __init__(self, generator: TerrainGenerator, split: str):
+        size = generator.split_size(split)
+        self.generator = generator
+        self.split = split
+        self.size = size
+        #: Most knots a terrain of this generator can have (Xf / shortest spacing + 2).
+        self.max_knots = int(generator.length_ft[1] // generator.knot_spacing_ft[0]) + 2
+        self.knots_ft = np.zeros((size, self.max_knots))
+        self.coeffs = np.zeros((size, self.max_knots - 1, 4))
+        self.n_knots = np.zeros(size, np.int64)
+        self.length_ft = np.zeros(size)
+        self.ground_start_ft = np.zeros(size)
+        self.ground_end_ft = np.zeros(size)
+        self.highest_ground_ft = np.zeros(size)
+        self.filled = np.zeros(size, bool)
+
+    @classmethod
+    def of(cls, generator: TerrainGenerator, split: str) -> TerrainBank:
+        """The process's bank of ``split`` for ``generator`` (from the disk cache if there, else
+        empty, filled on use)."""
+        key = (generator, split)
+        bank = cls._banks.get(key)
+        if bank is None:
+            bank = cls._banks[key] = cls(generator, split)
+            bank._load_cache()
+        return bank
+
+    def cache_path(self):
+        """The disk cache file of this bank, or None when the cache is off."""
+        import pathlib
+        import sys
+
+        root = os.environ.get("TFENV_CACHE_DIR")
+        if root is not None and root.strip().lower() in ("", "0", "off", "none"):
+            return None
+        if root is None:
+            base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+            root = os.path.join(base, "tfenv")
+        import scipy
+
+        digest = hashlib.sha256()
+        source = pathlib.Path(sys.modules[__name__].__file__).read_bytes()
+        for part in (repr(self.generator).encode(), self.split.encode(), str(GENERATOR_VERSION).encode(),
+                     np.__version__.encode(), scipy.__version__.encode(), source):
+            digest.update(part)
+            digest.update(b"\0")
+        return pathlib.Path(root) / f"terrain_bank_{self.split}_{digest.hexdigest()[:20]}.npz"
+
+    def _load_cache(self) -> None:
+        path = self.cache_path()
+        if path is None or not path.is_file():
+            return
+        try:
+            with np.load(path) as data:
+                arrays = {name: data[name] for name in self._FIELDS}
+        except Exception as exc:  # a corrupt or foreign file: build anew
+            import warnings
+
+            warnings.warn(f"ignoring the terrain bank cache {path}: {exc}", stacklevel=3)
+            return
+        if any(arrays[name].shape != getattr(self, name).shape for name in self._FIELDS):
+            return
+        for name in self._FIELDS:
+            getattr(self, name)[...] = arrays[name]
+        self.filled[:] = True
+
+    def _save_cache(self) -> None:
+        path = self.cache_path()
+        if path is None or path.is_file():
+            return
+        import tempfile
+
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
+            with os.fdopen(fd, "wb") as handle:
+                np.savez(handle, **{name: getattr(self, name) for name in self._FIELDS})
+            os.replace(tmp, path)
+        except OSError:  # a read-only or full disk: the bank still works, only slower next time
+            try:
+                os.unlink(tmp)
+            except (OSError, UnboundLocalError):
+                pass
+
+    def _pack(self, index: int) -> None:
+        terrain = self.generator.sample(self.split, index)
+        ta = terrain.arrays()
+        m = ta.knots_ft.shape[0]
+        if m > self.max_knots:  # cannot happen with the generator's spacing rule; guard anyway
+            raise RuntimeError(f"terrain {terrain.name} has {m} knots, more than {self.max_knots}")
+        self.knots_ft[index, :m] = ta.knots_ft
+        self.coeffs[index, :m - 1] = ta.coeffs
+        self.n_knots[index] = m
+        self.length_ft[index] = terrain.length_ft
+        self.ground_start_ft[index] = terrain.ground(0.0)
+        self.ground_end_ft[index] = terrain.ground(terrain.length_ft)
+        self.highest_ground_ft[index] = terrain.highest_ground_ft
+        self.filled[index] = True
+
+    def ensure(self, indices) -> None:
+        """Generate and pack the rows of ``indices`` that are not packed yet."""
+        indices = np.asarray(indices, np.int64)
+        missing = indices[~self.filled[indices]]
+        if missing.size:
+            for index in np.unique(missing):
+                self._pack(int(index))
+            if self.filled.all():
+                self._save_cache()
+
+    def fill(self, progress: bool = True) -> TerrainBank:
+        """Pack every terrain of the split (~1-2 ms each; a progress bar on a terminal)."""
+        missing = np.flatnonzero(~self.filled)
+        if missing.size:
+            import sys
+
+            from tqdm.auto import tqdm
+
+            bar = tqdm(missing, desc=f"terrain bank {self.split}", unit="terrain",
+                       disable=not (progress and sys.stderr.isatty()))
+            for index in bar:
+                self._pack(int(index))
+            self._save_cache()
+        return self
+
+
+# --------------------------------------------------------------------------------------------
+# Difficulty
+# --------------------------------------------------------------------------------------------
+
+#: Relief [ft] at which the relief part of the difficulty score reaches 1.
+RELIEF_REFERENCE_FT = 2000.0
+
+
+@dataclasses.dataclass(frozen=True)
+class TerrainDifficulty:
+    """How hard a terrain is to follow (:func:`terrain_difficulty`).
+
+    Attributes
+    ----------
+    max_slope_ratio : float
+        max |G'| over the slope bound of :func:`flyability_bounds` [-]; above 1 the paper
+        aircraft cannot follow F exactly everywhere.
+    max_curvature_ratio : float
+        max |G''| over the curvature bound of :func:`flyability_bounds` [-].
+    relief_ft : float
+        Highest minus lowest ground [ft].
+    score : float
+        In [0, 1]: the mean of ``min(max_slope_ratio, 1)``, ``min(max_curvature_ratio, 1)``
+        and ``min(relief_ft / 2000 ft, 1)``. 0 is flat; 1 is at both flyability bounds with
+        2,000 ft of relief or more.
+    """
+
+    max_slope_ratio: float
+    max_curvature_ratio: float
+    relief_ft: float
+    score: float
+
+
+def terrain_difficulty(terrain: Terrain) -> TerrainDifficulty:
+    """The :class:`TerrainDifficulty` of ``terrain`` against the paper aircraft's bounds."""
+    slope_bound, curvature_bound = _default_bounds()
+    slope = terrain.max_slope() / slope_bound
+    curvature = terrain.max_curvature() / curvature_bound
+    grid = np.linspace(0.0, terrain.length_ft, 16 * terrain.x_ft.size + 1)
+    lowest = float(min(terrain.ground(grid).min(), terrain.ground_ft.min()))
+    relief = terrain.highest_ground_ft - lowest
+    score = (min(slope, 1.0) + min(curvature, 1.0) + min(relief / RELIEF_REFERENCE_FT, 1.0)) / 3.0
+    return TerrainDifficulty(float(slope), float(curvature), float(relief), float(score))
+
+
+@functools.lru_cache(maxsize=1)
+def _default_bounds() -> tuple[float, float]:
+    return flyability_bounds()

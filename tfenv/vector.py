@@ -34,17 +34,22 @@ the 14 per-step keys of the single environment (``x_ft``, ..., ``cost_deviation`
 masks True); ``event`` (object array of str, None elsewhere) and ``terminal_penalty`` (float64)
 appear when some sub-environment terminates, masked to those sub-environments.
 
-Truncation is the registered ``max_episode_steps`` (``gym.make_vec`` passes it as a keyword,
-as Gymnasium's ``TimeLimit`` would apply it to each single environment); ``None`` means no limit.
+Truncation is the single environment's: by default each episode's own
+:func:`tfenv.env.default_max_episode_steps` (from its terrain's Xf, the stall speed and the
+decision interval); ``gym.make_vec(..., max_episode_steps=N)`` fixes it at N; ``None`` means no
+limit.
 
 Terrains
 --------
 ``TerrainFollowRandom-v0`` draws, at every reset of sub-environment i, the terrain index from that
 sub-environment's own RNG exactly as the single environment does
-(``np_random.integers(split_size)``). Terrains differ in their number of knots, so the batch keeps
-them padded in ``(N, K)`` / ``(N, K - 1, 4)`` arrays with a per-row knot count, and grows K when a
-terrain with more knots arrives. Each vector env caches the terrains it has drawn, by index
-(:meth:`tfenv.terrain.TerrainGenerator.sample` is a pure function of split and index).
+(``np_random.integers(split_size)``). The terrains come from the process's
+:class:`tfenv.terrain.TerrainBank` of the split (padded knot and coefficient arrays, each row
+generated on first use and bit for bit ``TerrainGenerator.sample``), so a reset is an array copy:
+the batch keeps them padded in ``(N, K)`` / ``(N, K - 1, 4)`` arrays with a per-row knot count.
+``TerrainBank.of(generator, split).fill()`` packs the whole split up front (train: ~10-20 s).
+Resets without options take the scenario's start, computed for all rows at once; reset options go
+through the single environment's checks row by row.
 """
 
 from __future__ import annotations
@@ -63,9 +68,9 @@ from tfenv import stepper
 from tfenv._jit import njit
 from tfenv.cost import C_PHI
 from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, N_STATE, S_DEV, S_GAMMA, S_T, S_V, S_X, S_Y
-from tfenv.env import TerrainFollowEnv
-from tfenv.scenarios import Scenario, get_scenario
-from tfenv.terrain import Terrain, TerrainGenerator
+from tfenv.env import STEP_LIMIT_MARGIN, TerrainFollowEnv
+from tfenv.scenarios import Scenario, get_scenario, initial_height_above_reference_ft
+from tfenv.terrain import Terrain, TerrainBank, TerrainGenerator
 
 __all__ = ["TerrainFollowVectorEnv", "batch_step", "batch_step_parallel", "RESET"]
 
@@ -123,10 +128,12 @@ batch_step_parallel = njit(parallel=True, nrt=False)(_batch_step)
 
 
 class _Episode(NamedTuple):
-    """What a reset needs of one scenario: the scenario (terrain, start) and its episode vector."""
+    """What a reset needs of one scenario: the scenario (terrain, start), its episode vector and
+    its truncation limit."""
 
     scenario: Scenario
     ep: np.ndarray  # (N_EPISODE,) the episode vector
+    limit: int  # truncation limit [agent steps]; int64 max: none
 
     @property
     def terrain(self) -> Terrain:
@@ -140,9 +147,11 @@ class TerrainFollowVectorEnv(VectorEnv):
     ----------
     num_envs : int
         Number of aircraft N.
-    max_episode_steps : int or None
-        Truncation after this many steps of an episode (``gym.make_vec`` passes the registered
-        4000); None: no limit.
+    max_episode_steps : int, None or "auto"
+        Truncation after this many steps of an episode (``gym.make_vec(...,
+        max_episode_steps=N)`` passes it); "auto" (default): the single environment's
+        ``step_limit`` keyword, by default each episode's
+        :func:`tfenv.env.default_max_episode_steps`; None: no limit.
     autoreset_mode : AutoresetMode or str
         ``NEXT_STEP`` (default, as ``SyncVectorEnv``) or ``DISABLED``.
     parallel : bool
@@ -162,15 +171,11 @@ class TerrainFollowVectorEnv(VectorEnv):
     truncations bool.
     """
 
-    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None | str = "auto",
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                  parallel: bool = False, **kwargs):
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if max_episode_steps is not None and (int(max_episode_steps) != max_episode_steps
-                                              or max_episode_steps < 1):
-            raise ValueError("max_episode_steps must be a positive integer or None, "
-                             f"got {max_episode_steps!r}")
         mode = AutoresetMode(autoreset_mode)
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED):
             raise ValueError(f"autoreset_mode must be NEXT_STEP or DISABLED, got {mode}")
@@ -179,10 +184,17 @@ class TerrainFollowVectorEnv(VectorEnv):
                              "render a single TerrainFollowEnv")
         # One single environment, never stepped: it validates the keyword arguments and owns the
         # scenario set-up (episode vector, ceiling) that every row copies.
+        if not (isinstance(max_episode_steps, str) and max_episode_steps == "auto"):
+            if "step_limit" in kwargs and kwargs["step_limit"] != max_episode_steps:
+                raise ValueError(f"give max_episode_steps ({max_episode_steps!r}) or step_limit "
+                                 f"({kwargs['step_limit']!r}), not both")
+            kwargs["step_limit"] = max_episode_steps  # validated by TerrainFollowEnv
         self._template = TerrainFollowEnv(**kwargs)
         t = self._template
         self.num_envs = n = int(num_envs)
-        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        #: The setting: an int, None (no limit) or "auto" (per episode).
+        self.max_episode_steps = t._step_limit_setting
+        self.decision_interval_s = t.decision_interval_s
         self.autoreset_mode = mode
         self.parallel = bool(parallel)
         self._kernel = batch_step_parallel if self.parallel else batch_step
@@ -220,6 +232,8 @@ class TerrainFollowVectorEnv(VectorEnv):
         self._episodes: list[_Episode | None] = [None] * n
         self._cache: dict[int, _Episode] = {}
         self._elapsed = np.zeros(n, np.int64)
+        no_limit = np.iinfo(np.int64).max
+        self._limits = np.full(n, no_limit, np.int64)  # per-row truncation limit
         self._terminations = np.zeros(n, bool)
         self._truncations = np.zeros(n, bool)
         self._autoreset = np.zeros(n, bool)
@@ -227,7 +241,22 @@ class TerrainFollowVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._seeds: list[int | None] = [None] * n
         self._no_actions = np.zeros((n, 2))
-        if not self.random_terrain:
+        # The scenario's start, the same for every terrain (see _default_start).
+        sc = t.scenario
+        self._start_v0 = sc.initial_mach * self._a0  # as TerrainFollowEnv.reset
+        self._start_gamma0 = math.radians(float(sc.initial_flight_path_deg))
+        self._fixed_start: tuple[float, float, float, float, float] | None = None
+        self._start_checked = False
+        if self.random_terrain:
+            gen: TerrainGenerator = t.terrain_generator
+            self._bank = TerrainBank.of(gen, t.split)
+            self._terrain_index = np.full(n, -1, np.int64)
+            self._knots = np.zeros((n, self._bank.max_knots))
+            self._coeffs = np.zeros((n, self._bank.max_knots - 1, 4))
+            self._bank_clearance = float(gen.clearance_ft if t.clearance_ft is None else t.clearance_ft)
+            self._start_offset = initial_height_above_reference_ft(t.scenario_name)
+            self._ep_base = setup.ep.copy()  # the terrain's columns are overwritten per row
+        else:
             episode = self._episode_of(t.scenario)
             for i in range(n):
                 self._load(i, episode)
@@ -235,18 +264,8 @@ class TerrainFollowVectorEnv(VectorEnv):
     # ------------------------------------------------------------------ set-up
     def _episode_of(self, scenario) -> _Episode:
         setup = self._template.episode_setup(scenario)
-        return _Episode(setup.scenario, setup.ep)
-
-    def _random_episode(self, rng: np.random.Generator) -> _Episode:
-        t = self._template
-        gen: TerrainGenerator = t.terrain_generator
-        index = int(rng.integers(gen.split_size(t.split)))  # as TerrainFollowEnv.reset
-        episode = self._cache.get(index)
-        if episode is None:
-            scenario = get_scenario(t.scenario_name, terrain=gen.sample(t.split, index),
-                                    clearance_ft=t.clearance_ft)
-            episode = self._cache[index] = self._episode_of(scenario)
-        return episode
+        limit = self._template.episode_step_limit(float(setup.ep[stepper.E_XF]))
+        return _Episode(setup.scenario, setup.ep, np.iinfo(np.int64).max if limit is None else limit)
 
     def _load(self, i: int, episode: _Episode) -> None:
         """Put an episode's terrain and conditions into row i."""
@@ -264,6 +283,7 @@ class TerrainFollowVectorEnv(VectorEnv):
         self._n_knots[i] = m
         self._clearance[i] = ta.clearance_ft
         self._ep[i] = episode.ep
+        self._limits[i] = episode.limit
         self._episodes[i] = episode
 
     def _prepare_initial(self, i: int, episode: _Episode, options: dict | None) -> None:
@@ -291,13 +311,88 @@ class TerrainFollowVectorEnv(VectorEnv):
 
     def _begin_episodes(self, rows: Sequence[int] | np.ndarray, options: dict | None) -> None:
         """Draw the terrain (random terrain) and set the initial state of the rows to reset."""
-        for i in rows:
-            i = int(i)
-            if self.random_terrain:
+        rows = np.asarray(rows, np.int64)
+        if self.random_terrain:
+            size = self._bank.size
+            indices = np.empty(rows.size, np.int64)
+            for j, i in enumerate(rows.tolist()):
                 if self._rngs[i] is None:
                     self._rngs[i], self._seeds[i] = seeding.np_random()
-                self._load(i, self._random_episode(self._rngs[i]))
-            self._prepare_initial(i, self._episodes[i], options)
+                indices[j] = self._rngs[i].integers(size)  # as TerrainFollowEnv.reset
+            self._load_bank_rows(rows, indices)
+        if options:
+            for i in rows.tolist():
+                self._prepare_initial(i, self._episode_of_row(i), options)
+        else:
+            self._default_start(rows)
+
+    def _load_bank_rows(self, rows: np.ndarray, indices: np.ndarray) -> None:
+        """Put the bank's terrains ``indices`` and their episode vectors into ``rows``."""
+        bank = self._bank
+        bank.ensure(indices)
+        t = self._template
+        self._knots[rows] = bank.knots_ft[indices]
+        self._coeffs[rows] = bank.coeffs[indices]
+        self._n_knots[rows] = bank.n_knots[indices]
+        self._clearance[rows] = self._bank_clearance
+        xf = bank.length_ft[indices]
+        ep = np.repeat(self._ep_base[None, :], rows.size, axis=0)
+        # the values of TerrainFollowEnv.episode_setup for these terrains, in the same float64 ops
+        ep[:, stepper.E_XF] = xf
+        ep[:, stepper.E_YF] = bank.ground_end_ft[indices] + self._bank_clearance
+        if t._ceiling_ft is None:
+            ep[:, stepper.E_CEILING] = bank.highest_ground_ft[indices] + 5000.0
+        self._ep[rows] = ep
+        setting = t._step_limit_setting
+        if isinstance(setting, str):  # "auto": per terrain, as default_max_episode_steps
+            stall = t.stall_mach * t.aircraft.speed_of_sound_fps
+            self._limits[rows] = np.ceil(STEP_LIMIT_MARGIN * xf / stall / t.decision_interval_s)
+        else:
+            self._limits[rows] = np.iinfo(np.int64).max if setting is None else int(setting)
+        self._terrain_index[rows] = indices
+
+    def _episode_of_row(self, i: int) -> _Episode:
+        """The episode of row i (for the per-row checks of reset options)."""
+        if not self.random_terrain:
+            return self._episodes[i]
+        index = int(self._terrain_index[i])
+        episode = self._cache.get(index)
+        if episode is None:
+            t = self._template
+            scenario = get_scenario(t.scenario_name, clearance_ft=t.clearance_ft,
+                                    terrain=t.terrain_generator.sample(t.split, index))
+            episode = self._cache[index] = self._episode_of(scenario)
+        return episode
+
+    def _default_start(self, rows: np.ndarray) -> None:
+        """The scenario's start (no reset options) for ``rows``, all at once."""
+        if self.random_terrain:
+            ground0 = self._bank.ground_start_ft[self._terrain_index[rows]]
+            # get_scenario's y0 = float(terrain.reference(0.0)) + offset, in the same float64 ops
+            y0 = (ground0 + self._bank_clearance) + self._start_offset
+            if not self._start_checked:  # the speed and angle checks, terrain-independent
+                self._prepare_initial(int(rows[0]), self._episode_of_row(int(rows[0])), {})
+                self._start_checked = True
+            if not np.all((ground0 <= y0) & (y0 < self._ep[rows, stepper.E_CEILING])):
+                for i in rows.tolist():  # raises the single environment's error
+                    self._prepare_initial(i, self._episode_of_row(i), {})
+            self._x0[rows] = 0.0
+            self._y0[rows] = y0
+            self._v0[rows] = self._start_v0
+            self._gamma0[rows] = self._start_gamma0
+            self._ground0[rows] = ground0
+            return
+        if self._fixed_start is None:
+            episode = self._episodes[0]
+            x0, y0, mach0, gamma0_deg, ground0 = self._template._check_start(
+                episode.scenario, episode.terrain, {}, float(episode.ep[stepper.E_CEILING]))
+            self._fixed_start = (x0, y0, mach0 * self._a0, math.radians(gamma0_deg), ground0)
+        x0, y0, v0, gamma0, ground0 = self._fixed_start
+        self._x0[rows] = x0
+        self._y0[rows] = y0
+        self._v0[rows] = v0
+        self._gamma0[rows] = gamma0
+        self._ground0[rows] = ground0
 
     def _run(self, actions: np.ndarray, mode: np.ndarray) -> None:
         self._kernel(self._ac, self._cp, self._knots, self._coeffs, self._n_knots, self._clearance,
@@ -392,10 +487,7 @@ class TerrainFollowVectorEnv(VectorEnv):
         terminations = events > EVENT_NONE
         self._elapsed += 1
         self._elapsed[resetting] = 0
-        if self.max_episode_steps is None:
-            truncations = np.zeros(self.num_envs, bool)
-        else:
-            truncations = stepping & (self._elapsed >= self.max_episode_steps)
+        truncations = stepping & (self._elapsed >= self._limits)
         self._terminations = terminations
         self._truncations = truncations
         self._autoreset = terminations | truncations
@@ -458,8 +550,18 @@ class TerrainFollowVectorEnv(VectorEnv):
 
     @property
     def terrains(self) -> tuple[Terrain | None, ...]:
-        """The terrain each sub-environment flies now."""
-        return tuple(None if e is None else e.terrain for e in self._episodes)
+        """The terrain each sub-environment flies now (None before its first reset)."""
+        if not self.random_terrain:
+            return tuple(None if e is None else e.terrain for e in self._episodes)
+        t = self._template
+        terrains = []
+        for index in self._terrain_index.tolist():
+            if index < 0:
+                terrains.append(None)
+                continue
+            terrain = t.terrain_generator.sample(t.split, index)
+            terrains.append(terrain if t.clearance_ft is None else terrain.with_clearance(t.clearance_ft))
+        return tuple(terrains)
 
     def close_extras(self, **kwargs: Any) -> None:
         self._template.close()
