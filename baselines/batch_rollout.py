@@ -28,9 +28,18 @@ def _vector_env(scenarios, env_kwargs: dict):
     if limit is not None:
         env_kwargs = {"max_episode_steps": limit} | env_kwargs
     venv = TerrainFollowVectorEnv(num_envs=len(scenarios), **env_kwargs)
+    # tfenv's vector env flies one scenario on every row of a fixed terrain; here row i flies
+    # scenarios[i] with the env's own settings (its template's episode set-up), started as the
+    # single env starts it (the vector env's shared default start assumes one scenario).
+    # tests/test_evaluate_tracks.py checks the flights against single envs bit for bit.
     for i, scenario in enumerate(scenarios):
-        # Row i flies `scenario` with the env's own settings (its template's episode set-up).
         venv._load(i, venv._episode_of(scenario))
+
+    def own_start(rows):
+        for i in np.asarray(rows).tolist():
+            venv._prepare_initial(i, venv._episodes[i], {})
+
+    venv._default_start = own_start
     return venv
 
 

@@ -34,7 +34,9 @@ def test_smoke_evaluate_on_three_test_terrains(smoke):
         assert r["status"] == "ok", r.get("error")
         assert r["track"] == ("paper" if r["scenario"].startswith("paper") else "test")
         assert r["decision_interval_s"] == pytest.approx(0.1)
-        assert "difficulty" in r and r["optimum_source"] in ("shipped", "solved")
+        assert r["optimum_source"] in ("shipped", "solved")
+        if r["track"] == "test":
+            assert 0.0 <= r["difficulty"] <= 1.0
         assert r["optimal_cost"] > 0
         priced = r["cost"] + r["terminal_penalty"]
         assert r["normalized_score"] == pytest.approx(r["optimal_cost"] / priced if r["arrived"] else 0.0)
@@ -157,9 +159,20 @@ def test_a_run_is_identified_by_its_directory(tmp_path, monkeypatch):
     assert len(list((tmp_path / "traj").glob("*.npz"))) == 9
 
 
-def test_a_run_flies_and_shows_its_own_decision_interval(tmp_path):
+def test_a_run_flies_and_shows_its_own_decision_interval(tmp_path, monkeypatch):
+    from baselines import train
+    from baselines.classical import ClassicalController
+
+    monkeypatch.setattr(train, "load_run_policy", lambda run_dir, env=None: ClassicalController())
     plain = _fake_run(tmp_path, "ppo-none-seed0")
     slow = _fake_run(tmp_path, "ppo-none-dt0.5-seed0", interval=0.5)
+    records = ev.evaluate([], [plain, slow], tracks="paper")
+    flown = {(r["run"], r["scenario"]): r for r in records}
+    for case in ("paper-1", "paper-3"):
+        a, b = flown[(str(plain), case)], flown[(str(slow), case)]
+        assert a["status"] == b["status"] == "ok", b.get("error")
+        assert (a["decision_interval_s"], b["decision_interval_s"]) == (pytest.approx(0.1), 0.5)
+        assert b["steps"] < a["steps"] / 4  # five physics steps per decision
     assert ev.run_env_kwargs(slow)["decision_interval_s"] == 0.5
     assert "decision_interval_s" not in ev.run_env_kwargs(plain)
     entries = {e.source: e for e in ev.policy_entries([], [plain, slow])}
