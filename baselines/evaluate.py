@@ -252,7 +252,8 @@ def optimal_solution(env, cache_dir=None):
                 result = None
     if result is None:
         result = optimal.solve(base.scenario, objective="tf", phi=float(cm.phi),
-                               length_scale_ft=float(cm.length_scale_ft))
+                               length_scale_ft=float(cm.length_scale_ft), terminal="env",
+                               cost_model=cm)
         if stem is not None and getattr(result, "success", False):
             stem.parent.mkdir(parents=True, exist_ok=True)
             result.save(str(stem))
@@ -274,24 +275,28 @@ def priced_cost(result) -> float:
 
 
 def shipped_optimum(terrain_id: str):
-    """The package's shipped optimum of ``terrain_id``; None where none is shipped.
+    """The package's shipped optimum of ``terrain_id``; None where none is shipped or usable.
 
-    Raises
-    ------
-    UserError
-        The shipped table is stale (``optimal.optima.StaleOptimaError``: it names the command
-        that regenerates it).
+    A shipped table that does not match the installed code (``optimal.optima.StaleOptimaError``)
+    is not scored against: a warning names the command that regenerates it, and J* is solved
+    instead (cached, correct, slower).
     """
     try:
         from optimal import optima
     except ImportError:
         return None
-    if terrain_id not in set(optima.shipped_ids()):
-        return None
     try:
+        if terrain_id not in set(optima.shipped_ids()):
+            return None
         return optima.shipped_optimum(terrain_id)
-    except ValueError as exc:  # StaleOptimaError is a ValueError
-        raise UserError(str(exc)) from None
+    except optima.StaleOptimaError as exc:
+        if str(exc) not in _STALE_WARNED:
+            _STALE_WARNED.add(str(exc))
+            print(f"warning: {exc}; solving J* instead", file=sys.stderr)
+        return None
+
+
+_STALE_WARNED: set[str] = set()
 
 
 def optimum_terminal(result) -> str:
@@ -468,8 +473,6 @@ def _optima(cases, envs, cache_dir, defaults: bool) -> dict:
             result, source = optimum_for(case, env, cache_dir, defaults)
             out[case.scenario] = (result, source, priced_cost(result))
         except UserError as exc:
-            if "stale" in str(exc).lower():
-                raise
             out[case.scenario] = (None, str(exc), None)
         except Exception as exc:  # reported through the records of that scenario
             out[case.scenario] = (None, f"{type(exc).__name__}: {exc}", None)

@@ -100,7 +100,7 @@ def test_yardstick_defects_are_flagged_above_one_plus_eps():
     assert not inside["yardstick_defect"] and inside["normalized_score"] > 1
 
 
-def test_priced_cost_and_shipped_optimum_adapters(monkeypatch):
+def test_priced_cost_and_shipped_optimum_adapters(monkeypatch, capsys):
     new = types.SimpleNamespace(cost=30.0, terminal_penalty=0.5, priced_cost=30.5)
     old = types.SimpleNamespace(cost=30.0)
     assert ev.priced_cost(new) == 30.5 and ev.priced_cost(old) == 30.0
@@ -123,11 +123,13 @@ def test_priced_cost_and_shipped_optimum_adapters(monkeypatch):
     assert (result, source) == (new, "shipped")
 
     def stale(i):
-        raise StaleOptimaError("shipped optima are stale; regenerate: tfbench optima --split test")
+        raise StaleOptimaError("the shipped optima were solved with other sources; "
+                               "regenerate them with `tfbench optima --ship`")
 
+    fake.StaleOptimaError = StaleOptimaError
     fake.shipped_optimum = stale
-    with pytest.raises(UserError, match="tfbench optima"):
-        ev.shipped_optimum("test-0000")
+    assert ev.shipped_optimum("test-0000") is None  # not scored against: solved instead
+    assert "tfbench optima --ship" in capsys.readouterr().err
 
 
 def _fake_run(root, name, seed=0, interval=None):
