@@ -172,7 +172,7 @@ def iqm_intervals(ok_records, reps: int = REPS, seed: int = 0, task_bootstrap: b
     matrices = score_matrices(ok_records, 1 if task_bootstrap else 2)
     if not matrices:
         return None
-    taus = np.linspace(0.0, 1.05, 106)
+    taus = np.linspace(0.0, 1.05, 1051)
     try:
         from rliable import library as rly
         from rliable import metrics as rmetrics
@@ -517,8 +517,12 @@ def _rliable_figure(result, score_name: str, path: Path, what: str) -> Path:
         ax_prof.plot(taus, profiles[policy], color=f"C{i % 10}", label=policy)
     ax_iqm.set_yticks(range(len(policies)), policies)
     ax_iqm.set_xlabel(f"IQM of {score_name} (95% CI)")
+    # zoom onto the scores that arrived: the interesting part lies just below 1
+    arrived = [taus[np.argmax(profiles[p] < profiles[p][0])] for p in policies if profiles[p][0] > 0]
+    low = max(0.0, min(arrived, default=0.0) - 0.05)
+    ax_prof.set_xlim(low, taus[-1])
     ax_prof.set_xlabel(f"score threshold tau ({score_name})")
-    ax_prof.set_ylabel(f"fraction of {what} with score > tau")
+    ax_prof.set_ylabel(f"fraction of {what} > tau")
     ax_prof.legend(fontsize=8)
     figure.tight_layout()
     return _save(figure, path)
