@@ -320,8 +320,8 @@ def reading(rows, ok, gap_rows=()) -> str:
         if best["worst"] is not None:
             parts.append(f"Its worst terrain is {best['worst'][0]} ({best['worst'][1]:.3f}).")
     else:
-        top = ranked[0]
-        parts.append(f"Scored against the exact optimum {where}, {top['policy']} leads with an IQM "
+        top = by.get("classical") or ranked[0]
+        parts.append(f"Scored against the exact optimum {where}, {top['policy']} reaches an IQM "
                      f"of {_ci_text(top[key], top.get(track + '_ci'))}; no learned policy was evaluated.")
     if "optimal" in by:
         parts.append(f"The optimum re-flown in the environment scores {by['optimal'][key]:.3f}, "
@@ -593,8 +593,9 @@ def build_report(eval_dir, out_dir=None, runs=(), title: str = "tfenv benchmark 
     flights += sorted({r["scenario"] for r in _track(ok, "paper")})
     overlays = attempt("flight figures", _flight_figures, eval_dir, ok, flights, fig_dir) or []
     if overlays:
-        md += ["## Flights", "", (f"The hardest test terrain, {hardest[0]} ({hardest[1]}), beside the "
-                                 "paper cases; the first seed of each policy (random left out)."
+        beside = " beside the paper cases" if len(flights) > 1 else ""
+        md += ["## Flights", "", (f"The hardest test terrain, {hardest[0]} ({hardest[1]}){beside}; "
+                                 "the first seed of each policy (random left out)."
                                  if hardest else "The paper cases; the first seed of each policy."),
                "", "<!-- grid -->"]
         md += [f"![Flight: {s}](figures/{p.name})" for s, p in overlays] + ["<!-- /grid -->", ""]
