@@ -28,7 +28,20 @@ import numpy as np
 import optimal
 import tfenv
 
-#: name -> solve() keyword arguments
+def _resampled(points: int):
+    """paper-1 on the paper terrain resampled to ``points`` CSV points (issue 12 item 4)."""
+    def make():
+        from tfenv.scenarios import get_scenario
+        from tfenv.terrain import Terrain
+
+        terrain = get_scenario("paper-1").terrain
+        x = np.linspace(0.0, terrain.length_ft, points)
+        return get_scenario("paper-1", terrain=Terrain(x, terrain.ground(x),
+                                                       clearance_ft=terrain.clearance_ft))
+    return make
+
+
+#: name -> solve() keyword arguments (a callable scenario is built once, untimed)
 CASES = {
     "paper-1/tf": dict(scenario="paper-1", objective="tf", length_scale_ft=1.0),
     "paper-1/tf/ell=30": dict(scenario="paper-1", objective="tf", length_scale_ft=30.0),
@@ -40,6 +53,10 @@ CASES = {
     "paper-1/ptf": dict(scenario="paper-1", objective="ptf", length_scale_ft=1.0),
     "paper-1/min-time": dict(scenario="paper-1", objective="min-time"),
     "paper-3/min-time": dict(scenario="paper-3", objective="min-time"),
+    # the node grid follows the terrain's shape, not the CSV's resolution (optimal.spline.shape_knots)
+    "paper-1/tf/ell=30/csv-13": dict(scenario=_resampled(13), objective="tf"),
+    "paper-1/tf/ell=30/csv-2000": dict(scenario=_resampled(2000), objective="tf"),
+    "paper-1/tf/ell=30/csv-100000": dict(scenario=_resampled(100_000), objective="tf"),
 }
 
 
@@ -102,7 +119,9 @@ def main(argv=None) -> int:
     print("| case | median solve time (s) | min-max (s) | iterations | J (s) | t_f (s) | success |")
     print("|---|---|---|---|---|---|---|")
     for name in names:
-        kwargs = CASES[name]
+        kwargs = dict(CASES[name])
+        if callable(kwargs["scenario"]):
+            kwargs["scenario"] = kwargs["scenario"]()
         optimal.solve(**kwargs)  # warm-up: compilation / cache load
         times, iterations = [], []
         result = None

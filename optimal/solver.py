@@ -54,7 +54,8 @@ from optimal.inverse_dynamics import (
     integration_grid,
 )
 from optimal.result import OptimalResult
-from optimal.spline import END_SLOPE_LENGTH_FT, DeviationSpline, node_grid
+from optimal.spline import (END_SLOPE_LENGTH_FT, SHAPE_TOLERANCE_FT, DeviationSpline, node_grid,
+                            shape_knots)
 from tfenv.aircraft import aero_forces
 from tfenv.cost import CostModel, terminal_penalty, validate_length_scale, validate_phi
 from tfenv.scenarios import Scenario, get_scenario
@@ -586,6 +587,7 @@ def solve(
     chattering: bool | None = None,
     terminal: str = "env",
     cost_model: CostModel | None = None,
+    shape_tolerance_ft: float = SHAPE_TOLERANCE_FT,
 ) -> OptimalResult:
     """The optimal trajectory of a scenario by inverse dynamics and SQP (SPEC section 7).
 
@@ -606,8 +608,13 @@ def solve(
     throttle : {"auto", "piecewise-linear", "bang-bang"}
         Throttle parametrization (module docstring).
     node_subdivisions : int
-        Altitude spline intervals per terrain interval (nodes at the terrain knots and evenly
-        between them). Default 2.
+        Altitude spline intervals per interval of the terrain's shape knots (nodes at those
+        knots and evenly between them). Default 2.
+    shape_tolerance_ft : float
+        The shape knots (:func:`optimal.spline.shape_knots`): the fewest terrain knots whose
+        clamped spline reproduces the ground within this many feet [ft]. The node grid then
+        follows the terrain's shape, not its CSV's resolution (the paper and generated terrains
+        keep every knot). Default 1 ft.
     departure_nodes : int
         Altitude nodes, evenly spaced, in the departure zone [0, :func:`departure_zone_ft`]
         when the start is off F (y0 != F(0)): there the optimum closes the gap with alpha at
@@ -665,7 +672,8 @@ def solve(
         raise ValueError(f"cost_model must be a tfenv.cost.CostModel, got {type(cost_model).__name__}")
     pricing = dataclasses.replace(cost_model or CostModel(), phi=phi_eff, length_scale_ft=ell)
     zone = departure_zone_ft(sc) if departure_nodes else 0.0
-    nodes = node_grid(sc.terrain.x_ft, node_subdivisions, zone, int(departure_nodes))
+    knots = shape_knots(sc.terrain, shape_tolerance_ft)
+    nodes = node_grid(knots, node_subdivisions, zone, int(departure_nodes))
     fine_step = zone / max(int(departure_nodes), 1) / _DEPARTURE_STEP_PER_NODE if zone else None
     min_time = objective == "min-time"
     dev_scale = 100.0 if min_time else min(ell, 100.0)

@@ -27,12 +27,68 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-__all__ = ["DeviationSpline", "node_grid", "END_SLOPE_LENGTH_FT"]
+__all__ = ["DeviationSpline", "node_grid", "shape_knots", "END_SLOPE_LENGTH_FT", "SHAPE_TOLERANCE_FT"]
 
 #: Length [ft] by which the end-slope parameter of a free end is scaled to feet (1 deg of
 #: flight-path angle, the environment's tolerance, is ~17 ft): the parameter is comparable with
 #: the node values in the optimizer's units.
 END_SLOPE_LENGTH_FT = 1000.0
+
+
+#: Default of :func:`shape_knots`: the largest |G_sub(x) - G(x)| [ft] of the clamped spline
+#: G_sub through the kept knots, at every terrain knot and segment midpoint.
+SHAPE_TOLERANCE_FT = 1.0
+
+
+def shape_knots(terrain, tolerance_ft: float = SHAPE_TOLERANCE_FT) -> np.ndarray:
+    """The terrain knots that carry its shape: as few as reproduce G within ``tolerance_ft``.
+
+    The altitude nodes of :func:`optimal.solve` are built on these instead of on every knot of
+    the terrain, so their number follows the terrain's shape, not the resolution of its CSV
+    (issue 12: a 1e5-point resampling of the paper terrain asked for 1.16 TiB). Greedy
+    refinement: start from the two ends; in every interval of the kept knots where the clamped
+    spline through them (the terrain's own end slopes) misses G by more than the tolerance at a
+    terrain knot or segment midpoint, keep the knot of the largest miss; repeat until none
+    misses. Each round costs O(N) for N terrain knots, and rounds add a knot per interval, so
+    the cost is O(N log K) for K kept knots. A terrain that needs all its knots keeps them all.
+
+    Parameters
+    ----------
+    terrain : tfenv.terrain.Terrain
+    tolerance_ft : float
+        Largest admissible miss [ft] (> 0). Default :data:`SHAPE_TOLERANCE_FT`.
+    """
+    from tfenv.terrain import clamped_spline_coeffs, evaluate_spline
+
+    if not (np.isfinite(tolerance_ft) and tolerance_ft > 0):
+        raise ValueError(f"tolerance_ft must be > 0, got {tolerance_ft!r}")
+    x = np.asarray(terrain.x_ft, dtype=float)
+    g = np.asarray(terrain.ground_ft, dtype=float)
+    if x.size <= 3:
+        return x.copy()
+    probe = np.concatenate([x, 0.5 * (x[:-1] + x[1:])])
+    target = terrain.ground(probe)
+    s0, s1 = terrain.end_slopes
+    keep = np.zeros(x.size, dtype=bool)
+    keep[[0, -1]] = True
+    while True:
+        kx = x[keep]
+        miss = np.abs(evaluate_spline(kx, clamped_spline_coeffs(kx, g[keep], s0, s1), probe)
+                      - target)
+        # the largest miss per interval of the kept knots, at a knot not yet kept
+        interval = np.clip(np.searchsorted(kx, probe, side="right") - 1, 0, kx.size - 2)
+        worst = np.zeros(kx.size - 1)
+        np.maximum.at(worst, interval, miss)
+        candidate = np.where(keep, -1.0, miss[: x.size])
+        best = np.full(kx.size - 1, -1.0)
+        np.maximum.at(best, interval[: x.size], candidate)
+        add = (worst > tolerance_ft) & (best >= 0.0)
+        if not add.any():
+            return kx
+        for k in np.nonzero(add)[0]:
+            inside = (interval[: x.size] == k) & ~keep
+            idx = np.nonzero(inside)[0]
+            keep[idx[np.argmax(miss[idx])]] = True
 
 
 def node_grid(terrain_knots_ft, subdivisions: int = 2, dense_until_ft: float = 0.0,

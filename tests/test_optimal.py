@@ -192,6 +192,28 @@ def test_policy_predict_signature(paper1_tf):
     env.close()
 
 
+# ---------------------------------------------------------------------- the node grid
+def test_node_grid_follows_the_shape_not_the_csv_resolution():
+    # issue 12 item 4: the nodes were every CSV point (2,000 points: > 150 s at 6.9 GB; 1e5: a
+    # 1.16 TiB request). The shape knots keep a bounded set; J agrees with the 13-point terrain.
+    from optimal.spline import shape_knots
+
+    sc = get_scenario("paper-1")
+    terrain = sc.terrain
+    assert np.array_equal(shape_knots(terrain), terrain.x_ft)  # a coarse terrain keeps every knot
+    x = np.linspace(0.0, terrain.length_ft, 2_000)
+    fine = Terrain(x, terrain.ground(x), clearance_ft=terrain.clearance_ft)
+    knots = shape_knots(fine)
+    assert 13 <= knots.size <= 60
+    approx = Terrain(knots, fine.ground(knots), clearance_ft=terrain.clearance_ft)
+    assert np.abs(approx.ground(x) - fine.ground(x)).max() <= optimal.spline.SHAPE_TOLERANCE_FT
+    coarse = optimal.solve(sc, verify=False)
+    resampled = optimal.solve(get_scenario("paper-1", terrain=fine), verify=False)
+    assert resampled.success, resampled.message
+    assert resampled.n_altitude_nodes <= 2 * knots.size + 1
+    assert resampled.priced_cost == pytest.approx(coarse.priced_cost, rel=1e-3)
+
+
 # ---------------------------------------------------------------------- bad input
 def test_unreachable_terminal_speed():
     sc = get_scenario("paper-1").replace(final_speed_fps=2400.0)
