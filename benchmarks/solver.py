@@ -28,6 +28,7 @@ import numpy as np
 import optimal
 import tfenv
 
+
 def _resampled(points: int):
     """paper-1 on the paper terrain resampled to ``points`` CSV points (issue 12 item 4)."""
     def make():

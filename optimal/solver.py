@@ -54,8 +54,7 @@ from optimal.inverse_dynamics import (
     integration_grid,
 )
 from optimal.result import OptimalResult
-from optimal.spline import (END_SLOPE_LENGTH_FT, SHAPE_TOLERANCE_FT, DeviationSpline, node_grid,
-                            shape_knots)
+from optimal.spline import END_SLOPE_LENGTH_FT, SHAPE_TOLERANCE_FT, DeviationSpline, node_grid, shape_knots
 from tfenv.aircraft import aero_forces
 from tfenv.cost import CostModel, terminal_penalty, validate_length_scale, validate_phi
 from tfenv.scenarios import Scenario, get_scenario
