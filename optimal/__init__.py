@@ -21,8 +21,12 @@ __all__ = ["solve", "OptimalResult", "load_result", "OptimalPolicy", "OBJECTIVES
 #: Largest J*/(J + penalty) above 1 that the re-flight's integration and interpolation error
 #: explains [-]: an episode scoring above 1 + SCORE_TOLERANCE is a defect of the yardstick (a
 #: local optimum, a terminal set that differs from the environment's), never a result.
-#: Provisional value; replaced by the measured re-flight error (benchmarks/solver_procedural.py).
-SCORE_TOLERANCE = 1e-3
+#: Measured: ``python benchmarks/solver.py --reflight 20`` (OptimalPolicy flown in
+#: TerrainFollow-v0 against ``priced_cost``, terminal="env") and ``tfbench evaluate --policies
+#: optimal --scenarios test --n-test 20``: the re-flight beat J* by at most 4.8e-5 (paper-2;
+#: never on the test terrains), and the open-loop re-simulation at 0.01 s
+#: (``verification["cost_gap"]``) agrees with J to ~1e-6; 1e-4 is twice the largest measured.
+SCORE_TOLERANCE = 1e-4
 
 
 @functools.lru_cache(maxsize=1)

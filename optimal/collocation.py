@@ -1,10 +1,15 @@
-"""Independent check of the min-time optimum: trapezoidal direct collocation of tfenv's model.
+"""Independent check of the optimum: trapezoidal direct collocation of tfenv's model.
 
 Not used by :func:`optimal.solve`. Downrange x is the independent variable (Eqs. (33)-(35)); the
 nodes carry the state (y, v, gamma) and the controls (alpha, eta); the defects are trapezoidal,
 the rates come from :func:`tfenv.dynamics.derivatives` and the load factor from
-:func:`tfenv.aircraft.aero_forces`, with y >= F(x), alpha within (44) and n in [n_min, n_max] at
-every node, and the objective t_f. SLSQP (dense), started from the TF optimum.
+:func:`tfenv.aircraft.aero_forces`, with alpha within (44) and n in [n_min, n_max] at every node.
+Objectives: ``min-time`` (t_f, y >= F(x)) or ``tf`` (J of Eq. (16) with phi and ell, trapezoidal
+in x, y >= G(x)). Terminal conditions: ``exact`` (y, v, gamma fixed at Xf) or ``env`` (free, the
+arrival priced by :func:`tfenv.cost.terminal_penalty`, as ``optimal.solve(terminal="env")``).
+SLSQP (dense), started from the TF optimum of :func:`optimal.solve` (``initial=None``) or, for an
+independent start, from ``initial="reference"``: z = F, a linear speed ramp and full throttle
+over the first 60 % of Xf.
 
 Its solution after the throttle cut alternates alpha node to node between the two g-limits
 (-3 / +9 g): the trapezoidal rule averages the lift of neighbouring nodes, so the path stays
@@ -15,6 +20,11 @@ a relaxed control on coasting arcs (:func:`optimal.inverse_dynamics.chattering_m
 
 (paper-1, 100 intervals, 300 iterations, ~12 min on 2 cores: t_f 61.08 s, one switch at 48.6 kft,
 n alternating between -3 and +9 g after it.)
+
+    python -m optimal.collocation --objective tf --terminal env --terrain 2 --intervals 60
+
+(the environment's yardstick on test terrain 2, phi 0.5, ell 30 ft; prints J + P_f next to
+``optimal.solve``'s ``priced_cost``.)
 """
 
 from __future__ import annotations
@@ -27,6 +37,7 @@ from numba import njit
 from scipy.optimize import minimize
 
 from tfenv.aircraft import aero_forces
+from tfenv.cost import CostModel, terminal_penalty
 from tfenv.dynamics import derivatives
 from tfenv.scenarios import PAPER_CASES, get_scenario
 
@@ -52,9 +63,57 @@ def _node_rates(ac, weight, z):
     return out
 
 
-def solve_collocation(scenario="paper-1", intervals=100, maxiter=300, initial=None):
-    """Min-time by trapezoidal collocation; returns a dict (t_f, x, state/control arrays, n)."""
+def _reference_start(sc, x):
+    """An initial guess that does not come from optimal.solve: z = F, full throttle, then none."""
+    a0 = sc.aircraft.speed_of_sound_fps
+    v = np.interp(x, [0.0, x[-1]], [sc.initial_speed_fps, sc.final_speed_fps])
+    return np.stack([sc.terrain.reference(x), np.maximum(v, 0.3 * a0),
+                     np.arctan(sc.terrain.reference(x, 1)), np.full(x.size, 0.03),
+                     (x < 0.6 * x[-1]).astype(float)], axis=1)
+
+
+def _terminal(sc, terminal, cost_model, phi, ell):
+    """The packed cost of the arrival's price (terminal="env"), None for "exact"."""
+    if terminal not in ("env", "exact"):
+        raise ValueError(f"terminal must be 'env' or 'exact', got {terminal!r}")
+    if terminal == "exact":
+        return None
+    import dataclasses
+
+    return dataclasses.replace(cost_model or CostModel(), phi=phi, length_scale_ft=ell).arrays()
+
+
+def _terminal_price(cp, sc, z_end):
+    """(P_f, dP_f/dz_end (5,)) of the last node (central differences of tfenv's penalty)."""
+    a0 = sc.aircraft.speed_of_sound_fps
+    gf, yf, vf = math.radians(sc.final_flight_path_deg), sc.final_altitude_ft, sc.final_speed_fps
+
+    def price(z):
+        return terminal_penalty(cp, (z[1] - vf) / a0, z[2] - gf, z[0] - yf)
+
+    grad = np.zeros(5)
+    for j, h in ((0, 1e-3), (1, 1e-3), (2, 1e-7)):
+        zp, zm = z_end.copy(), z_end.copy()
+        zp[j] += h
+        zm[j] -= h
+        grad[j] = (price(zp) - price(zm)) / (2 * h)
+    return price(z_end), grad
+
+
+def solve_collocation(scenario="paper-1", intervals=100, maxiter=300, initial=None,
+                      objective="min-time", phi=0.5, length_scale_ft=30.0, terminal="exact",
+                      cost_model=None):
+    """The optimum by trapezoidal collocation (module docstring); returns a dict.
+
+    The dict holds ``cost`` (J + P_f for ``terminal="env"``, else J), ``time_of_flight_s``, the
+    node arrays and the load factor.
+    """
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    if objective not in ("min-time", "tf"):
+        raise ValueError(f"objective must be 'min-time' or 'tf', got {objective!r}")
+    if objective == "min-time":
+        phi = 1.0
+    cp = _terminal(sc, terminal, cost_model, phi, length_scale_ft)
     ac = sc.aircraft.arrays()
     weight = sc.aircraft.weight_lb
     n_min, n_max = sc.aircraft.load_factor_min_g, sc.aircraft.load_factor_max_g
@@ -62,6 +121,7 @@ def solve_collocation(scenario="paper-1", intervals=100, maxiter=300, initial=No
     x = np.linspace(0.0, sc.final_downrange_ft, npts)
     h = x[1] - x[0]
     ref = sc.terrain.reference(x)
+    ell = float(length_scale_ft)
     nv = 5 * npts
     weights = np.full(npts, h)
     weights[[0, -1]] = h / 2
@@ -75,8 +135,18 @@ def solve_collocation(scenario="paper-1", intervals=100, maxiter=300, initial=No
             zp[:, j] += 1e-6 * _VAR_SCALE[j]
             zm[:, j] -= 1e-6 * _VAR_SCALE[j]
             jac[:, :, j] = (_node_rates(ac, weight, zp) - _node_rates(ac, weight, zm)) / 2e-6
-        obj = weights @ f0[:, 3] / _TIME_SCALE_S
-        grad = (weights[:, None] * jac[:, 3, :] / _TIME_SCALE_S).ravel()
+        # J = int (phi + (1 - phi) ((y - F) / ell)^2) dt/dx dx, Eq. (16), trapezoidal in x
+        dev = (z[:, 0] - ref) / ell
+        rate = phi + (1.0 - phi) * dev * dev
+        obj = weights @ (rate * f0[:, 3])
+        gz = weights[:, None] * rate[:, None] * jac[:, 3, :]
+        gz[:, 0] += weights * (1.0 - phi) * 2.0 * dev / ell * f0[:, 3] * _VAR_SCALE[0]
+        if cp is not None:
+            price, dprice = _terminal_price(cp, sc, z[-1])
+            obj += price
+            gz[-1] += dprice * _VAR_SCALE
+        obj /= _TIME_SCALE_S
+        grad = (gz / _TIME_SCALE_S).ravel()
         ceq = np.empty((intervals, 3))
         jeq = np.zeros((intervals, 3, nv))
         k = np.arange(intervals)
@@ -107,23 +177,30 @@ def solve_collocation(scenario="paper-1", intervals=100, maxiter=300, initial=No
     lo = np.zeros((npts, 5))
     hi = np.zeros((npts, 5))
     a0 = sc.aircraft.speed_of_sound_fps
-    lo[:, 0], hi[:, 0] = ref, ref + 3000.0  # y >= F, Eq. (17)
+    # min-time: y >= F, Eq. (17); tf: above the ground (the environment's ground strike)
+    lo[:, 0] = ref if objective == "min-time" else sc.terrain.ground(x)
+    hi[:, 0] = ref + 3000.0
     lo[:, 1], hi[:, 1] = 0.2 * a0, 2.0 * a0
     lo[:, 2], hi[:, 2] = -1.0, 1.0
     lo[:, 3], hi[:, 3] = math.radians(sc.aircraft.alpha_min_deg), math.radians(sc.aircraft.alpha_max_deg)
     lo[:, 4], hi[:, 4] = 0.0, 1.0
     lo[0, :3] = hi[0, :3] = (sc.initial_altitude_ft, sc.initial_speed_fps,
                              math.radians(sc.initial_flight_path_deg))
-    lo[-1, :3] = hi[-1, :3] = (ref[-1], sc.final_speed_fps, math.radians(sc.final_flight_path_deg))
-    if initial is None:
-        import optimal
+    if cp is None:
+        lo[-1, :3] = hi[-1, :3] = (ref[-1], sc.final_speed_fps, math.radians(sc.final_flight_path_deg))
+    if isinstance(initial, str) and initial == "reference":
+        z0 = _reference_start(sc, x)
+    else:
+        if initial is None:
+            import optimal
 
-        initial = optimal.solve(sc, "tf", length_scale_ft=1.0, verify=False)
-    a = initial.arrays
-    z0 = np.stack([np.interp(x, a["x_ft"], a["altitude_ft"]), np.interp(x, a["x_ft"], a["speed_fps"]),
-                   np.radians(np.interp(x, a["x_ft"], a["flight_path_deg"])),
-                   np.radians(np.interp(x, a["x_ft"], a["alpha_deg"])),
-                   np.interp(x, a["x_ft"], a["throttle"])], axis=1)
+            initial = optimal.solve(sc, "tf", length_scale_ft=1.0, verify=False, terminal="exact")
+        a = initial.arrays
+        z0 = np.stack([np.interp(x, a["x_ft"], a["altitude_ft"]),
+                       np.interp(x, a["x_ft"], a["speed_fps"]),
+                       np.radians(np.interp(x, a["x_ft"], a["flight_path_deg"])),
+                       np.radians(np.interp(x, a["x_ft"], a["alpha_deg"])),
+                       np.interp(x, a["x_ft"], a["throttle"])], axis=1)
     p0 = (np.clip(z0, lo, hi) / _VAR_SCALE).ravel()
     res = minimize(lambda p: get(p, 0), p0, jac=lambda p: get(p, 1), method="SLSQP",
                    bounds=list(zip((lo / _VAR_SCALE).ravel(), (hi / _VAR_SCALE).ravel())),
@@ -133,7 +210,8 @@ def solve_collocation(scenario="paper-1", intervals=100, maxiter=300, initial=No
     z = res.x.reshape(npts, 5) * _VAR_SCALE
     out = evaluate(res.x)
     return {"success": bool(res.success), "message": str(res.message), "nit": int(res.nit),
-            "time_of_flight_s": float(out[0] * _TIME_SCALE_S),
+            "cost": float(out[0] * _TIME_SCALE_S),
+            "time_of_flight_s": float(weights @ _node_rates(ac, weight, z)[:, 3]),
             "max_defect": float(np.abs(out[2]).max()), "x_ft": x, "altitude_ft": z[:, 0],
             "speed_fps": z[:, 1], "flight_path_rad": z[:, 2], "alpha_rad": z[:, 3],
             "throttle": z[:, 4], "load_factor_g": out[6], "reference_altitude_ft": ref}
@@ -142,10 +220,31 @@ def solve_collocation(scenario="paper-1", intervals=100, maxiter=300, initial=No
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="paper-1", choices=PAPER_CASES)
+    parser.add_argument("--terrain", type=int, default=None,
+                        help="index of a test-split terrain (the scenario's start on it)")
+    parser.add_argument("--objective", default="min-time", choices=("min-time", "tf"))
+    parser.add_argument("--terminal", default="exact", choices=("exact", "env"))
+    parser.add_argument("--start", default="solve", choices=("solve", "reference"),
+                        help="initial guess: optimal.solve's TF optimum or z = F (independent)")
     parser.add_argument("--intervals", type=int, default=100)
     parser.add_argument("--maxiter", type=int, default=300)
     args = parser.parse_args(argv)
-    r = solve_collocation(args.scenario, args.intervals, args.maxiter)
+    terrain = None
+    if args.terrain is not None:
+        from tfenv.terrain import TerrainGenerator
+
+        terrain = TerrainGenerator().sample("test", args.terrain)
+    sc = get_scenario(args.scenario, terrain=terrain)
+    r = solve_collocation(sc, args.intervals, args.maxiter,
+                          initial="reference" if args.start == "reference" else None,
+                          objective=args.objective, terminal=args.terminal)
+    if args.objective == "tf":
+        import optimal
+
+        ref = optimal.solve(sc, "tf", terminal=args.terminal)
+        print(f"collocation J = {r['cost']:.5f} s; optimal.solve priced_cost = "
+              f"{ref.priced_cost:.5f} s; solve / collocation - 1 = "
+              f"{ref.priced_cost / r['cost'] - 1:+.2e}")
     on = r["throttle"] > 0.5
     switches = r["x_ft"][1:][np.diff(on.astype(int)) != 0]
     print(f"{args.scenario} min-time collocation, {args.intervals} intervals: t_f = "
