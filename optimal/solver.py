@@ -59,7 +59,7 @@ from tfenv.aircraft import aero_forces
 from tfenv.cost import CostModel, terminal_penalty, validate_length_scale, validate_phi
 from tfenv.scenarios import Scenario, get_scenario
 
-__all__ = ["solve", "OBJECTIVES", "THROTTLE_MODES", "TERMINAL_MODES", "Tolerances",
+__all__ = ["solve", "OBJECTIVES", "THROTTLE_MODES", "TERMINAL_MODES", "Tolerances", "judge_resimulation",
            "detect_switching", "departure_zone_ft"]
 
 OBJECTIVES = ("tf", "min-time", "ptf")
@@ -81,6 +81,11 @@ _SPEED_CONSTRAINT_STRIDE = 4  # the speed floor is checked on every 4th grid poi
 _FD_STEP = 1e-7  # forward-difference step in scaled parameters
 _UNREACHABLE_MAXITER = 30  # SQP iterations when vf looks out of reach
 _END_SLOPE_BOUND = 1.0  # terminal="env": bound on the offset of the end slope d'(Xf) [-]
+_SWITCH_ORDER_SCALE = 100.0  # scale of the rows s_k+1 - s_k >= 0 (switch points in [0, 1] of Xf)
+_DEVIATION_BOUND_FT = 5000.0  # bound on |d| at the nodes (min-time: 0 <= d) [ft]
+# the initial path joins F by a cosine taper over min(_TAPER_MAX_FT, _TAPER_SHARE Xf)
+_TAPER_MAX_FT = 15_000.0
+_TAPER_SHARE = 0.3
 # Min-time is solved in curvature-scaled variables (_Problem.curvature_scaling). SLSQP starts
 # from an identity Hessian; the time's curvature in the deviation parameters (100 ft units) is
 # ~1e-3 of t_f while in the switch point it is ~1, so unscaled the BFGS update needs hundreds of
@@ -96,23 +101,52 @@ _STRUCTURE_FTOL = 1e-7  # ftol of the piecewise-linear stage of "auto" (it only 
 _STRUCTURE_STALL_RTOL = 1e-5  # and its stagnation tolerance (paper-1 min-time: 96 -> ~30 its)
 
 
+@dataclasses.dataclass(frozen=True)
 class Tolerances:
-    """Acceptance tolerances of a solution (class attributes, public units).
+    """Acceptance tolerances of a solution (public units); ``solve(tolerances=...)`` takes one.
 
     A result has ``success=True`` only if SLSQP converged and every one of these holds.
     """
 
-    final_speed_fps = 0.5  # |v(Xf) - vf| on the fine grid [ft/s]
-    alpha_deg = 0.02  # largest excursion of alpha beyond its admissible interval [deg]
-    min_deviation_ft = 0.5  # min-time: the largest y < F [ft]
+    final_speed_fps: float = 0.5  # |v(Xf) - vf| on the fine grid [ft/s]
+    alpha_deg: float = 0.02  # largest excursion of alpha beyond its admissible interval [deg]
+    min_deviation_ft: float = 0.5  # min-time: the largest y < F [ft]
     # terminal="env": the arrival may miss each terminal condition by at most this many of the
     # environment's tolerances (beyond, the penalty says the terminal set is out of reach)
-    terminal_box_factor = 2.0
+    terminal_box_factor: float = 2.0
     # re-simulation in time through tfenv.dynamics.rk4_step with the found alpha(t), eta(t)
-    resim_altitude_gap_ft = 3.0  # largest |y_sim(x) - z(x)| [ft]
-    resim_final_speed_fps = 3.0  # |v_sim(Xf) - vf| [ft/s]
-    resim_final_flight_path_deg = 0.2  # |gamma_sim(Xf)| [deg]
-    resim_time_of_flight_s = 0.05  # |t_sim(Xf) - t_f| [s]
+    resim_altitude_gap_ft: float = 3.0  # largest |y_sim(x) - z(x)| [ft]
+    resim_final_speed_fps: float = 3.0  # |v_sim(Xf) - vf| [ft/s]
+    resim_final_flight_path_deg: float = 0.2  # |gamma_sim(Xf)| [deg]
+    resim_time_of_flight_s: float = 0.05  # |t_sim(Xf) - t_f| [s]
+
+
+def judge_resimulation(measured: dict, tol: Tolerances) -> dict:
+    """The re-simulation's measurements (:func:`optimal.verify.resimulate`) judged against
+    ``tol``: a copy with ``tolerances``, ``agrees`` and, if not, ``disagreement``."""
+    out = dict(measured)
+    out["tolerances"] = {
+        "altitude_gap_ft": tol.resim_altitude_gap_ft,
+        "final_speed_fps": tol.resim_final_speed_fps,
+        "final_flight_path_deg": tol.resim_final_flight_path_deg,
+        "time_of_flight_s": tol.resim_time_of_flight_s,
+    }
+    reasons = []
+    if not out["arrived"]:
+        reasons.append(f"the simulated flight did not reach Xf (stopped at x = "
+                       f"{out['stopped_at_ft']:,.0f} ft)")
+    if out["max_altitude_gap_ft"] > tol.resim_altitude_gap_ft:
+        reasons.append(f"altitude gap {out['max_altitude_gap_ft']:.2f} ft")
+    if abs(out["terminal_speed_error_fps"]) > tol.resim_final_speed_fps:
+        reasons.append(f"final speed error {out['terminal_speed_error_fps']:.2f} ft/s")
+    if abs(out["terminal_flight_path_deg"]) > tol.resim_final_flight_path_deg:
+        reasons.append(f"final flight-path angle {out['terminal_flight_path_deg']:.3f} deg")
+    if abs(out["time_of_flight_gap_s"]) > tol.resim_time_of_flight_s:
+        reasons.append(f"time-of-flight gap {out['time_of_flight_gap_s']:.3f} s")
+    out["agrees"] = not reasons
+    if reasons:
+        out["disagreement"] = ", ".join(reasons)
+    return out
 
 
 class _Problem:
@@ -189,7 +223,7 @@ class _Problem:
         return tx, tv
 
     def bounds(self):
-        big = 5000.0 / self.dev_scale
+        big = _DEVIATION_BOUND_FT / self.dev_scale
         lo_dev = 0.0 if self.min_time else -big
         dev = [(lo_dev, big)] * self.n_dev
         if self.free_end:  # the end slope's offset is signed (a slope of +-1 at most)
@@ -232,7 +266,7 @@ class _Problem:
         if self.min_time:
             parts.append(records[..., R_D] / _DEVIATION_SCALE_FT)
         if self.mode == "bang-bang" and self.n_thr > 1:
-            parts.append(np.diff(p_batch[:, self.n_dev:], axis=1) * 100.0)
+            parts.append(np.diff(p_batch[:, self.n_dev:], axis=1) * _SWITCH_ORDER_SCALE)
         return np.concatenate(parts, axis=1)
 
     def _batch_outputs(self, batch, coeffs=None):
@@ -349,6 +383,7 @@ class _Problem:
             options={"maxiter": maxiter, "ftol": ftol}, callback=monitor,
         )
         res.x = np.asarray(res.x, dtype=float) * scale
+        res.stalled = monitor.stalled
         if monitor.stalled:
             res.x = monitor.best_p
             res.success = True
@@ -587,6 +622,7 @@ def solve(
     terminal: str = "env",
     cost_model: CostModel | None = None,
     shape_tolerance_ft: float = SHAPE_TOLERANCE_FT,
+    tolerances: Tolerances | None = None,
 ) -> OptimalResult:
     """The optimal trajectory of a scenario by inverse dynamics and SQP (SPEC section 7).
 
@@ -614,6 +650,8 @@ def solve(
         clamped spline reproduces the ground within this many feet [ft]. The node grid then
         follows the terrain's shape, not its CSV's resolution (the paper and generated terrains
         keep every knot). Default 1 ft.
+    tolerances : Tolerances, optional
+        Acceptance tolerances of ``success``; default ``Tolerances()``.
     departure_nodes : int
         Altitude nodes, evenly spaced, in the departure zone [0, :func:`departure_zone_ft`]
         when the start is off F (y0 != F(0)): there the optimum closes the gap with alpha at
@@ -670,6 +708,9 @@ def solve(
     if cost_model is not None and not isinstance(cost_model, CostModel):
         raise ValueError(f"cost_model must be a tfenv.cost.CostModel, got {type(cost_model).__name__}")
     pricing = dataclasses.replace(cost_model or CostModel(), phi=phi_eff, length_scale_ft=ell)
+    if tolerances is not None and not isinstance(tolerances, Tolerances):
+        raise ValueError(f"tolerances must be an optimal.Tolerances, got {type(tolerances).__name__}")
+    tol = tolerances or Tolerances()
     zone = departure_zone_ft(sc) if departure_nodes else 0.0
     knots = shape_knots(sc.terrain, shape_tolerance_ft)
     nodes = node_grid(knots, node_subdivisions, zone, int(departure_nodes))
@@ -683,11 +724,11 @@ def solve(
                   scaled=min_time or zone > 0.0, fine_until_ft=zone, fine_step_ft=fine_step,
                   terminal_cost=pricing.arrays() if terminal == "env" else None)
     settings = dict(objective=objective, output_step_ft=float(output_step_ft), maxiter=maxiter,
-                    ftol=ftol, verify=verify, pricing=pricing)
+                    ftol=ftol, verify=verify, pricing=pricing, tol=tol)
 
     # initial path and a full-to-zero throttle that meets vf on it
     probe = _Problem(mode="bang-bang", levels=[1.0, 0.0], **common)
-    taper = min(15_000.0, 0.3 * probe.xf)
+    taper = min(_TAPER_MAX_FT, _TAPER_SHARE * probe.xf)
     if terminal == "env" and zone > 0.0:
         taper = zone  # join F within the departure zone, as the optimum does
     dev0 = _initial_deviation(probe.spline, taper)
@@ -741,14 +782,16 @@ def solve(
 
 
 def _run(problem: _Problem, p0, started, objective, output_step_ft, maxiter, ftol, verify,
-         pricing, stall_rtol=None):
+         pricing, tol, stall_rtol=None):
     res = problem.run_slsqp(p0, maxiter, ftol, stall_rtol)
     p = np.asarray(res.x, dtype=float)
-    result = _build_result(problem, p, res, objective, output_step_ft, started, verify, pricing)
+    result = _build_result(problem, p, res, objective, output_step_ft, started, verify, pricing,
+                           tol)
     return result, p
 
 
-def _build_result(problem: _Problem, p, res, objective, output_step_ft, started, verify, pricing):
+def _build_result(problem: _Problem, p, res, objective, output_step_ft, started, verify, pricing,
+                  tol):
     sc = problem.scenario
     terrain = sc.terrain
     ac = problem.ac
@@ -822,10 +865,9 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
     }
     status = 0
     message = "optimal: SLSQP converged, constraints hold"
-    if str(getattr(res, "message", "")).startswith("converged: the objective"):
+    if getattr(res, "stalled", False):
         message = "optimal: SLSQP stopped on stagnation (objective settled), constraints hold"
     problems = []
-    tol = Tolerances
     if excess[worst] > tol.alpha_deg:
         x_bad = xg[worst]
         lo_b, hi_b = sc.aircraft.alpha_min_deg, sc.aircraft.alpha_max_deg
@@ -856,7 +898,8 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
                                      math.radians(terminal_errors["terminal_flight_path_error_deg"]),
                                      terminal_errors["terminal_altitude_error_ft"]))
     if problem.free_end:
-        problems += _terminal_set_problems(problem, pricing, terminal_errors, vf)
+        problems += _terminal_set_problems(problem, pricing, terminal_errors, vf,
+                                           tol.terminal_box_factor)
     elif abs(speed_error) > tol.final_speed_fps:
         problems.append(
             f"terminal speed vf = {problem.vf:.1f} ft/s (Mach {problem.vf / a0:.3f}) unreachable: "
@@ -872,9 +915,10 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
     if verify:
         from optimal.verify import resimulate
 
-        verification = resimulate(sc, problem.phi, problem.ell, arrays, switches, levels,
-                                  problem.mode, cost,
-                                  terminal_state=_path_end(arrays) if problem.free_end else None)
+        measured = resimulate(sc, problem.phi, problem.ell, arrays, switches, levels,
+                              problem.mode, cost,
+                              terminal_state=_path_end(arrays) if problem.free_end else None)
+        verification = judge_resimulation(measured, tol)
         if status == 0 and not verification["agrees"]:
             status = 3
             message = "re-simulation disagrees with the path: " + verification["disagreement"]
@@ -923,10 +967,10 @@ def _path_end(arrays) -> dict:
             "altitude_ft": float(arrays["altitude_ft"][-1])}
 
 
-def _terminal_set_problems(problem: _Problem, pricing: CostModel, errors: dict, vf: float) -> list:
-    """terminal="env": the terminal conditions the arrival misses by more than
-    :attr:`Tolerances.terminal_box_factor` of the environment's tolerances (out of reach)."""
-    factor = Tolerances.terminal_box_factor
+def _terminal_set_problems(problem: _Problem, pricing: CostModel, errors: dict, vf: float,
+                           factor: float) -> list:
+    """terminal="env": the terminal conditions the arrival misses by more than ``factor``
+    (:attr:`Tolerances.terminal_box_factor`) of the environment's tolerances (out of reach)."""
     a0 = problem.a0
     out = []
     if abs(errors["terminal_mach_error"]) > factor * pricing.terminal_tolerance_mach:

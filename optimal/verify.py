@@ -4,8 +4,8 @@ The inverse-dynamics solution is a path z(x) with the controls that fly it. Here
 taken as functions of *time* and Eqs. (1)-(4) are integrated forward through tfenv's own
 integrator, :func:`tfenv.dynamics.rk4_step` (the one the environment uses), open loop, from the
 initial state. If the solution is right, the simulated altitude reproduces z(x) and the end state
-meets the terminal conditions; the differences are reported and judged against
-:class:`optimal.solver.Tolerances`.
+meets the terminal conditions; the differences are measured here and judged by the solver
+against its :class:`optimal.solver.Tolerances`.
 
 Chattering arcs (the load-factor speed brake of :func:`optimal.inverse_dynamics.chattering_mix`,
 ``arrays["brake"] > 0``) are flown as what they are, fast switching: each step is split into a
@@ -46,12 +46,11 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
 
     Returns
     -------
-    dict with ``max_altitude_gap_ft``, ``terminal_speed_error_fps``, ``terminal_flight_path_deg``,
-    ``terminal_altitude_error_ft``, ``time_of_flight_gap_s``, ``cost_gap`` (relative),
-    ``resim_cost``, ``tolerances``, ``agrees`` and, if not, ``disagreement``.
+    dict of measurements: ``arrived``, ``stopped_at_ft``, ``max_altitude_gap_ft``,
+    ``terminal_speed_error_fps``, ``terminal_flight_path_deg``, ``terminal_altitude_error_ft``,
+    ``time_of_flight_gap_s``, ``cost_gap`` (relative), ``resim_cost``. The solver judges them
+    (:func:`optimal.solver.judge_resimulation`).
     """
-    from optimal.solver import Tolerances
-
     ac = scenario.aircraft.arrays()
     ta = scenario.terrain.arrays()
     xf = scenario.final_downrange_ft
@@ -191,11 +190,11 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
     gaps = np.abs(np.array(ys) - path(xs))
     gap = float(np.max(gaps))
     resim_cost = phi * time_s + dev
-    tol = Tolerances
-    out = {
+    return {
         "integrator": "tfenv.dynamics.rk4_step",
         "step_s": step_s,
         "arrived": arrived,
+        "stopped_at_ft": float(xx),
         "max_altitude_gap_ft": float(gap),
         "max_altitude_gap_at_ft": float(xs[int(np.argmax(gaps))]),
         "terminal_speed_error_fps": float(v - terminal_state["speed_fps"]),
@@ -205,26 +204,4 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
         "time_of_flight_gap_s": float(time_s - tf),
         "resim_cost": float(resim_cost),
         "cost_gap": float((resim_cost - cost) / max(abs(cost), 1e-9)),
-        "tolerances": {
-            "altitude_gap_ft": tol.resim_altitude_gap_ft,
-            "final_speed_fps": tol.resim_final_speed_fps,
-            "final_flight_path_deg": tol.resim_final_flight_path_deg,
-            "time_of_flight_s": tol.resim_time_of_flight_s,
-        },
     }
-    reasons = []
-    if not arrived:
-        reasons.append(f"the simulated flight did not reach Xf (stopped at x = {xx:,.0f} ft)")
-    if out["max_altitude_gap_ft"] > tol.resim_altitude_gap_ft:
-        reasons.append(f"altitude gap {out['max_altitude_gap_ft']:.2f} ft")
-    if abs(out["terminal_speed_error_fps"]) > tol.resim_final_speed_fps:
-        reasons.append(f"final speed error {out['terminal_speed_error_fps']:.2f} ft/s")
-    if abs(out["terminal_flight_path_deg"]) > tol.resim_final_flight_path_deg:
-        reasons.append(f"final flight-path angle {out['terminal_flight_path_deg']:.3f} deg")
-    if abs(out["time_of_flight_gap_s"]) > tol.resim_time_of_flight_s:
-        reasons.append(f"time-of-flight gap {out['time_of_flight_gap_s']:.3f} s")
-    out["agrees"] = not reasons
-
-    if reasons:
-        out["disagreement"] = ", ".join(reasons)
-    return out

@@ -214,6 +214,20 @@ def test_node_grid_follows_the_shape_not_the_csv_resolution():
     assert resampled.priced_cost == pytest.approx(coarse.priced_cost, rel=1e-3)
 
 
+def test_solve_takes_its_tolerances_and_judges_the_resimulation():
+    # issue 13 item 2: the solver judges, verify.resimulate only measures
+    import dataclasses
+
+    strict = optimal.Tolerances(resim_altitude_gap_ft=1e-6)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        strict.alpha_deg = 1.0
+    r = optimal.solve("paper-3", "tf", length_scale_ft=1.0, terminal="exact", tolerances=strict)
+    assert r.status == 3 and "altitude gap" in r.message
+    assert r.verification["tolerances"]["altitude_gap_ft"] == 1e-6 and not r.verification["agrees"]
+    with pytest.raises(ValueError, match="tolerances must be"):
+        optimal.solve("paper-3", tolerances={"alpha_deg": 1.0})
+
+
 # ---------------------------------------------------------------------- bad input
 def test_unreachable_terminal_speed():
     sc = get_scenario("paper-1").replace(final_speed_fps=2400.0)
