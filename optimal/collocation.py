@@ -247,7 +247,8 @@ def main(argv=None) -> int:
               f"{ref.priced_cost / r['cost'] - 1:+.2e}")
     on = r["throttle"] > 0.5
     switches = r["x_ft"][1:][np.diff(on.astype(int)) != 0]
-    print(f"{args.scenario} min-time collocation, {args.intervals} intervals: t_f = "
+    print(f"{sc.terrain.name} {args.objective} ({args.terminal}) collocation, "
+          f"{args.intervals} intervals: t_f = "
           f"{r['time_of_flight_s']:.3f} s after {r['nit']} iterations ({r['message']}), max defect "
           f"{r['max_defect']:.1e}; throttle switches at {np.round(switches).tolist()} ft; "
           f"n in [{r['load_factor_g'].min():.2f}, {r['load_factor_g'].max():.2f}] g")
