@@ -670,7 +670,10 @@ def solve(
     verify : bool
         Re-simulate through tfenv's integrator (recommended; ``success`` requires it).
     chattering : bool, optional
-        Allow the load-factor chattering brake on coasting arcs; default: min-time only.
+        Allow the load-factor chattering brake on coasting arcs (the relaxed control: the
+        environment lets alpha switch between its g-limited bounds every step, so a smooth-alpha
+        optimum is no lower bound). Default: on for min-time and for ``terminal="env"`` (the
+        yardstick J*), off for ``terminal="exact"`` (the paper's table).
     terminal : {"env", "exact"}
         ``env`` (default): the optimum over the environment's terminal set, min J + P_f with
         P_f of :func:`tfenv.cost.terminal_penalty` (zero inside the tolerance box, C1 outside)
@@ -718,7 +721,7 @@ def solve(
     min_time = objective == "min-time"
     dev_scale = 100.0 if min_time else min(ell, 100.0)
     if chattering is None:
-        chattering = min_time
+        chattering = min_time or terminal == "env"
     common = dict(scenario=sc, phi=phi_eff, ell=ell, min_time=min_time, nodes=nodes,
                   step_ft=float(step_ft), dev_scale_ft=dev_scale, chatter=bool(chattering),
                   scaled=min_time or zone > 0.0, fine_until_ft=zone, fine_step_ft=fine_step,
