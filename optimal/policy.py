@@ -19,6 +19,18 @@ x = progress * Xf, y = F(x) + 50 sinh(obs[deviation]) ft, v = Mach * a0, gamma; 
 - sets the throttle to the solution's schedule eta(x) averaged over the x-interval the step will
   cover, so a bang-bang switch inside a step is flown as the right fraction of full thrust.
 
+- flies the relaxed (chattering) control where the solution brakes (``brake`` > 0): a fraction b
+  of the steps alternates alpha between the g-limited bounds of :func:`tfenv.aircraft.alpha_limits`
+  (a fraction w of them at the upper bound, :func:`optimal.inverse_dynamics.chattering_mix`), both
+  fractions modulated by sigma-delta accumulators (the rounding error of each 0.1 s step carries
+  over to the next); b is the solution's plus a speed feedback, ``(v - v_ref(x)) / (tau dvdot)``
+  with dvdot the brake's deceleration authority, and on coasting arcs a speed deficit opens the
+  throttle the same way;
+- aims the arrival a fraction ``arrival_margin`` inside the environment's tolerance box: over
+  the last ``arrival_window_s`` the path and v_ref are bent (cubic Hermite blend) so that the
+  target Mach, flight-path angle and altitude at Xf are the solution's, clipped to
+  ``(1 - arrival_margin)`` of each tolerance of :class:`tfenv.cost.CostModel`.
+
 Because the environment's reward is -dJ with J of Eq. (16), the episode return of this policy is
 directly comparable with -J* of the solution, provided the solution was computed with the
 environment's phi and length scale (0.5 and 30 ft by default).
@@ -30,15 +42,21 @@ import math
 
 import numpy as np
 
-from optimal.inverse_dynamics import solve_alpha, spline_eval
+from optimal.inverse_dynamics import chattering_mix, solve_alpha, spline_eval
 from optimal.spline import DeviationSpline
 from tfenv.aircraft import alpha_limits
+from tfenv.cost import CostModel
+from tfenv.dynamics import derivatives
 from tfenv.observation import ANGLE_SCALE_RAD, DEVIATION_SCALE_FT, observation_names
 from tfenv.scenarios import Scenario, get_scenario
 from tfenv.stepper import controls_to_action
 from tfenv.terrain import terrain_eval
 
-__all__ = ["OptimalPolicy"]
+__all__ = ["OptimalPolicy", "BRAKE_SHORTFALL"]
+
+#: Share of the relaxed control's speed drop that the 0.1 s alpha modulation does not brake
+#: (measured on paper-1: 9 ft/s of 315 ft/s; benchmarks/reflight.py) [-].
+BRAKE_SHORTFALL = 0.03
 
 
 class OptimalPolicy:
@@ -55,10 +73,27 @@ class OptimalPolicy:
         The environment's agent step [s] (0.1 by default in TerrainFollow-v0).
     bandwidth_rad_s, damping : float
         omega and zeta of the altitude-error dynamics (defaults 3 rad/s and 0.9).
+    speed_time_constant_s : float
+        tau of the speed feedback on the brake fraction and the coasting throttle (default 2 s).
+    arrival_margin : float
+        Fraction of each terminal tolerance the arrival is aimed inside the box, in [0, 1)
+        (default 0.5; 0 aims at the solution's own arrival).
+    arrival_window_s : float
+        Time before arrival over which the path and speed references bend to the aimed
+        arrival [s] (default 3 s).
+    cost_model : tfenv.cost.CostModel, optional
+        Whose terminal tolerances define the box; default ``CostModel()`` (TerrainFollow-v0's).
     """
 
     def __init__(self, solution, scenario: Scenario | None = None, dt_s: float = 0.1,
-                 bandwidth_rad_s: float = 3.0, damping: float = 0.9):
+                 bandwidth_rad_s: float = 3.0, damping: float = 0.9,
+                 speed_time_constant_s: float = 2.0, arrival_margin: float = 0.5,
+                 arrival_window_s: float = 3.0, cost_model: CostModel | None = None):
+        if not 0.0 <= arrival_margin < 1.0:
+            raise ValueError(f"arrival_margin must be in [0, 1), got {arrival_margin}")
+        if not speed_time_constant_s > 0.0 or not arrival_window_s > 0.0:
+            raise ValueError("speed_time_constant_s and arrival_window_s must be > 0, got "
+                             f"{speed_time_constant_s} and {arrival_window_s}")
         self.solution = solution
         self.scenario = scenario if scenario is not None else get_scenario(solution.scenario)
         self.ac = self.scenario.aircraft.arrays()
@@ -94,13 +129,83 @@ class OptimalPolicy:
         self._i_gamma = names.index("flight_path")
         self._i_progress = names.index("progress")
         self._alpha = 0.0
+        self.tau = float(speed_time_constant_s)
+        self._reference_speed(solution)
+        self._aim_arrival(cost_model or CostModel(), float(arrival_margin), float(arrival_window_s))
+        self.reset()
+
+    def reset(self):
+        """Clear the modulators (called by itself when the progress jumps back: a new episode)."""
+        self._acc_brake = 0.0
+        self._acc_high = 0.0
+        self._last_x = -math.inf
+
+    def _reference_speed(self, solution):
+        """v(x) and the brake share b(x) of the solution (b = 0 for results without it)."""
+        arrays = getattr(solution, "arrays", {}) or {}
+        self._sx = np.asarray(arrays["x_ft"], dtype=float)
+        self._sv = np.asarray(arrays["speed_fps"], dtype=float)
+        brake = arrays.get("brake")
+        self._sb = np.zeros_like(self._sx) if brake is None else np.asarray(brake, dtype=float)
+        # The 0.1 s modulation brakes a little less than the relaxed control (BRAKE_SHORTFALL):
+        # enter each braking arc that much slower, ramped in over the window before it.
+        drop = np.maximum(-np.diff(self._sv), 0.0) * (self._sb[1:] > 0.0)
+        remaining = np.concatenate([np.cumsum(drop[::-1])[::-1], [0.0]])
+        offset = BRAKE_SHORTFALL * remaining
+        braking = np.flatnonzero(self._sb > 0.0)
+        if braking.size:
+            ramp = 3.0 * self._sv[braking[0]]  # 3 s before the first braking point
+            x0 = self._sx[braking[0]]
+            offset *= np.clip((self._sx - (x0 - ramp)) / ramp, 0.0, 1.0)
+        self._sv = self._sv - offset
+
+    def _aim_arrival(self, cost: CostModel, margin: float, window_s: float):
+        """Bend the last ``window_s`` of the references to an arrival inside the box."""
+        sc = self.scenario
+        z_end, zp_end, _ = self.path(self.xf, bent=False)
+        v_end = float(self._sv[-1])
+        keep = 1.0 - margin
+        mach = float(np.clip(v_end / self.a0, sc.final_mach - keep * cost.terminal_tolerance_mach,
+                             sc.final_mach + keep * cost.terminal_tolerance_mach))
+        gamma_end = math.degrees(math.atan(zp_end))
+        gamma = float(np.clip(gamma_end, sc.final_flight_path_deg - keep * cost.terminal_tolerance_gamma_deg,
+                              sc.final_flight_path_deg + keep * cost.terminal_tolerance_gamma_deg))
+        y_f = sc.final_altitude_ft
+        alt = float(np.clip(z_end, y_f - keep * cost.terminal_tolerance_altitude_ft,
+                            y_f + keep * cost.terminal_tolerance_altitude_ft))
+        self._bend_dz = alt - z_end
+        self._bend_dslope = math.tan(math.radians(gamma)) - zp_end
+        self._bend_dv = mach * self.a0 - v_end
+        self._bend_length = min(window_s * v_end, 0.5 * self.xf)
+
+    def _bend(self, x):
+        """(dz, dz', dz'', dv) of the arrival bend at x."""
+        length = self._bend_length
+        s = (x - (self.xf - length)) / length
+        if s <= 0.0:
+            return 0.0, 0.0, 0.0, 0.0
+        s = min(s, 1.0)
+        dz, m = self._bend_dz, self._bend_dslope * length
+        c = dz * (3 * s * s - 2 * s ** 3) + m * (s ** 3 - s * s)
+        c1 = (dz * (6 * s - 6 * s * s) + m * (3 * s * s - 2 * s)) / length
+        c2 = (dz * (6 - 12 * s) + m * (6 * s - 2)) / length ** 2
+        return c, c1, c2, self._bend_dv * s
 
     # ------------------------------------------------------------------ the path
-    def path(self, x):
-        """z, z', z'' of the solution's path at x [ft]."""
+    def path(self, x, bent: bool = True):
+        """z, z', z'' of the path flown at x [ft] (``bent=False``: the solution's own)."""
         d, d1, d2 = spline_eval(self._knots, self._coeffs, x)
         g, g1, g2 = terrain_eval(self.ta, x)
-        return g + self.ta[2] + d, g1 + d1, g2 + d2
+        z, zp, zpp = g + self.ta[2] + d, g1 + d1, g2 + d2
+        if bent:
+            c, c1, c2, _ = self._bend(x)
+            z, zp, zpp = z + c, zp + c1, zpp + c2
+        return z, zp, zpp
+
+    def reference_speed(self, x):
+        """v_ref(x) [ft/s] (the solution's, bent to the aimed arrival) and the brake share b(x)."""
+        return (float(np.interp(x, self._sx, self._sv)) + self._bend(x)[3],
+                float(np.interp(x, self._sx, self._sb)))
 
     def _throttle_integral(self, x):
         x = min(max(x, self._tx[0]), self._tx[-1])
@@ -145,7 +250,38 @@ class OptimalPolicy:
         lo, hi = alpha_limits(self.ac, y, v)
         alpha = min(max(alpha, lo), hi)
         self._alpha = alpha
-        return alpha, eta
+        return self._relaxed(x, y, v, gamma, alpha, eta, lo, hi)
+
+    def _relaxed(self, x, y, v, gamma, alpha, eta, lo, hi):
+        """The step's (alpha, eta) of the relaxed control: brake or throttle on the speed error."""
+        if x < self._last_x - 1.0:
+            self.reset()
+        self._last_x = x
+        v_ref, b_ref = self.reference_speed(x)
+        if eta > 1e-6 and b_ref <= 0.0:  # a powered arc: the schedule's throttle, less if fast
+            if v > v_ref:
+                push = derivatives(self.ac, y, v, gamma, alpha, 1.0)[2] - \
+                    derivatives(self.ac, y, v, gamma, alpha, 0.0)[2]
+                eta = max(0.0, eta - (v - v_ref) / (self.tau * push)) if push > 1e-9 else eta
+            return alpha, eta
+        w, lo_m, hi_m, vdot_mix = chattering_mix(self.ac, y, v, gamma, eta, alpha)
+        vdot = derivatives(self.ac, y, v, gamma, alpha, eta)[2]
+        authority = vdot - vdot_mix  # deceleration of a full brake [ft/s^2]
+        error = v - v_ref
+        brake = b_ref + (error / (self.tau * authority) if authority > 1e-9 else 0.0)
+        if brake <= 0.0 and error < 0.0:  # too slow while coasting: open the throttle
+            push = derivatives(self.ac, y, v, gamma, alpha, 1.0)[2] - vdot
+            eta = min(1.0, eta - error / (self.tau * push)) if push > 1e-9 else eta
+            return alpha, eta
+        self._acc_brake += min(max(brake, 0.0), 1.0)
+        if self._acc_brake < 0.5 or not 0.0 <= w <= 1.0:
+            return alpha, eta
+        self._acc_brake -= 1.0
+        self._acc_high += w
+        if self._acc_high >= 0.5:
+            self._acc_high -= 1.0
+            return hi, eta
+        return lo, eta
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """SB3's signature: (action, state). Accepts one observation or a batch."""
