@@ -56,7 +56,9 @@ __all__ = ["OptimalPolicy", "BRAKE_SHORTFALL"]
 
 #: Share of the relaxed control's speed drop that the 0.1 s alpha modulation does not brake
 #: (measured on paper-1: 9 ft/s of 315 ft/s; benchmarks/reflight.py) [-].
-BRAKE_SHORTFALL = 0.03
+BRAKE_SHORTFALL = 0.06
+#: The last this many seconds before arrival fly the smooth alpha (gamma arrives on its path) [s].
+FINAL_SMOOTH_S = 0.3
 
 
 class OptimalPolicy:
@@ -272,6 +274,8 @@ class OptimalPolicy:
         if brake <= 0.0 and error < 0.0:  # too slow while coasting: open the throttle
             push = derivatives(self.ac, y, v, gamma, alpha, 1.0)[2] - vdot
             eta = min(1.0, eta - error / (self.tau * push)) if push > 1e-9 else eta
+            return alpha, eta
+        if (self.xf - x) / max(v, 1.0) < FINAL_SMOOTH_S:  # arrive on the path: no swing
             return alpha, eta
         self._acc_brake += min(max(brake, 0.0), 1.0)
         if self._acc_brake < 0.5 or not 0.0 <= w <= 1.0:
