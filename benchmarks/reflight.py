@@ -34,8 +34,12 @@ def _fly(label, optimum, policy_kwargs):
                          ("classical", ClassicalController())):
         traj = rollout(env, policy, seed=0)
         priced = traj.cost + traj.terminal_penalty
+        a = traj.arrays
+        miss = (a["mach"][-1] - base.scenario.final_mach,
+                a["flight_path_deg"][-1] - base.scenario.final_flight_path_deg,
+                a["altitude_ft"][-1] - base.scenario.final_altitude_ft)
         out[name] = (optimum.priced_cost / priced if traj.event == "arrived" else 0.0,
-                     traj.terminal_penalty)
+                     traj.terminal_penalty, miss)
     env.close()
     return out
 
@@ -55,11 +59,12 @@ def main(argv=None):
             optimum = load_solution(args.out, label)
         times.append(optimum.solve_time_s)
         r = _fly(label, optimum, dict(arrival_margin=args.margin))
-        s, pen = r["optimal"]
+        s, pen, miss = r["optimal"]
         scores.append(s)
         inside += pen <= 0.0
         classical.append(r["classical"][0])
         print(f"{label}: J* {optimum.priced_cost:.3f}  score {s:.4f}  penalty {pen:.3f}  "
+              f"(miss Mach {miss[0]:+.4f} gamma {miss[1]:+.2f} deg alt {miss[2]:+.1f} ft)  "
               f"classical {r['classical'][0]:.4f}")
     print(f"optimal: min {min(scores):.4f} median {np.median(scores):.4f}; inside the box "
           f"{inside}/{len(labels)}; classical max {max(classical):.4f} "

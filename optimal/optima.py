@@ -56,6 +56,8 @@ REGENERATE_COMMAND = "tfbench optima --ship"
 #: The environment's defaults: the optima are solved with them (tfenv.cost.CostModel).
 DEFAULT_PHI = CostModel.phi
 DEFAULT_LENGTH_SCALE_FT = CostModel.length_scale_ft
+#: Throttle-node counts :func:`solve_optimum` retries a failed solve with, in order.
+RETRY_THROTTLE_NODES = (24, 32)
 #: The start flown on procedural terrains (TerrainFollowRandom-v0 and the evaluation's test set).
 TERRAIN_START = "paper-1"
 #: Terrains of the test split whose optima the package ships.
@@ -134,11 +136,23 @@ def _terminal_kwargs() -> dict:
 
 def solve_optimum(scenario: Scenario, phi: float = DEFAULT_PHI,
                   length_scale_ft: float = DEFAULT_LENGTH_SCALE_FT) -> OptimalResult:
-    """The TF optimum of ``scenario`` over the environment's terminal set, throttle ``auto``."""
+    """The TF optimum of ``scenario`` over the environment's terminal set, throttle ``auto``.
+
+    Where that solve fails, it is retried with the finer throttle grids of
+    :data:`RETRY_THROTTLE_NODES` (with the chattering brake the 16-node start can stall on a
+    wrong throttle structure: test-0024); the first success is returned, else the first failure.
+    """
     from optimal.solver import solve
 
-    return solve(scenario, "tf", phi=phi, length_scale_ft=length_scale_ft, throttle="auto",
-                 **_terminal_kwargs())
+    first = solve(scenario, "tf", phi=phi, length_scale_ft=length_scale_ft, throttle="auto",
+                  **_terminal_kwargs())
+    for nodes in () if first.success else RETRY_THROTTLE_NODES:
+        retry = solve(scenario, "tf", phi=phi, length_scale_ft=length_scale_ft, throttle="auto",
+                      throttle_nodes=nodes, **_terminal_kwargs())
+        if retry.success:
+            retry.solve_time_s += first.solve_time_s
+            return retry
+    return first
 
 
 def terminal_penalty(result: OptimalResult) -> float:

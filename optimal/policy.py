@@ -56,7 +56,7 @@ __all__ = ["OptimalPolicy", "BRAKE_SHORTFALL"]
 
 #: Share of the relaxed control's speed drop that the 0.1 s alpha modulation does not brake
 #: (measured on paper-1: 9 ft/s of 315 ft/s; benchmarks/reflight.py) [-].
-BRAKE_SHORTFALL = 0.06
+BRAKE_SHORTFALL = 0.08
 #: The last this many seconds before arrival fly the smooth alpha (gamma arrives on its path) [s].
 FINAL_SMOOTH_S = 0.3
 
