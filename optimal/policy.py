@@ -28,8 +28,9 @@ x = progress * Xf, y = F(x) + 50 sinh(obs[deviation]) ft, v = Mach * a0, gamma; 
   throttle the same way;
 - aims the arrival a fraction ``arrival_margin`` inside the environment's tolerance box: over
   the last ``arrival_window_s`` the path and v_ref are bent (cubic Hermite blend) so that the
-  target Mach, flight-path angle and altitude at Xf are the solution's, clipped to
-  ``(1 - arrival_margin)`` of each tolerance of :class:`tfenv.cost.CostModel`.
+  target flight-path angle and altitude at Xf are the solution's, clipped to
+  ``(1 - arrival_margin)`` of each tolerance of :class:`tfenv.cost.CostModel`, and the target
+  Mach is the box's centre.
 
 Because the environment's reward is -dJ with J of Eq. (16), the episode return of this policy is
 directly comparable with -J* of the solution, provided the solution was computed with the
@@ -56,7 +57,7 @@ __all__ = ["OptimalPolicy", "BRAKE_SHORTFALL"]
 
 #: Share of the relaxed control's speed drop that the 0.1 s alpha modulation does not brake
 #: (measured on paper-1: 9 ft/s of 315 ft/s; benchmarks/reflight.py) [-].
-BRAKE_SHORTFALL = 0.08
+BRAKE_SHORTFALL = 0.02
 #: The last this many seconds before arrival fly the smooth alpha (gamma arrives on its path) [s].
 FINAL_SMOOTH_S = 0.3
 
@@ -153,7 +154,7 @@ class OptimalPolicy:
         # enter each braking arc that much slower, ramped in over the window before it.
         drop = np.maximum(-np.diff(self._sv), 0.0) * (self._sb[1:] > 0.0)
         remaining = np.concatenate([np.cumsum(drop[::-1])[::-1], [0.0]])
-        offset = BRAKE_SHORTFALL * remaining
+        offset = BRAKE_SHORTFALL * remaining + (self._sv[-1] - self.scenario.final_mach * self.a0)
         braking = np.flatnonzero(self._sb > 0.0)
         if braking.size:
             ramp = 3.0 * self._sv[braking[0]]  # 3 s before the first braking point
@@ -167,8 +168,9 @@ class OptimalPolicy:
         z_end, zp_end, _ = self.path(self.xf, bent=False)
         v_end = float(self._sv[-1])
         keep = 1.0 - margin
-        mach = float(np.clip(v_end / self.a0, sc.final_mach - keep * cost.terminal_tolerance_mach,
-                             sc.final_mach + keep * cost.terminal_tolerance_mach))
+        # the speed is aimed at the box's centre (by v_ref's offset, :meth:`_reference_speed`):
+        # the brake saturates on the last arc, so an excess there cannot be corrected later
+        mach = v_end / self.a0
         gamma_end = math.degrees(math.atan(zp_end))
         gamma = float(np.clip(gamma_end, sc.final_flight_path_deg - keep * cost.terminal_tolerance_gamma_deg,
                               sc.final_flight_path_deg + keep * cost.terminal_tolerance_gamma_deg))
