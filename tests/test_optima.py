@@ -171,6 +171,8 @@ def test_optimal_policy_reflies_a_shipped_optimum_within_0p5_percent(terrain):
     assert out["info"]["event"] == "arrived"
     j_star = optima.priced_cost(shipped)
     assert abs(-out["return"] - j_star) <= 5e-3 * j_star
+    assert out["info"]["terminal_penalty"] == 0.0  # arrives inside the box
+    assert shipped.brake.max() > 0.5  # the shipped J* is the relaxed (chattering) optimum
 
 
 # ---------------------------------------------------------------------- caching and resuming

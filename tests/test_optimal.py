@@ -178,6 +178,46 @@ def test_optimal_policy_return_matches_optimum(env_default_solutions):
     # the env prices the arrival as the solver does: J + P_f (terminal="env")
     assert r.terminal == "env" and r.priced_cost == r.cost + r.terminal_penalty
     assert abs(out["return"] + r.priced_cost) / r.priced_cost < 0.005
+    # the relaxed control is flown: the arrival is aimed inside the box, so no penalty is paid
+    assert out["info"]["terminal_penalty"] == 0.0
+
+
+def test_env_yardstick_is_the_relaxed_optimum(env_default_solutions):
+    # issue 14: the env lets alpha switch between its g-limited bounds every step (a chattering
+    # speed brake), so J* over terminal="env" is the relaxed optimum: it brakes on the coasting
+    # arc and is below the smooth-alpha optimum (31.48 s on paper-1; relaxed 30.50 s)
+    relaxed = env_default_solutions["paper-1"]
+    assert relaxed.brake.max() > 0.5
+    smooth = optimal.solve("paper-1", "tf", length_scale_ft=ENV_ELL_FT, chattering=False)
+    assert smooth.success, smooth.message
+    assert np.all(smooth.brake == 0.0)
+    assert relaxed.priced_cost < smooth.priced_cost - 0.5
+
+
+def test_exact_terminal_keeps_the_smooth_control(paper1_tf):
+    # the paper table (terminal="exact") is unchanged: no chattering brake by default
+    assert paper1_tf.terminal == "exact" and np.all(paper1_tf.brake == 0.0)
+
+
+def test_policy_chatters_between_the_alpha_bounds_on_a_braking_arc(env_default_solutions):
+    from tfenv.aircraft import alpha_limits
+
+    r = env_default_solutions["paper-1"]
+    policy = OptimalPolicy(r)
+    i = int(np.flatnonzero(r.brake > 0.99)[len(np.flatnonzero(r.brake > 0.99)) // 2])
+    x, y, v = r.x_ft[i], r.altitude_ft[i], r.speed_fps[i]
+    gamma = np.radians(r.flight_path_deg[i])
+    lo, hi = alpha_limits(policy.ac, y, v)
+    alphas = []
+    for k in range(20):  # the same state, progress moving on: the modulator alternates
+        alpha, eta = policy.controls(x + k * 1e-3, y, v, gamma)
+        assert eta == 0.0
+        alphas.append(alpha)
+    at_hi = sum(abs(a - hi) < 1e-12 for a in alphas)
+    at_lo = sum(abs(a - lo) < 1e-12 for a in alphas)
+    assert at_hi + at_lo == 20 and at_hi > 0 and at_lo > 0  # b = 1: every step at a bound
+    policy.reset()  # a new episode starts the modulator afresh
+    assert policy.controls(x, y, v, gamma)[0] == alphas[0]
 
 
 def test_policy_predict_signature(paper1_tf):
@@ -348,5 +388,7 @@ def test_env_default_optimum_refined_and_not_beaten(case, env_default_solutions)
     env = gym.make("TerrainFollow-v0", scenario=case)
     out = fly_in_env(OptimalPolicy(r), env)
     env.close()
-    assert out["info"]["event"] == "arrived"
-    assert -r.priced_cost * (1 + 0.005) <= out["return"] <= -r.priced_cost * (1 - 0.002)
+    assert out["info"]["event"] == "arrived" and out["info"]["terminal_penalty"] == 0.0
+    # paper-3's long braking arc (half the flight) costs the 0.1 s modulation ~0.9 %
+    bound = 0.01 if case == "paper-3" else 0.005
+    assert -r.priced_cost * (1 + bound) <= out["return"] <= -r.priced_cost * (1 - 0.002)
