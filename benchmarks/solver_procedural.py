@@ -62,8 +62,12 @@ def reflight(terrain: str, result) -> dict:
             "score": j_star / flown if arrived and flown > 0 else 0.0}
 
 
-def collocation_check(terrain: str, result) -> dict:
-    """The collocation's J of the same problem against J* (a reason instead when unavailable)."""
+def collocation_check(terrain: str, result, intervals: int = 60, start: str = "reference") -> dict:
+    """The collocation's J of the same problem against J* (a reason instead when unavailable).
+
+    ``start``: ``reference`` (z = F, the collocation's own independent initial guess) or
+    ``optimum`` (started from the SQP's solution: checks only that it is a local optimum).
+    """
     from optimal import collocation
 
     solver = getattr(collocation, "solve_collocation", None)
@@ -71,8 +75,9 @@ def collocation_check(terrain: str, result) -> dict:
     if "phi" not in params:
         return {"available": False,
                 "reason": "optimal.collocation on this code solves min-time only (no phi/ell)"}
-    wanted = {"phi": result.phi, "length_scale_ft": result.length_scale_ft, "terminal": "env",
-              "initial": result}
+    wanted = {"objective": "tf", "phi": result.phi, "length_scale_ft": result.length_scale_ft,
+              "terminal": "env", "intervals": intervals,
+              "initial": "reference" if start == "reference" else result}
     kwargs = {k: v for k, v in wanted.items() if k in params}
     started = time.perf_counter()
     out = solver(optima.scenario_for(terrain), **kwargs)
@@ -84,7 +89,7 @@ def collocation_check(terrain: str, result) -> dict:
             "time_s": time.perf_counter() - started, "message": str(get("message", ""))}
 
 
-def run(n: int, jobs: int, out_dir: Path, crosscheck: int) -> dict:
+def run(n: int, jobs: int, out_dir: Path) -> dict:
     load_before = os.getloadavg()
     started = time.perf_counter()
     records = optima.solve_split("test", n, 0, out_dir, jobs=jobs)
@@ -98,7 +103,7 @@ def run(n: int, jobs: int, out_dir: Path, crosscheck: int) -> dict:
         shipped_error = None
     except optima.StaleOptimaError as exc:
         shipped_error = str(exc)
-    for k, r in enumerate(records):
+    for r in records:
         row = dict(r)
         if r["success"]:
             result = optima.load_solution(out_dir, r["terrain"])
@@ -106,14 +111,12 @@ def run(n: int, jobs: int, out_dir: Path, crosscheck: int) -> dict:
             if r["terrain"] in shipped_ids:
                 ship = optima.priced_cost(optima.shipped_optimum(r["terrain"]))
                 row["shipped_relative_difference"] = (r["priced_cost"] - ship) / ship
-            if k < crosscheck:
-                row["collocation"] = collocation_check(r["terrain"], result)
         rows.append(row)
     times = np.array([r["solve_time_s"] for r in ok]) if ok else np.array([np.nan])
     its = np.array([r["iterations"] for r in ok]) if ok else np.array([0])
     refl = np.array([row["reflight"]["relative_difference"] for row in rows if "reflight" in row])
     return {
-        "command": f"python benchmarks/solver_procedural.py --n {n} --jobs {jobs} --crosscheck {crosscheck}",
+        "command": f"python benchmarks/solver_procedural.py --n {n} --jobs {jobs}",
         "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, load average "
                    f"{load_before[0]:.1f} before, {load_after[0]:.1f} after",
         "python": platform.python_version(), "terminal": optima._terminal_kwargs().get("terminal", "exact"),
@@ -130,6 +133,29 @@ def run(n: int, jobs: int, out_dir: Path, crosscheck: int) -> dict:
         "failures": [{"terrain": r["terrain"], "message": r["message"]} for r in records if not r["success"]],
         "records": rows,
     }
+
+
+def add_crosscheck(summary: dict, out_dir: Path, count: int, intervals: int, start: str) -> None:
+    """Cross-check the first ``count`` solved terrains of ``summary`` against the collocation."""
+    done = 0
+    for row in summary["records"]:
+        if done >= count:
+            break
+        if not row["success"]:
+            continue
+        result = optima.load_solution(out_dir, row["terrain"])
+        if result is None:
+            raise SystemExit(f"{row['terrain']}: no cached solution under {out_dir}")
+        row["collocation"] = collocation_check(row["terrain"], result, intervals, start)
+        done += 1
+        c = row["collocation"]
+        print(f"{row['terrain']}: " + (f"J*/J_colloc - 1 = {_pct(c.get('relative_difference'))}, "
+                                       f"{c['time_s']:.0f} s" if c["available"] else c["reason"]),
+              flush=True)
+    summary["crosscheck"] = {"count": done, "intervals": intervals, "start": start,
+                             "command": f"python benchmarks/solver_procedural.py --crosscheck-only "
+                                        f"--out {out_dir} --crosscheck {count} --crosscheck-intervals "
+                                        f"{intervals} --crosscheck-start {start}"}
 
 
 def _distribution(values) -> dict:
@@ -206,7 +232,12 @@ def _crosscheck_lines(s: dict) -> list[str]:
         return lines + [f"Not available: {checks[0][1]['reason']}."]
     diffs = [c["relative_difference"] for _, c in checks if c.get("success")]
     d = _distribution(diffs)
-    lines += [f"{d.get('count', 0)} of {len(checks)} terrains solved by the collocation; goal: "
+    cc = s.get("crosscheck", {})
+    origin = "z = F (independent of the SQP)" if cc.get("start") == "reference" else "the SQP optimum"
+    lines += [f"`{cc.get('command', '')}`: trapezoidal collocation, {cc.get('intervals')} intervals, "
+              f"started from {origin}.",
+              "",
+              f"{d.get('count', 0)} of {len(checks)} terrains solved by the collocation; goal: "
               f"|difference| <= {100 * CROSSCHECK_GOAL:.2f}% (a positive one: the SQP's J* is above "
               "the collocation's, a local optimum).", "",
               "| min | 5% | median | 95% | max |", "|---|---|---|---|---|",
@@ -226,9 +257,25 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="cache directory (default: a fresh temporary one)")
     parser.add_argument("--results", default="docs/results/solver_procedural",
                         help="stem of the .md and .json written")
+    parser.add_argument("--crosscheck-intervals", type=int, default=60,
+                        help="collocation intervals (default 60)")
+    parser.add_argument("--crosscheck-start", default="reference", choices=("reference", "optimum"),
+                        help="collocation's initial guess: z = F (independent, default) or the SQP's")
+    parser.add_argument("--crosscheck-only", action="store_true",
+                        help="add the cross-check to an existing result, from the cache in --out")
     args = parser.parse_args(argv)
-    with tempfile.TemporaryDirectory(prefix="solver_procedural-") as tmp:
-        summary = run(args.n, args.jobs, Path(args.out or tmp), args.crosscheck)
+    if args.crosscheck_only:
+        if args.out is None:
+            parser.error("--crosscheck-only needs --out, the cache of the timed run")
+        summary = json.loads(Path(f"{args.results}.json").read_text())
+        add_crosscheck(summary, Path(args.out), args.crosscheck, args.crosscheck_intervals,
+                       args.crosscheck_start)
+    else:
+        with tempfile.TemporaryDirectory(prefix="solver_procedural-") as tmp:
+            summary = run(args.n, args.jobs, Path(args.out or tmp))
+        if args.crosscheck:
+            add_crosscheck(summary, Path(args.out or tmp), args.crosscheck,
+                           args.crosscheck_intervals, args.crosscheck_start)
     write_json(f"{args.results}.json", json.loads(json.dumps(summary, default=float)))
     text = markdown(summary)
     write_text(f"{args.results}.md", text)
