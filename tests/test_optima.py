@@ -242,12 +242,15 @@ def test_a_killed_parallel_run_resumes_from_its_cache(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen(command, env=env, cwd=REPO, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    def finished():  # complete cache entries (not the hidden temporary files of a write)
+        return {p.name for p in (tmp_path / "solutions").glob("test-*.json")}
+
     deadline = time.monotonic() + 300
-    while not list((tmp_path / "solutions").glob("*.json")) and time.monotonic() < deadline:
+    while not finished() and time.monotonic() < deadline:
         time.sleep(0.2)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    first = {p.name for p in (tmp_path / "solutions").glob("*.json")}
+    first = finished()
     assert first
     done = subprocess.run(command, env=env, cwd=REPO, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
