@@ -97,20 +97,11 @@ def run(n: int, jobs: int, out_dir: Path) -> dict:
     load_after = os.getloadavg()
     ok = [r for r in records if r["success"]]
     rows = []
-    shipped_ids = set()
-    try:
-        shipped_ids = set(optima.shipped_ids())
-        shipped_error = None
-    except optima.StaleOptimaError as exc:
-        shipped_error = str(exc)
     for r in records:
         row = dict(r)
         if r["success"]:
             result = optima.load_solution(out_dir, r["terrain"])
             row["reflight"] = reflight(r["terrain"], result)
-            if r["terrain"] in shipped_ids:
-                ship = optima.priced_cost(optima.shipped_optimum(r["terrain"]))
-                row["shipped_relative_difference"] = (r["priced_cost"] - ship) / ship
         rows.append(row)
     times = np.array([r["solve_time_s"] for r in ok]) if ok else np.array([np.nan])
     its = np.array([r["iterations"] for r in ok]) if ok else np.array([0])
@@ -129,10 +120,23 @@ def run(n: int, jobs: int, out_dir: Path) -> dict:
         "reflight_within_goal": int(np.sum(np.abs(refl) <= REFLIGHT_GOAL)),
         "max_optimal_policy_score": max((row["reflight"]["score"] for row in rows if "reflight" in row),
                                         default=None),
-        "shipped_error": shipped_error,
+        "shipped_error": compare_shipped(rows),
         "failures": [{"terrain": r["terrain"], "message": r["message"]} for r in records if not r["success"]],
         "records": rows,
     }
+
+
+def compare_shipped(rows) -> str | None:
+    """Add each record's J* against the shipped optimum; the reason when they are stale."""
+    try:
+        shipped = set(optima.shipped_ids())
+    except optima.StaleOptimaError as exc:
+        return str(exc)
+    for row in rows:
+        if row["success"] and row["terrain"] in shipped:
+            ship = optima.priced_cost(optima.shipped_optimum(row["terrain"]))
+            row["shipped_relative_difference"] = (row["priced_cost"] - ship) / ship
+    return None
 
 
 def add_crosscheck(summary: dict, out_dir: Path, count: int, intervals: int, start: str) -> None:
@@ -200,7 +204,7 @@ def markdown(s: dict) -> str:
     ship = [r["shipped_relative_difference"] for r in s["records"] if "shipped_relative_difference" in r]
     if ship:
         lines.append(f"| this solve vs the shipped optima, max abs | {_pct(float(np.max(np.abs(ship))))} | "
-                     "within 0.1% |")
+                     "within 0.1% (same code: 0) |")
     elif s["shipped_error"]:
         lines.append(f"| shipped optima | not compared: {s['shipped_error']} | |")
     lines += ["", "## Re-flight: (J + penalty of the flight) / J* - 1", "",
@@ -227,7 +231,9 @@ def _crosscheck_lines(s: dict) -> list[str]:
     checks = [(r["terrain"], r["collocation"]) for r in s["records"] if "collocation" in r]
     lines = ["", "## Cross-check against optimal.collocation: J* / J_collocation - 1", ""]
     if not checks:
-        return lines + ["Not run (`--crosscheck 0`)."]
+        return lines + ["Not run here (`--crosscheck 0`): the collocation takes ~5 CPU-min per terrain "
+                        "(docs/optimal.md); `python benchmarks/solver_procedural.py --crosscheck-only "
+                        "--out runs/optima --crosscheck 20` adds it to this result."]
     if not checks[0][1]["available"]:
         return lines + [f"Not available: {checks[0][1]['reason']}."]
     diffs = [c["relative_difference"] for _, c in checks if c.get("success")]
@@ -268,6 +274,7 @@ def main(argv=None) -> int:
         if args.out is None:
             parser.error("--crosscheck-only needs --out, the cache of the timed run")
         summary = json.loads(Path(f"{args.results}.json").read_text())
+        summary["shipped_error"] = compare_shipped(summary["records"])
         add_crosscheck(summary, Path(args.out), args.crosscheck, args.crosscheck_intervals,
                        args.crosscheck_start)
     else:
