@@ -5,14 +5,29 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import stat
 import tempfile
 
-__all__ = ["atomic_path", "write_json", "write_text"]
+__all__ = ["atomic_path", "normal_file_mode", "write_json", "write_text"]
+
+
+def normal_file_mode(path: str | os.PathLike) -> int:
+    """The permission bits a plain ``open(path, "w")`` would leave: the existing file's, or
+    0o666 less the process umask for a new file (``mkstemp`` alone gives 0o600)."""
+    try:
+        return stat.S_IMODE(os.stat(path).st_mode)
+    except FileNotFoundError:
+        umask = os.umask(0o022)  # read the umask (there is no getter) and put it back at once
+        os.umask(umask)
+        return 0o666 & ~umask
 
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike):
-    """Yield a temporary path beside ``path``; on success rename it over ``path`` atomically."""
+    """Yield a temporary path beside ``path``; on success rename it over ``path`` atomically.
+
+    The file gets the mode a normal write would give it (:func:`normal_file_mode`).
+    """
     path = os.fspath(path)
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
@@ -20,6 +35,7 @@ def atomic_path(path: str | os.PathLike):
     os.close(fd)
     try:
         yield tmp
+        os.chmod(tmp, normal_file_mode(path))
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

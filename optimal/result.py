@@ -6,6 +6,7 @@ import dataclasses
 import json
 import math
 import os
+import stat
 import tempfile
 from typing import Any
 
@@ -196,6 +197,17 @@ def _stem(path) -> str:
     return path
 
 
+def _normal_file_mode(path) -> int:
+    """The mode a plain ``open(path, "w")`` leaves: the existing file's, or 0o666 less the umask
+    (``mkstemp`` alone gives 0o600); as ``baselines.io.normal_file_mode``."""
+    try:
+        return stat.S_IMODE(os.stat(path).st_mode)
+    except FileNotFoundError:
+        umask = os.umask(0o022)
+        os.umask(umask)
+        return 0o666 & ~umask
+
+
 def _atomic_write(path, writer, binary):
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
@@ -203,6 +215,7 @@ def _atomic_write(path, writer, binary):
     try:
         with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8"})) as h:
             writer(h)
+        os.chmod(tmp, _normal_file_mode(path))
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

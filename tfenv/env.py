@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 import os
 from typing import Any, NamedTuple
 
@@ -18,9 +19,42 @@ from tfenv.observation import observation_bounds, observation_names
 from tfenv.scenarios import PAPER_CASES, Scenario, get_scenario
 from tfenv.terrain import Terrain, TerrainArrays, TerrainGenerator, terrain_eval
 
-__all__ = ["TerrainFollowEnv", "EpisodeSetup"]
+__all__ = ["TerrainFollowEnv", "EpisodeSetup", "as_action"]
 
 _DEG = 180.0 / math.pi
+#: Height of the default ceiling above the terrain's highest ground [ft].
+DEFAULT_CEILING_MARGIN_FT = 5000.0
+_FAST_ACTION_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+
+
+def as_action(action) -> np.ndarray:
+    """``action`` as the C-contiguous float32/float64 array of shape (2,) that the compiled step
+    reads, or ``ValueError``.
+
+    Accepted: an array-like (numpy array, list, tuple, CPU torch tensor) of shape (2,) with a
+    real numeric dtype (float or integer; converted to float64 unless float32/float64). Rejected:
+    scalars, None, strings, bool and complex values and any other shape: the compiled step would
+    read past the array or surface Numba's internals.
+    """
+    if type(action) is np.ndarray and action.shape == (2,) and action.dtype in _FAST_ACTION_DTYPES \
+            and action.flags.c_contiguous:
+        return action  # the fast path: what action_space.sample() and SB3 give
+    expected = "an array of shape (2,) with a real numeric dtype (float32 like the action space)"
+    if action is None or isinstance(action, (str, bytes, bool, np.bool_)):
+        raise ValueError(f"action must be {expected}, got {type(action).__name__} {action!r}")
+    if hasattr(action, "detach") and hasattr(action, "cpu"):  # a torch tensor (with grad, on GPU)
+        action = action.detach().cpu().numpy()
+    try:
+        array = np.asarray(action)
+    except Exception as exc:  # ragged lists, objects that refuse conversion
+        raise ValueError(f"action must be {expected}, got {type(action).__name__} "
+                         f"({type(exc).__name__}: {exc})") from None
+    if array.shape != (2,) or array.dtype.kind not in "fiu":
+        raise ValueError(f"action must be {expected}, got {type(action).__name__} of shape "
+                         f"{array.shape} and dtype {array.dtype}")
+    if array.dtype in _FAST_ACTION_DTYPES:
+        return np.ascontiguousarray(array)
+    return array.astype(np.float64)  # float16, integers: the same values in float64
 
 
 class EpisodeSetup(NamedTuple):
@@ -127,7 +161,7 @@ class TerrainFollowEnv(gym.Env):
     | scenario                    | str                 | "paper-1"  | initial and terminal conditions: paper-1..3   |
     | terrain                     | Terrain, path, None | None       | another terrain (object or CSV x_ft,ground_ft)|
     | random_terrain              | bool                | False      | a procedural terrain at every reset           |
-    | split                       | str                 | "train"    | terrain split for random_terrain              |
+    | split                       | str, None           | None       | split of random_terrain; None: "train"        |
     | clearance_ft                | float, None         | None       | F - G [ft]; None: the terrain's (200 ft)      |
     | phi                         | float               | 0.5        | time weight of J, in [0, 1]                   |
     | length_scale_ft             | float               | 30.0       | deviation scale ell [ft] (1 ft: the paper)    |
@@ -167,7 +201,7 @@ class TerrainFollowEnv(gym.Env):
         scenario: str = "paper-1",
         terrain: Terrain | str | os.PathLike | None = None,
         random_terrain: bool = False,
-        split: str = "train",
+        split: str | None = None,
         clearance_ft: float | None = None,
         phi: float = 0.5,
         length_scale_ft: float = 30.0,
@@ -192,13 +226,19 @@ class TerrainFollowEnv(gym.Env):
             terrain = Terrain.from_csv(terrain)
         elif terrain is not None and not isinstance(terrain, Terrain):
             raise ValueError(f"terrain must be a Terrain, a CSV path or None, got {type(terrain).__name__}")
+        if not isinstance(random_terrain, (bool, np.bool_)):
+            raise ValueError(f"random_terrain must be True or False, got {random_terrain!r}")
         if random_terrain and terrain is not None:
             raise ValueError("give either terrain or random_terrain=True, not both")
+        if split is not None and not random_terrain:
+            raise ValueError(f"split={split!r} applies only to random_terrain=True; a fixed terrain "
+                             "has no split")
         self.cost_model = CostModel(
             phi=phi, length_scale_ft=length_scale_ft, terminal_weight=terminal_weight,
             crash_penalty=crash_penalty, crash_penalty_per_distance=crash_penalty_per_distance,
         )
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        if not (isinstance(dt, numbers.Real) and not isinstance(dt, (bool, np.bool_))
+                and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         if int(substeps) != substeps or substeps < 1:
             raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
@@ -218,9 +258,9 @@ class TerrainFollowEnv(gym.Env):
         self.scenario_name = scenario
         self.random_terrain = bool(random_terrain)
         self.terrain_generator = terrain_generator or TerrainGenerator()
-        self.split = split
+        self.split = "train" if split is None else split
         if self.random_terrain:
-            self.terrain_generator.split_size(split)  # validates the split name
+            self.terrain_generator.split_size(self.split)  # validates the split name
         self.clearance_ft = clearance_ft
         self.dt = float(dt)
         self.substeps = int(substeps)
@@ -248,8 +288,12 @@ class TerrainFollowEnv(gym.Env):
         self._ep[stepper.E_PREVIEW_SPACING] = self.preview_spacing_ft
         self._s, self._prev, self._obs, self._out = stepper.empty_buffers(self.preview_points)
         self._aircraft_override = aircraft
+        self._check_clearance_and_ceiling(clearance_ft, ceiling_ft)
         self._set_scenario(get_scenario(scenario, terrain=terrain, clearance_ft=clearance_ft))
+        if not self.random_terrain:
+            self._check_reference_below_ceiling(self.scenario)
         self._done = True
+        self._started = False  # reset() has not been called yet
         self._history: list[tuple[float, float]] = []
         self._figure = None
 
@@ -280,12 +324,49 @@ class TerrainFollowEnv(gym.Env):
         ep[stepper.E_VF] = scenario.final_speed_fps
         ep[stepper.E_GAMMA_F] = math.radians(scenario.final_flight_path_deg)
         ep[stepper.E_YF] = scenario.final_altitude_ft
-        if self._ceiling_ft is None:
-            ep[stepper.E_CEILING] = scenario.terrain.highest_ground_ft + 5000.0
-        else:
-            ep[stepper.E_CEILING] = float(self._ceiling_ft)
+        ep[stepper.E_CEILING] = self._ceiling_of(scenario)
         return EpisodeSetup(scenario, scenario.aircraft.arrays(), scenario.terrain.arrays(),
                             self._cp.copy(), ep, self._low.copy(), self._high.copy())
+
+    def _check_clearance_and_ceiling(self, clearance_ft, ceiling_ft) -> None:
+        """Reject a clearance or a ceiling that leaves no room to fly between F and the ceiling."""
+        if clearance_ft is None:
+            pass
+        elif not (isinstance(clearance_ft, numbers.Real) and math.isfinite(clearance_ft)
+                  and clearance_ft >= 0):
+            raise ValueError(f"clearance_ft must be a finite number >= 0 [ft] or None, got {clearance_ft!r}")
+        elif ceiling_ft is None and clearance_ft >= DEFAULT_CEILING_MARGIN_FT:
+            raise ValueError(
+                f"clearance_ft must be in [0, {DEFAULT_CEILING_MARGIN_FT:g}) ft (the default ceiling "
+                f"lies {DEFAULT_CEILING_MARGIN_FT:g} ft above the highest ground; set ceiling_ft for "
+                f"more), got {clearance_ft!r}")
+        if ceiling_ft is not None and not (isinstance(ceiling_ft, numbers.Real)
+                                           and math.isfinite(ceiling_ft)):
+            raise ValueError(f"ceiling_ft must be a finite altitude [ft] or None, got {ceiling_ft!r}")
+
+    def _check_reference_below_ceiling(self, scenario: Scenario) -> None:
+        """The reference F and the scenario's start must lie below the ceiling."""
+        terrain = scenario.terrain
+        top = terrain.highest_ground_ft + terrain.clearance_ft
+        ceiling = self._ceiling_of(scenario)
+        start = scenario.initial_altitude_ft
+        if top < ceiling and start < ceiling:
+            return
+        if self._ceiling_ft is not None:
+            raise ValueError(
+                f"ceiling_ft must lie above the highest reference altitude F = ground + clearance "
+                f"({top:g} ft) and the start ({start:g} ft) of {terrain.name}, got {ceiling:g}")
+        raise ValueError(
+            f"clearance_ft {terrain.clearance_ft:g} ft puts the reference F ({top:g} ft) or the "
+            f"start ({start:g} ft) of {terrain.name} above the default ceiling ({ceiling:g} ft = "
+            f"highest ground + {DEFAULT_CEILING_MARGIN_FT:g} ft); lower it or set ceiling_ft")
+
+    def _ceiling_of(self, scenario: Scenario) -> float:
+        """The altitude ceiling [ft] over the scenario's terrain: ``ceiling_ft``, or the highest
+        ground plus 5000 ft."""
+        if self._ceiling_ft is None:
+            return scenario.terrain.highest_ground_ft + DEFAULT_CEILING_MARGIN_FT
+        return float(self._ceiling_ft)
 
     def _set_scenario(self, scenario: Scenario) -> None:
         setup = self.episode_setup(scenario)
@@ -330,6 +411,12 @@ class TerrainFollowEnv(gym.Env):
         gamma0 = float(options.get("initial_flight_path_deg", sc.initial_flight_path_deg))
         ground0 = float(terrain.ground(x0))
         if not (math.isfinite(y0) and ground0 <= y0 < ceiling_ft):
+            if "initial_altitude_ft" not in options:
+                raise ValueError(
+                    f"the start altitude {y0:g} ft (scenario {sc.name}, clearance_ft "
+                    f"{terrain.clearance_ft:g}) must lie between the ground ({ground0:g} ft) and "
+                    f"the ceiling ({ceiling_ft:g} ft); set ceiling_ft, clearance_ft or "
+                    "reset(options={'initial_altitude_ft': ...})")
             raise ValueError(
                 f"initial_altitude_ft must be between the ground ({ground0:g} ft) and the ceiling "
                 f"({ceiling_ft:g} ft), got {y0!r}"
@@ -345,14 +432,24 @@ class TerrainFollowEnv(gym.Env):
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
         options = dict(options or {})
-        if self.random_terrain:
-            index = int(self.np_random.integers(self.terrain_generator.split_size(self.split)))
-            terrain = self.terrain_generator.sample(self.split, index)
-            self._set_scenario(get_scenario(self.scenario_name, terrain=terrain,
-                                            clearance_ft=self.clearance_ft))
-        start = self._check_start(self.scenario, self.terrain, options, self.ceiling_ft)
+        rng_before = self._rng_snapshot()
+        try:  # everything is checked before anything of the running episode changes
+            super().reset(seed=seed)
+            scenario, ceiling = self.scenario, self.ceiling_ft
+            if self.random_terrain:
+                index = int(self.np_random.integers(self.terrain_generator.split_size(self.split)))
+                terrain = self.terrain_generator.sample(self.split, index)
+                scenario = get_scenario(self.scenario_name, terrain=terrain,
+                                        clearance_ft=self.clearance_ft)
+                ceiling = self._ceiling_of(scenario)
+                self._check_reference_below_ceiling(scenario)
+            start = self._check_start(scenario, scenario.terrain, options, ceiling)
+        except BaseException:
+            self._rng_restore(rng_before)
+            raise
+        if scenario is not self.scenario:
+            self._set_scenario(scenario)
         x0, y0, mach0, gamma0_deg, ground0 = start
         stepper.reset_state(self._s, self._prev, x0, y0, mach0 * self.aircraft.speed_of_sound_fps,
                             math.radians(gamma0_deg))
@@ -363,15 +460,30 @@ class TerrainFollowEnv(gym.Env):
         self._out[stepper.O_ETA] = eta0
         self._out[stepper.O_GROUND] = ground0
         self._done = False
+        self._started = True
         if self.render_mode is not None:
             self._history = [(x0, y0)]
         if self.render_mode == "human":
             self.render()
         return self._obs.copy(), self._info()
 
+    def _rng_snapshot(self):
+        """The RNG and its state, so that a failed :meth:`reset` leaves them as they were."""
+        rng = self._np_random
+        return rng, self._np_random_seed, None if rng is None else rng.bit_generator.state
+
+    def _rng_restore(self, snapshot) -> None:
+        rng, seed, state = snapshot
+        self._np_random, self._np_random_seed = rng, seed
+        if rng is not None:
+            rng.bit_generator.state = state
+
     def step(self, action):
         if self._done:
+            if not self._started:
+                raise RuntimeError("step() called before reset(); call reset() first")
             raise RuntimeError("step() called after the episode ended; call reset() first")
+        action = as_action(action)
         event = stepper.env_step(self._ac, self._ta, self._cp, self._ep, self._s, self._prev,
                                  action, self._low, self._high, self._obs, self._out)
         if event == stepper.INVALID_ACTION:

@@ -17,6 +17,7 @@ import dataclasses
 import functools
 import hashlib
 import math
+import numbers
 import os
 from typing import NamedTuple
 
@@ -134,6 +135,24 @@ def _eval_piece(ta, x, lo):
     )
 
 
+#: The ground elevations a terrain may have [ft]: from below the Dead Sea shore (-1,412 ft) with
+#: margin to 60,000 ft, so that the ceiling (highest ground + 5,000 ft by default) stays inside the
+#: thrust table's altitudes (up to 70,000 ft, :data:`tfenv.aircraft.BRYSON_THRUST_ALTITUDE_FT`).
+GROUND_RANGE_FT = (-10_000.0, 60_000.0)
+#: The longest terrain [ft] (about 1,900 statute miles).
+MAX_LENGTH_FT = 1e7
+
+
+def _check_point_range(x: float, g: float) -> str | None:
+    """What is wrong with one terrain point's range, or None."""
+    lo, hi = GROUND_RANGE_FT
+    if not lo <= g <= hi:
+        return f"ground_ft must be in [{lo:g}, {hi:g}] ft, got {g!r}"
+    if not 0.0 <= x <= MAX_LENGTH_FT:
+        return f"x_ft must be in [0, {MAX_LENGTH_FT:g}] ft, got {x!r}"
+    return None
+
+
 def _as_points(x_ft, ground_ft) -> tuple[np.ndarray, np.ndarray]:
     try:
         x = np.asarray(x_ft, dtype=float)
@@ -150,6 +169,9 @@ def _as_points(x_ft, ground_ft) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"a terrain needs at least 4 points for a cubic spline, got {x.size}")
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(g))):
         raise ValueError("terrain x and ground must be finite (no NaN or inf)")
+    for i in np.flatnonzero((g < GROUND_RANGE_FT[0]) | (g > GROUND_RANGE_FT[1]) | (x > MAX_LENGTH_FT)
+                            | (x < 0))[:1]:
+        raise ValueError(f"terrain point {i}: {_check_point_range(float(x[i]), float(g[i]))}")
     steps = np.diff(x)
     if not np.all(steps > 0):
         bad = int(np.argmax(steps <= 0))
@@ -160,6 +182,41 @@ def _as_points(x_ft, ground_ft) -> tuple[np.ndarray, np.ndarray]:
     if x[0] != 0.0:
         raise ValueError(f"terrain x must start at 0 ft (the initial downrange), got {x[0]:g}")
     return x, g
+
+
+def _read_csv_points(path: str) -> tuple[list[float], list[float]]:
+    """The (x_ft, ground_ft) columns of a terrain CSV; a bad cell raises naming the file and line.
+
+    Read as ``utf-8-sig``: a UTF-8 byte-order mark (spreadsheet exports) is dropped.
+    """
+    with open(path, newline="", encoding="utf-8-sig") as handle:
+        reader = csv.DictReader(handle)
+        header = [name.strip() for name in (reader.fieldnames or [])]
+        missing = [col for col in ("x_ft", "ground_ft") if col not in header]
+        if missing:
+            raise ValueError(
+                f"{path}: terrain CSV needs the columns x_ft and ground_ft, "
+                f"missing {', '.join(missing)} (header: {header})"
+            )
+        reader.fieldnames = header
+        xs, gs = [], []
+        for row in reader:
+            line = reader.line_num
+            for column, target in (("x_ft", xs), ("ground_ft", gs)):
+                cell = row.get(column)
+                try:
+                    value = float(cell)
+                except (TypeError, ValueError):
+                    raise ValueError(
+                        f"{path}, line {line}: column {column} must be a number, got {cell!r}"
+                    ) from None
+                if not math.isfinite(value):
+                    raise ValueError(f"{path}, line {line}: column {column} must be finite, got {cell!r}")
+                target.append(value)
+            problem = _check_point_range(xs[-1], gs[-1])
+            if problem:
+                raise ValueError(f"{path}, line {line}: {problem}")
+    return xs, gs
 
 
 def clamped_spline_coeffs(x: np.ndarray, g: np.ndarray, slope_start: float,
@@ -288,29 +345,15 @@ class Terrain:
             The file does not exist.
         """
         path = os.fspath(path)
-        with open(path, newline="", encoding="utf-8") as handle:
-            reader = csv.DictReader(handle)
-            header = [name.strip() for name in (reader.fieldnames or [])]
-            missing = [col for col in ("x_ft", "ground_ft") if col not in header]
-            if missing:
-                raise ValueError(
-                    f"{path}: terrain CSV needs the columns x_ft and ground_ft, "
-                    f"missing {', '.join(missing)} (header: {header})"
-                )
-            reader.fieldnames = header
-            xs, gs = [], []
-            for row in reader:
-                line = reader.line_num
-                for column, target in (("x_ft", xs), ("ground_ft", gs)):
-                    cell = row.get(column)
-                    try:
-                        target.append(float(cell))
-                    except (TypeError, ValueError):
-                        raise ValueError(
-                            f"{path}, line {line}: column {column} must be a number, got {cell!r}"
-                        ) from None
+        try:
+            xs, gs = _read_csv_points(path)
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{path}: not UTF-8 text ({exc}); save the CSV as UTF-8") from None
         kwargs.setdefault("name", os.path.splitext(os.path.basename(path))[0])
-        return cls(np.array(xs), np.array(gs), clearance_ft=clearance_ft, **kwargs)
+        try:
+            return cls(np.array(xs), np.array(gs), clearance_ft=clearance_ft, **kwargs)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
 
     def to_csv(self, path) -> None:
         """Write the points as a CSV that :meth:`from_csv` reads back."""
@@ -484,6 +527,16 @@ class TerrainGenerator:
                 raise ValueError(f"TerrainGenerator.{name} must satisfy 0 < low <= high, got {(lo, hi)}")
         if self.knot_spacing_ft[1] * 3 > self.length_ft[0]:
             raise ValueError("TerrainGenerator.knot_spacing_ft is too long for length_ft: need >= 4 knots")
+        for name in ("max_slope", "max_curvature_per_ft"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, numbers.Real) and math.isfinite(value)
+                                          and value > 0):
+                raise ValueError(f"TerrainGenerator.{name} must be a finite number > 0 or None, "
+                                 f"got {value!r}")
+        if not (isinstance(self.clearance_ft, numbers.Real) and math.isfinite(self.clearance_ft)
+                and self.clearance_ft >= 0):
+            raise ValueError(f"TerrainGenerator.clearance_ft must be a finite number >= 0 [ft], "
+                             f"got {self.clearance_ft!r}")
         slope, kappa = flyability_bounds()
         if self.max_slope is None:
             object.__setattr__(self, "max_slope", slope)

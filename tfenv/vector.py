@@ -245,6 +245,7 @@ class TerrainFollowVectorEnv(VectorEnv):
         if episode is None:
             scenario = get_scenario(t.scenario_name, terrain=gen.sample(t.split, index),
                                     clearance_ft=t.clearance_ft)
+            self._template._check_reference_below_ceiling(scenario)
             episode = self._cache[index] = self._episode_of(scenario)
         return episode
 
@@ -266,8 +267,9 @@ class TerrainFollowVectorEnv(VectorEnv):
         self._ep[i] = episode.ep
         self._episodes[i] = episode
 
-    def _prepare_initial(self, i: int, episode: _Episode, options: dict | None) -> None:
-        """The initial state of row i, with the reset options applied and checked.
+    def _prepare_initial(self, i: int, episode: _Episode, options: dict | None):
+        """The initial state (x0, y0, v0, gamma0 [rad], ground0) of row i, with the reset options
+        applied and checked; nothing of the env is changed.
 
         An option is a number for every row or an array of shape (N,) of one per row; the
         checks are the single environment's (:meth:`TerrainFollowEnv._check_start`).
@@ -283,21 +285,41 @@ class TerrainFollowVectorEnv(VectorEnv):
             row[key] = float(value)
         x0, y0, mach0, gamma0_deg, ground0 = self._template._check_start(
             episode.scenario, episode.terrain, row, float(episode.ep[stepper.E_CEILING]))
-        self._x0[i] = x0
-        self._y0[i] = y0
-        self._v0[i] = mach0 * self._a0  # as TerrainFollowEnv.reset
-        self._gamma0[i] = math.radians(gamma0_deg)
-        self._ground0[i] = ground0
+        return x0, y0, mach0 * self._a0, math.radians(gamma0_deg), ground0  # as TerrainFollowEnv.reset
 
-    def _begin_episodes(self, rows: Sequence[int] | np.ndarray, options: dict | None) -> None:
-        """Draw the terrain (random terrain) and set the initial state of the rows to reset."""
-        for i in rows:
-            i = int(i)
-            if self.random_terrain:
-                if self._rngs[i] is None:
-                    self._rngs[i], self._seeds[i] = seeding.np_random()
-                self._load(i, self._random_episode(self._rngs[i]))
-            self._prepare_initial(i, self._episodes[i], options)
+    def _begin_episodes(self, rows: Sequence[int] | np.ndarray, options: dict | None,
+                        rngs: dict | None = None) -> None:
+        """Draw the terrain (random terrain) and set the initial state of the rows to reset.
+
+        ``rngs`` maps rows to new ``(rng, seed)`` pairs (seeded resets). Every row is drawn and
+        checked first; only when all pass do the rows, their RNGs and their starts change, so a
+        reset that raises leaves the running episodes (and the RNG states) as they were.
+        """
+        rngs = dict(rngs or {})
+        drawn = {}  # row -> the RNG it draws from, with the state before this reset
+        plan = []
+        try:
+            for i in rows:
+                i = int(i)
+                episode = self._episodes[i]
+                if self.random_terrain:
+                    if i not in rngs and self._rngs[i] is None:
+                        rngs[i] = seeding.np_random()
+                    rng = rngs[i][0] if i in rngs else self._rngs[i]
+                    drawn.setdefault(i, (rng, rng.bit_generator.state))
+                    episode = self._random_episode(rng)
+                plan.append((i, episode, self._prepare_initial(i, episode, options)))
+        except BaseException:
+            for rng, state in drawn.values():
+                rng.bit_generator.state = state
+            raise
+        for i, (rng, seed) in rngs.items():
+            self._rngs[i], self._seeds[i] = rng, seed
+        for i, episode, (x0, y0, v0, gamma0, ground0) in plan:
+            if episode is not self._episodes[i]:
+                self._load(i, episode)
+            self._x0[i], self._y0[i], self._v0[i], self._gamma0[i], self._ground0[i] = (
+                x0, y0, v0, gamma0, ground0)
 
     def _run(self, actions: np.ndarray, mode: np.ndarray) -> None:
         self._kernel(self._ac, self._cp, self._knots, self._coeffs, self._n_knots, self._clearance,
@@ -352,10 +374,8 @@ class TerrainFollowVectorEnv(VectorEnv):
             if not mask.any():
                 raise ValueError("options['reset_mask'] must have at least one True value")
         rows = np.flatnonzero(mask)
-        for i in rows:
-            if seeds[i] is not None:
-                self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
-        self._begin_episodes(rows, options)
+        rngs = {int(i): seeding.np_random(seeds[i]) for i in rows if seeds[i] is not None}
+        self._begin_episodes(rows, options, rngs)
         self._run(self._no_actions, np.where(mask, MODE_RESET, MODE_SKIP).astype(np.int8))
         self._elapsed[mask] = 0
         self._terminations[mask] = False
@@ -368,9 +388,16 @@ class TerrainFollowVectorEnv(VectorEnv):
         """Step every sub-environment (NEXT_STEP: reset those that ended on the last step)."""
         if not self._started:
             raise RuntimeError("step() called before reset()")
-        actions = np.asarray(actions)
-        if actions.shape != (self.num_envs, 2):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
+        if hasattr(actions, "detach") and hasattr(actions, "cpu"):  # a torch tensor
+            actions = actions.detach().cpu().numpy()
+        try:
+            actions = np.asarray(actions)
+        except ValueError as exc:  # ragged nesting
+            raise ValueError(f"actions must be an array of shape ({self.num_envs}, 2): {exc}") from None
+        if actions.shape != (self.num_envs, 2) or actions.dtype.kind not in "fiu":
+            raise ValueError(f"actions must be an array of shape ({self.num_envs}, 2) with a real "
+                             f"numeric dtype (float32 like the action space), got shape "
+                             f"{actions.shape} and dtype {actions.dtype}")
         # float32 and float64 actions both reach env_step as the same float64 values.
         actions = np.ascontiguousarray(actions, dtype=np.float64)
         resetting = self._autoreset
