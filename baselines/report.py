@@ -318,6 +318,37 @@ SUMMARY_COLUMNS = (("cost", "J [s]"), ("score", None), ("time_of_flight_s", "t_f
 
 
 # ---------------------------------------------------------------- the report
+#: What every record of metrics.json carries (tfbench evaluate writes them).
+RECORD_KEYS = ("policy", "scenario", "seed", "status")
+
+
+def read_records(metrics_path: Path) -> list[dict]:
+    """The records of a ``metrics.json``; anything else is a UserError naming the file."""
+    try:
+        records = json.loads(metrics_path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise UserError(f"{metrics_path} is not a metrics.json (binary, not UTF-8 text)") from None
+    except json.JSONDecodeError as exc:
+        raise UserError(f"{metrics_path} is not valid JSON ({exc})") from None
+    if not isinstance(records, list):
+        raise UserError(f"{metrics_path} must hold a JSON list of evaluation records, got "
+                        f"{type(records).__name__}; write it with tfbench evaluate")
+    if not records:
+        raise UserError(f"{metrics_path} holds no evaluation records; run tfbench evaluate")
+    for i, record in enumerate(records):
+        if not isinstance(record, dict):
+            raise UserError(f"{metrics_path}: record {i} must be a JSON object, got "
+                            f"{type(record).__name__} {record!r:.60}")
+        missing = [key for key in RECORD_KEYS if key not in record]
+        if missing:
+            raise UserError(f"{metrics_path}: record {i} lacks {', '.join(missing)}")
+        if record["status"] == "ok":
+            absent = [key for key in ("cost", "arrived") if key not in record]
+            if absent:
+                raise UserError(f"{metrics_path}: record {i} (status ok) lacks {', '.join(absent)}")
+    return records
+
+
 def build_report(eval_dir, out_dir=None, runs=(), title: str = "tfenv benchmark report",
                  notes: str = "") -> Path:
     """Write ``report.md``, ``report.html`` and ``figures/`` into ``out_dir``; return the md path."""
@@ -326,10 +357,7 @@ def build_report(eval_dir, out_dir=None, runs=(), title: str = "tfenv benchmark 
     metrics_path = eval_dir / "metrics.json"
     if not metrics_path.exists():
         raise UserError(f"{metrics_path} not found; run tfbench evaluate first")
-    try:
-        records = json.loads(metrics_path.read_text())
-    except json.JSONDecodeError as exc:
-        raise UserError(f"{metrics_path} is not valid JSON ({exc})") from None
+    records = read_records(metrics_path)
     fig_dir = out_dir / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
     score_name, ok = scores(records)

@@ -143,9 +143,6 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1) -> Path:
 
     ``jobs`` training runs go at a time, each in its own process (results do not depend on it).
     """
-    from baselines.evaluate import BUILTIN_POLICIES, evaluate, print_table, write_records
-    from baselines.report import build_report
-    from baselines.train import TrainSettings
 
     if int(jobs) != jobs or jobs < 1:
         raise UserError(f"--jobs must be a positive integer, got {jobs!r}")
@@ -154,7 +151,17 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1) -> Path:
         raise UserError(f"unknown budget {budget_name!r}; choose one of {', '.join(BUDGETS)}")
     budget = BUDGETS[budget_name]
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    from baselines.lock import DirectoryLock
+
+    with DirectoryLock(out, "benchmark output directory"):  # one `tfbench run` per --out
+        return _run_locked(budget_name, budget, out, log, jobs)
+
+
+def _run_locked(budget_name: str, budget: Budget, out: Path, log, jobs: int) -> Path:
+    from baselines.evaluate import BUILTIN_POLICIES, evaluate, print_table, write_records
+    from baselines.report import build_report
+    from baselines.train import TrainSettings
+
     manifest_path = out / "run.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     if manifest.get("budget", budget_name) != budget_name:

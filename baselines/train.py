@@ -25,7 +25,6 @@ import importlib
 import io
 import json
 import math
-import pickle
 import shutil
 import time
 from pathlib import Path
@@ -80,6 +79,8 @@ class TrainSettings:
     :func:`baselines.vec_env.make_sb3_vec_env`; per-episode wrappers cannot run there)."""
     torch_threads: int = 1
     """``torch.set_num_threads``: 1 keeps runs reproducible and leaves cores to others."""
+    fresh_normalization: bool = False
+    """On ``--resume`` without saved normalization statistics, start new ones (else an error)."""
 
     @property
     def run_dir(self) -> Path:
@@ -102,7 +103,6 @@ FILE_AIDS = ("curriculum", "shaping")
 
 def load_hyperparams(algo: str, env_id: str, aid: str = "none", path=None) -> dict:
     """The zoo-format hyperparameters of ``algo`` on ``env_id`` with the aid's variant applied."""
-    import yaml
 
     from baselines.aids import AIDS
 
@@ -113,8 +113,7 @@ def load_hyperparams(algo: str, env_id: str, aid: str = "none", path=None) -> di
     if aid not in AIDS:
         raise UserError(f"unknown aid {aid!r}; choose one of {', '.join(AIDS)}")
     path = Path(path) if path else HYPERPARAMS_DIR / f"{algo}.yml"
-    with open(path, encoding="utf-8") as handle:
-        table = yaml.safe_load(handle)
+    table = _read_hyperparams_file(path)
     key = env_id if aid == "none" else f"{env_id}/{aid}"
     if key not in table:
         if env_id not in table:
@@ -122,9 +121,60 @@ def load_hyperparams(algo: str, env_id: str, aid: str = "none", path=None) -> di
         if aid in FILE_AIDS:
             raise UserError(f"{path} has no {key!r} key: the {aid} aid is configured there")
         key = env_id
+    if not isinstance(table[key], dict):
+        raise UserError(f"{path}: the {key!r} entry must be a mapping of hyperparameters, "
+                        f"got {type(table[key]).__name__}")
     params = dict(table[key])
+    _check_hyperparams(path, key, params)
     params["env_wrapper"] = list(params.get("env_wrapper") or []) + AIDS[aid]
     return params
+
+
+def _read_hyperparams_file(path: Path) -> dict:
+    """The YAML table of a hyperparameter file; a broken file is a UserError naming it."""
+    import yaml
+
+    try:
+        with open(path, encoding="utf-8") as handle:
+            table = yaml.safe_load(handle)
+    except FileNotFoundError:
+        raise UserError(f"hyperparameter file {path} not found") from None
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        problem = " ".join(str(exc).split())
+        raise UserError(f"{path} is not valid YAML: {problem}") from None
+    if not isinstance(table, dict):
+        raise UserError(f"{path} must be a YAML mapping of environment ids to hyperparameters, "
+                        f"got {type(table).__name__}")
+    return table
+
+
+def _check_hyperparams(path: Path, key: str, params: dict) -> None:
+    """The entries that tfbench reads itself, checked before anything is built."""
+    for name in ("n_envs", "n_timesteps"):
+        value = params.get(name, 1)
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+            raise UserError(f"{path}: {key}: {name} must be a positive integer, got {value!r}")
+    for name in ("env_wrapper", "vec_env_wrapper"):
+        if not isinstance(params.get(name) or [], list):
+            raise UserError(f"{path}: {key}: {name} must be a list, got {params[name]!r}")
+    if not isinstance(params.get("env_kwargs") or {}, dict):
+        raise UserError(f"{path}: {key}: env_kwargs must be a mapping, got {params['env_kwargs']!r}")
+
+
+def check_settings(settings: TrainSettings) -> None:
+    """Reject settings that would misbehave later (negative frequencies, seeds)."""
+    for name in ("eval_freq", "checkpoint_freq"):
+        value = getattr(settings, name)
+        if int(value) != value or value < 0:
+            flag = "--" + name.replace("_", "-")
+            raise UserError(f"{flag} must be an integer >= 0 (0: never), got {value!r}")
+    if int(settings.seed) != settings.seed or not 0 <= settings.seed < 2**31:
+        raise UserError(f"--seed must be an integer in [0, 2**31), got {settings.seed!r}")
+    if settings.timesteps is not None and (int(settings.timesteps) != settings.timesteps
+                                           or settings.timesteps < 1):
+        raise UserError(f"--timesteps must be a positive integer, got {settings.timesteps!r}")
 
 
 def _wrapper_chain(entries):
@@ -253,21 +303,86 @@ class NormalizedPolicy:
         return self.model.predict(self.normalize(observation), state, episode_start, deterministic)
 
 
-def _load_model(algo: str, model_path: Path, norm_path: Path):
+#: The normalization statistics in the project's own, non-executable format (beside the
+#: ecosystem's ``vecnormalize.pkl``, which ``VecNormalize.load`` unpickles).
+NORM_JSON = "vecnormalize.json"
+_NORM_ATTRS = ("clip_obs", "clip_reward", "gamma", "epsilon", "norm_obs", "norm_reward")
+
+
+def _rms_to_json(rms) -> dict:
+    return {"mean": np.asarray(rms.mean).tolist(), "var": np.asarray(rms.var).tolist(),
+            "count": float(rms.count)}
+
+
+def _rms_from_json(data: dict):
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+    mean = np.asarray(data["mean"], dtype=np.float64)
+    rms = RunningMeanStd(shape=mean.shape)
+    rms.mean, rms.var, rms.count = mean, np.asarray(data["var"], dtype=np.float64), float(data["count"])
+    if rms.var.shape != mean.shape or not (np.isfinite(rms.mean).all() and np.isfinite(rms.var).all()):
+        raise ValueError("mean and var must be finite arrays of one shape")
+    return rms
+
+
+def save_vecnormalize(directory: Path, vecnorm) -> None:
+    """``vecnormalize.pkl`` by ``VecNormalize.save`` (for SB3/rl-zoo3 users) and the same
+    statistics as ``vecnormalize.json`` (what tfbench itself reads back), both atomically."""
+    with atomic_path(directory / "vecnormalize.pkl") as tmp:
+        vecnorm.save(tmp)
+    data = {name: getattr(vecnorm, name) for name in _NORM_ATTRS}
+    data["obs_rms"] = _rms_to_json(vecnorm.obs_rms)
+    data["ret_rms"] = _rms_to_json(vecnorm.ret_rms)
+    write_json(directory / NORM_JSON, data)
+
+
+class _FrozenNorm:
+    """The statistics of a ``vecnormalize.json``: what :class:`NormalizedPolicy` and a resume read."""
+
+    def __init__(self, data: dict):
+        for name in _NORM_ATTRS:
+            setattr(self, name, data[name])
+        self.obs_rms = _rms_from_json(data["obs_rms"])
+        self.ret_rms = _rms_from_json(data["ret_rms"])
+
+    def apply_to(self, vecnorm) -> None:
+        for name in ("obs_rms", "ret_rms", *_NORM_ATTRS):
+            setattr(vecnorm, name, getattr(self, name))
+
+
+def load_vecnormalize(directory: Path, env_id: str | None = None, env_kwargs: dict | None = None):
+    """The normalization statistics saved in ``directory``, or None if there are none.
+
+    Reads ``vecnormalize.json``; a directory of an older tfbench with only ``vecnormalize.pkl``
+    is read through ``VecNormalize.load`` (a pickle: run directories are code, trusted like a
+    script).
+    """
+    json_path, pkl_path = directory / NORM_JSON, directory / "vecnormalize.pkl"
+    if json_path.exists():
+        try:
+            return _FrozenNorm(json.loads(json_path.read_text(encoding="utf-8")))
+        except (ValueError, KeyError, TypeError) as exc:
+            raise UserError(f"cannot load {json_path}: corrupt ({type(exc).__name__}: {exc})") from None
+    if not pkl_path.exists():
+        return None
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    venv = DummyVecEnv([lambda: gym.make(env_id or "TerrainFollow-v0", **(env_kwargs or {}))])
+    try:
+        return VecNormalize.load(str(pkl_path), venv)
+    except Exception as exc:
+        raise UserError(f"cannot load {pkl_path}: corrupt ({type(exc).__name__})") from None
+
+
+def _load_model(algo: str, model_path: Path, norm_path: Path, env_id: str | None = None,
+                env_kwargs: dict | None = None):
     cls = _algo_class(algo)
     try:
         model = cls.load(model_path, device="cpu")
     except Exception as exc:  # zipfile, pickle, torch errors: all mean a broken file
         raise UserError(f"cannot load {model_path}: corrupt or not an SB3 {algo} model "
                         f"({type(exc).__name__}: {exc})") from None
-    vecnorm = None
-    if norm_path.exists():
-        try:
-            with open(norm_path, "rb") as handle:
-                vecnorm = pickle.load(handle)
-        except Exception as exc:
-            raise UserError(f"cannot load {norm_path}: corrupt ({type(exc).__name__})") from None
-    return model, vecnorm
+    return model, load_vecnormalize(norm_path.parent, env_id, env_kwargs)
 
 
 def load_run_policy(run_dir, env=None):
@@ -286,7 +401,8 @@ def load_run_policy(run_dir, env=None):
         raise UserError(f"{run_dir} is not a finished training run (no done.json)")
     meta = json.loads(settings_path.read_text())
     model, vecnorm = _load_model(meta["settings"]["algo"], run_dir / "model.zip",
-                                 run_dir / "vecnormalize.pkl")
+                                 run_dir / "vecnormalize.pkl", meta["settings"]["env_id"],
+                                 meta["hyperparams"].get("env_kwargs"))
     policy = NormalizedPolicy(model, None if vecnorm is None else vecnorm.obs_rms,
                               *(() if vecnorm is None else (vecnorm.clip_obs, vecnorm.epsilon)))
     for entry in meta["hyperparams"].get("env_wrapper") or []:
@@ -325,6 +441,12 @@ def _make_callback(settings: TrainSettings, state: dict, params: dict):
             self.t0 = time.perf_counter() - state["wall_time_s"]
             self.next_eval = _next_multiple(state["steps"], settings.eval_freq)
             self.next_ckpt = _next_multiple(state["steps"], settings.checkpoint_freq)
+            self.episodes_before = int(state.get("episodes", 0))  # finished before this process
+
+        def episodes(self) -> int:
+            """Training episodes finished so far, over every resume (-1: not counted)."""
+            count = _episodes(self.model.get_env())
+            return -1 if count < 0 else self.episodes_before + count
 
         def wall(self) -> float:
             return time.perf_counter() - self.t0
@@ -344,7 +466,7 @@ def _make_callback(settings: TrainSettings, state: dict, params: dict):
             rms = getattr(venv, "obs_rms", None)
             policy = _policy_from(self.model, rms, venv, params)
             row = {"steps": self.num_timesteps, "wall_time_s": round(self.wall(), 2),
-                   "episodes": _episodes(venv)}
+                   "episodes": self.episodes()}
             row.update(evaluate_paper_cases(policy))
             state["curve"].append(row)
             if self.logger is not None:
@@ -355,6 +477,7 @@ def _make_callback(settings: TrainSettings, state: dict, params: dict):
         def checkpoint(self):
             state["steps"] = int(self.num_timesteps)
             state["wall_time_s"] = round(self.wall(), 2)
+            state["episodes"] = max(self.episodes(), 0)
             write_checkpoint(settings.run_dir / "checkpoint", self.model, state)
 
     return RunCallback()
@@ -414,7 +537,7 @@ def write_checkpoint(directory: Path, model, state: dict) -> None:
     _write_bytes(directory / "model.zip", buffer.getvalue())
     venv = model.get_env()
     if hasattr(venv, "obs_rms"):
-        _write_bytes(directory / "vecnormalize.pkl", pickle.dumps(venv))
+        save_vecnormalize(directory, venv)
     if hasattr(model, "replay_buffer") and model.replay_buffer is not None:
         buffer = io.BytesIO()
         model.save_replay_buffer(buffer)
@@ -431,6 +554,73 @@ def _write_curve(path: Path, curve: list[dict]) -> None:
     writer.writeheader()
     writer.writerows(curve)
     write_text(path, text.getvalue())
+
+
+# ---------------------------------------------------------------- the ecosystem's files
+def _yaml_safe(value):
+    """``value`` with tuples as lists, so that ``yaml.safe_dump`` writes it."""
+    if isinstance(value, dict):
+        return {str(k): _yaml_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_yaml_safe(v) for v in value]
+    return value
+
+
+def write_model_files(run_dir: Path, settings: TrainSettings, params: dict, state: dict) -> None:
+    """``config.yml`` (the resolved hyperparameters, zoo format), ``args.yml`` (the command's
+    settings, as rl-zoo3's) and ``README.md`` (a model card) of a finished run."""
+    import yaml
+
+    env_kwargs = dict(params.get("env_kwargs") or {})
+    write_text(run_dir / "config.yml", yaml.safe_dump(_yaml_safe({settings.env_id: params}),
+                                                      sort_keys=False))
+    args = dataclasses.asdict(settings) | {"timesteps": int(state["steps"]), "env_kwargs": env_kwargs}
+    write_text(run_dir / "args.yml", yaml.safe_dump(_yaml_safe(args), sort_keys=False))
+    write_text(run_dir / "README.md", model_card(settings, params, state))
+
+
+def model_card(settings: TrainSettings, params: dict, state: dict) -> str:
+    """A short model card: what was trained, how to fly it outside tfbench, what it scored."""
+    env_kwargs = dict(params.get("env_kwargs") or {})
+    cls = settings.algo.upper()
+    interval = env_kwargs.get("decision_interval_s")
+    lines = [
+        f"# {cls} on {settings.env_id} (tfenv), aid {settings.aid}, seed {settings.seed}", "",
+        f"- algorithm: {cls} (stable-baselines3), policy {params.get('policy', 'MlpPolicy')}",
+        f"- environment: `{settings.env_id}`, kwargs `{json.dumps(env_kwargs, sort_keys=True)}`",
+        f"- decision interval: {'dt (one physics step per action)' if interval is None else f'{interval} s'}",
+        f"- seed: {settings.seed}; environment steps: {int(state['steps']):,}; "
+        f"wall time {float(state['wall_time_s']):.0f} s",
+        "- hyperparameters: `config.yml` (zoo format); command settings: `args.yml`",
+        "- normalization: " + ("`vecnormalize.pkl` (VecNormalize.save), `vecnormalize.json`"
+                               if params.get("normalize") else "none"),
+        "", "## Flying it without tfbench", "", "```python",
+        "import gymnasium as gym, tfenv",
+        f"from stable_baselines3 import {cls}",
+        "from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize", "",
+        f"venv = DummyVecEnv([lambda: gym.make({settings.env_id!r}, **{env_kwargs!r})])",
+    ]
+    if params.get("normalize"):
+        lines += ['venv = VecNormalize.load("vecnormalize.pkl", venv)',
+                  "venv.training, venv.norm_reward = False, False"]
+    lines += [f'model = {cls}.load("model.zip")', "obs = venv.reset()",
+              "action, _ = model.predict(obs, deterministic=True)", "```", ""]
+    if any("ResidualClassical" in str(e) for e in params.get("env_wrapper") or []):
+        lines += ["The policy is a residual on the classical controller "
+                  "(`baselines.aids.ResidualClassical`): fly it with that wrapper, or through "
+                  "`baselines.train.load_run_policy`.", ""]
+    if state.get("curve"):
+        last = state["curve"][-1]
+        lines += [f"## Evaluation at {last['steps']:,} steps (deterministic, paper cases)", "",
+                  "| case | J [s] | return | event |", "|---|---|---|---|"]
+        for case in tfenv.PAPER_CASES:
+            if f"{case}_cost" in last:
+                lines.append(f"| {case} | {last[f'{case}_cost']:.3f} | {last[f'{case}_return']:.3f} "
+                             f"| {last[f'{case}_event']} |")
+        lines.append("")
+    lines += ["Run directories hold pickles (`model.zip`'s objects, `vecnormalize.pkl`, "
+              "`replay_buffer.pkl`): load only those you trust, as you would run a script.", ""]
+    return "\n".join(lines)
 
 
 # ---------------------------------------------------------------- training
@@ -451,9 +641,10 @@ def _learn_and_save(model, settings, state, params, total, resuming) -> None:
     model.save(buffer)
     _write_bytes(run_dir / "model.zip", buffer.getvalue())
     if isinstance(model.get_env(), VecNormalize):
-        _write_bytes(run_dir / "vecnormalize.pkl", pickle.dumps(model.get_env()))
+        save_vecnormalize(run_dir, model.get_env())
     _write_curve(run_dir / "learning_curve.csv", state["curve"])
     write_json(run_dir / "learning_curve.json", state["curve"])
+    write_model_files(run_dir, settings, params, state)
     write_json(run_dir / "done.json", {"steps": state["steps"], "wall_time_s": state["wall_time_s"]})
 
 
@@ -471,48 +662,83 @@ def _zero_action_layer(model) -> None:
 
 
 def train(settings: TrainSettings) -> Path:
-    """Train (or resume) one run; return its directory."""
-    import torch
-    from stable_baselines3.common.vec_env import VecNormalize
+    """Train (or resume) one run; return its directory.
 
+    The run directory is locked (:class:`baselines.lock.DirectoryLock`) while it trains: a second
+    writer gets a :class:`baselines.lock.LockedError` naming the holder.
+    """
+    from baselines.lock import DirectoryLock
+
+    check_settings(settings)
     params = load_hyperparams(settings.algo, settings.env_id, settings.aid, settings.hyperparams)
     total = int(settings.timesteps if settings.timesteps is not None else params["n_timesteps"])
     if total <= 0:
         raise UserError(f"timesteps must be > 0, got {total}")
+    with DirectoryLock(settings.run_dir, "run directory"):
+        return _train_locked(settings, params, total)
+
+
+def _resume_model(settings: TrainSettings, params: dict, state: dict):
+    """The model and training environment of a checkpoint, its normalization statistics restored."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    run_dir, ckpt = settings.run_dir, settings.run_dir / "checkpoint"
+    _load_model(settings.algo, ckpt / "model.zip", ckpt / "vecnormalize.pkl")  # checks the file
+    venv = make_train_env(settings.env_id, params, seed=settings.seed + state["steps"],
+                          monitor_dir=run_dir / "monitor" / f"from{state['steps']}",
+                          vec_env=settings.vec_env)
+    if isinstance(venv, VecNormalize):
+        saved = load_vecnormalize(ckpt, settings.env_id, params.get("env_kwargs"))
+        if saved is None and not settings.fresh_normalization:
+            venv.close()
+            raise UserError(
+                f"{ckpt} has no vecnormalize.json or vecnormalize.pkl: resuming would restart the "
+                "observation normalization statistics from zero under a policy trained on the old "
+                "ones; pass --fresh-normalization to do so anyway")
+        if saved is not None:
+            (_FrozenNorm.apply_to if isinstance(saved, _FrozenNorm) else _copy_norm)(saved, venv)
+    model = _algo_class(settings.algo).load(ckpt / "model.zip", env=venv, device="cpu",
+                                            tensorboard_log=str(run_dir / "tb"))
+    if (ckpt / "replay_buffer.pkl").exists():
+        model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+    return model, venv
+
+
+def _copy_norm(saved, vecnorm) -> None:
+    """The statistics of a ``VecNormalize.load``-ed object onto the training one."""
+    for name in ("obs_rms", "ret_rms", *_NORM_ATTRS):
+        setattr(vecnorm, name, getattr(saved, name))
+
+
+def _train_locked(settings: TrainSettings, params: dict, total: int) -> Path:
+    import torch
+
     run_dir = settings.run_dir
     ckpt = run_dir / "checkpoint"
     if (run_dir / "done.json").exists() and settings.resume:
         return run_dir
     resuming = settings.resume and (ckpt / "state.json").exists()
-    if not resuming and run_dir.exists() and any(run_dir.iterdir()) and not settings.resume:
-        if (run_dir / "settings.json").exists():
-            raise UserError(f"{run_dir} already holds a run; use --resume or another --name")
+    if not resuming and (run_dir / "settings.json").exists() and not settings.resume:
+        raise UserError(f"{run_dir} already holds a run; use --resume or another --name")
     torch.set_num_threads(max(1, settings.torch_threads))
-    run_dir.mkdir(parents=True, exist_ok=True)
-    write_json(run_dir / "settings.json", {"settings": dataclasses.asdict(settings) | {"timesteps": total},
-                                           "hyperparams": params})
-    algo_cls = _algo_class(settings.algo)
     if resuming:
         state = json.loads((ckpt / "state.json").read_text())
-        model, vecnorm = _load_model(settings.algo, ckpt / "model.zip", ckpt / "vecnormalize.pkl")
-        venv = make_train_env(settings.env_id, params, seed=settings.seed + state["steps"],
-                              monitor_dir=run_dir / "monitor" / f"from{state['steps']}",
-                              vec_env=settings.vec_env)
-        if vecnorm is not None:
-            vecnorm.set_venv(venv.venv if isinstance(venv, VecNormalize) else venv)
-            venv = vecnorm
-        model = algo_cls.load(ckpt / "model.zip", env=venv, device="cpu",
-                              tensorboard_log=str(run_dir / "tb"))
-        if (ckpt / "replay_buffer.pkl").exists():
-            model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+        model, venv = _resume_model(settings, params, state)
     else:
         if run_dir.joinpath("checkpoint").exists():
             shutil.rmtree(run_dir / "checkpoint")
         state = {"steps": 0, "wall_time_s": 0.0, "curve": []}
         venv = make_train_env(settings.env_id, params, seed=settings.seed,
                               monitor_dir=run_dir / "monitor" / "from0", vec_env=settings.vec_env)
-        model = algo_cls(params.get("policy", "MlpPolicy"), venv, seed=settings.seed, device="cpu",
-                         tensorboard_log=str(run_dir / "tb"), verbose=0, **_algo_kwargs(params))
+        try:
+            model = _algo_class(settings.algo)(
+                params.get("policy", "MlpPolicy"), venv, seed=settings.seed, device="cpu",
+                tensorboard_log=str(run_dir / "tb"), verbose=0, **_algo_kwargs(params))
+        except (TypeError, ValueError, AssertionError) as exc:  # a hyperparameter SB3 refuses
+            venv.close()
+            raise UserError(f"{settings.algo} refuses the hyperparameters of "
+                            f"{settings.hyperparams or HYPERPARAMS_DIR / (settings.algo + '.yml')}: "
+                            f"{type(exc).__name__}: {exc}") from None
     if settings.aid == "residual" and not resuming:
         _zero_action_layer(model)
     try:
@@ -522,6 +748,10 @@ def train(settings: TrainSettings) -> Path:
             state["bc"] = pretrain_bc(model, venv, settings.env_id, params, settings.seed,
                                       episodes=int(params.get("bc_episodes", 32)),
                                       epochs=int(params.get("bc_epochs", 30)))
+        # written once the run has started, so that a failed start blocks no corrected rerun
+        write_json(run_dir / "settings.json",
+                   {"settings": dataclasses.asdict(settings) | {"timesteps": total},
+                    "hyperparams": params})
         _learn_and_save(model, settings, state, params, total, resuming)
     finally:
         venv.close()
@@ -548,6 +778,9 @@ def add_parser(subparsers):
     parser.add_argument("--eval-freq", type=int, default=50_000)
     parser.add_argument("--checkpoint-freq", type=int, default=50_000)
     parser.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
+    parser.add_argument("--fresh-normalization", action="store_true",
+                        help="with --resume: start new observation statistics when the checkpoint "
+                             "has none (otherwise an error)")
     parser.add_argument("--progress-bar", action=argparse_bool(), default=False)
     parser.add_argument("--vec-env", default="dummy", choices=VEC_ENVS,
                         help="dummy: SB3 DummyVecEnv with the aids; native: tfenv's batched env")
@@ -566,7 +799,8 @@ def run(args) -> int:
                              timesteps=args.timesteps, out=args.out, name=args.name,
                              hyperparams=args.hyperparams, eval_freq=args.eval_freq,
                              checkpoint_freq=args.checkpoint_freq, resume=args.resume,
-                             progress_bar=args.progress_bar, vec_env=args.vec_env)
+                             progress_bar=args.progress_bar, vec_env=args.vec_env,
+                             fresh_normalization=args.fresh_normalization)
     run_dir = train(settings)
     done = json.loads((run_dir / "done.json").read_text())
     curve = json.loads((run_dir / "learning_curve.json").read_text())
