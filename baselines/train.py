@@ -1,20 +1,32 @@
 """``tfbench train``: PPO and SAC with zoo-format hyperparameters, checkpoints and resume.
 
-A run directory holds everything a run is:
+A run directory holds everything a run is, in the layout SB3 and rl-zoo3 users expect:
 
 ==========================  ===========================================================
 ``settings.json``           the :class:`TrainSettings` and the resolved hyperparameters
-``checkpoint/``             the last checkpoint: ``model.zip``, ``vecnormalize.pkl``,
-                            ``replay_buffer.pkl`` (SAC) and ``state.json`` (written last:
-                            a checkpoint exists only once its ``state.json`` does)
-``model.zip``               the final model, ``vecnormalize.pkl`` its observation statistics
-``learning_curve.csv``      periodic evaluation: steps, wall time, J and events per paper case
+                            (written once the run has started)
+``checkpoint/``             the last checkpoint: ``model.zip``, ``vecnormalize.pkl`` and
+                            ``vecnormalize.json``, ``replay_buffer.pkl`` (SAC) and
+                            ``state.json`` (written last: a checkpoint exists only once its
+                            ``state.json`` does)
+``model.zip``               the final model (``PPO.load`` / ``SAC.load``)
+``vecnormalize.pkl``        its observation statistics by ``VecNormalize.save``
+                            (``VecNormalize.load``); ``vecnormalize.json`` the same numbers
+                            in a non-executable format, which tfbench itself reads
+``config.yml``, ``args.yml`` the hyperparameters (zoo format) and the command's settings
+``README.md``               a model card: algorithm, env id and kwargs, seed, steps, scores
+``learning_curve.csv``      periodic evaluation: steps, wall time, training episodes so far
+                            (over every resume), J and events per paper case
 ``monitor/``, ``tb/``       SB3 Monitor files and TensorBoard logs
 ``done.json``               written at the end: steps, wall time
+``.lock``                   while a process trains it (:mod:`baselines.lock`)
 ==========================  ===========================================================
 
 ``--resume`` continues from ``checkpoint/`` with the step counter, the normalization
-statistics, the replay buffer and the learning curve so far.
+statistics, the replay buffer and the learning curve so far; a checkpoint without
+normalization statistics is refused unless ``--fresh-normalization`` is given. Run directories
+hold pickles (``model.zip``'s objects, ``vecnormalize.pkl``, ``replay_buffer.pkl``): trust one
+as you would a script.
 """
 
 from __future__ import annotations

@@ -98,7 +98,10 @@ class TerrainFollowEnv(gym.Env):
 
     A g-limiter then narrows alpha, using the state at the start of the step, so that the load
     factor L/W stays in [-3, +9] g (SPEC section 2); ``info["alpha_deg"]`` is the alpha flown.
-    Both controls are held over the step. A NaN or infinite action raises ``ValueError``.
+    Both controls are held over the step. A NaN or infinite action raises ``ValueError``, and so
+    does anything but two real numbers (:func:`as_action`: an array, list, tuple or torch tensor
+    of shape (2,) with a float or integer dtype is converted; scalars, bool, complex, strings,
+    None and other shapes are refused before the compiled step reads them).
 
     ## Observation Space
     ``Box(low, high, (13 + preview_points,), float32)``; heights on a signed log scale
@@ -141,6 +144,8 @@ class TerrainFollowEnv(gym.Env):
     (at t = 0 with zero cost, so the episode's J is the cost to go; without an altitude the start
     keeps the scenario's height above F). ``TerrainFollowRandom-v0`` draws a new procedural
     terrain of the ``split`` from the environment's RNG at every reset and starts on F(0).
+    A reset that raises (a bad option, a start above the ceiling) changes nothing: the running
+    episode, its terrain and the RNG state stay as they were.
 
     ## Episode End
     Termination, with ``info["event"]``:
@@ -480,7 +485,7 @@ class TerrainFollowEnv(gym.Env):
 
     def step(self, action):
         if self._done:
-            if not self._started:
+            if not getattr(self, "_started", True):  # (pickles of older versions lack it)
                 raise RuntimeError("step() called before reset(); call reset() first")
             raise RuntimeError("step() called after the episode ended; call reset() first")
         action = as_action(action)

@@ -36,6 +36,8 @@ __all__ = [
     "terrain_piece",
     "flyability_bounds",
     "SPLITS",
+    "GROUND_RANGE_FT",
+    "MAX_LENGTH_FT",
 ]
 
 
@@ -304,7 +306,8 @@ class Terrain:
     ------
     ValueError
         Fewer than 4 points, x not strictly increasing or not starting at 0, non-finite values,
-        a negative clearance.
+        ground outside :data:`GROUND_RANGE_FT` or x beyond :data:`MAX_LENGTH_FT`, a negative
+        clearance.
     """
 
     x_ft: np.ndarray
@@ -336,11 +339,15 @@ class Terrain:
     def from_csv(cls, path, clearance_ft: float = 200.0, **kwargs) -> Terrain:
         """Read a terrain from a CSV file with a header and the columns ``x_ft`` and ``ground_ft``.
 
+        The file is UTF-8 (a byte-order mark is allowed). Ground heights must lie in
+        :data:`GROUND_RANGE_FT`, downranges in [0, :data:`MAX_LENGTH_FT`].
+
         Raises
         ------
         ValueError
-            A missing column, a non-numeric or empty cell, or points that fail :class:`Terrain`'s
-            checks; the message names the file and the line.
+            A missing column, a non-numeric, empty, NaN or infinite cell, a value out of range,
+            a file that is not UTF-8, or points that fail :class:`Terrain`'s checks; the message
+            names the file (and the line, where there is one).
         FileNotFoundError
             The file does not exist.
         """
