@@ -24,7 +24,8 @@ __all__ = ["TerrainFollowEnv", "EpisodeSetup", "as_action"]
 _DEG = 180.0 / math.pi
 #: Height of the default ceiling above the terrain's highest ground [ft].
 DEFAULT_CEILING_MARGIN_FT = 5000.0
-_FAST_ACTION_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+_F32, _F64 = np.dtype(np.float32), np.dtype(np.float64)
+_FAST_ACTION_DTYPES = (_F32, _F64)
 
 
 def as_action(action) -> np.ndarray:
@@ -36,9 +37,10 @@ def as_action(action) -> np.ndarray:
     scalars, None, strings, bool and complex values and any other shape: the compiled step would
     read past the array or surface Numba's internals.
     """
-    if type(action) is np.ndarray and action.shape == (2,) and action.dtype in _FAST_ACTION_DTYPES \
-            and action.flags.c_contiguous:
-        return action  # the fast path: what action_space.sample() and SB3 give
+    if type(action) is np.ndarray:
+        dtype = action.dtype  # builtin dtypes are singletons: `is` is the cheap comparison
+        if (dtype is _F32 or dtype is _F64) and action.shape == (2,) and action.flags.c_contiguous:
+            return action  # the fast path: what action_space.sample() and SB3 give
     expected = "an array of shape (2,) with a real numeric dtype (float32 like the action space)"
     if action is None or isinstance(action, (str, bytes, bool, np.bool_)):
         raise ValueError(f"action must be {expected}, got {type(action).__name__} {action!r}")
