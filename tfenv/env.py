@@ -41,8 +41,9 @@ def as_action(action) -> np.ndarray:
     """
     if type(action) is np.ndarray:
         dtype = action.dtype  # builtin dtypes are singletons: `is` is the cheap comparison
-        if (dtype is _F32 or dtype is _F64) and action.shape == (2,) and action.flags.c_contiguous:
-            return action  # the fast path: what action_space.sample() and SB3 give
+        if (dtype is _F32 or dtype is _F64) and action.shape == (2,):
+            return action  # the fast path: what action_space.sample() and SB3 give (a strided
+            # view is read through its strides by the compiled step, compiled once for it)
     expected = "an array of shape (2,) with a real numeric dtype (float32 like the action space)"
     if action is None or isinstance(action, (str, bytes, bool, np.bool_)):
         raise ValueError(f"action must be {expected}, got {type(action).__name__} {action!r}")
