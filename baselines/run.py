@@ -18,6 +18,7 @@ import platform
 import time
 from pathlib import Path
 
+from baselines.backends import add_backend_arguments, backend_from_args
 from baselines.cli import UserError
 from baselines.io import write_json
 
@@ -60,26 +61,9 @@ BUDGETS = {
 }
 
 
-def _closing_note(records) -> str:
-    from baselines.report import scores
-
-    score_name, ok = scores(records)
-    lines = [f"**Closing note: measured {score_name} of the learned policies on each paper case** "
-             "(mean over seeds; min-max in brackets; arrivals out of seeds)", ""]
-    learned = sorted({r["policy"] for r in ok if r["policy"] not in ("optimal", "classical", "random")})
-    for policy in ["classical", *learned]:
-        parts = []
-        for case in ("paper-1", "paper-2", "paper-3"):
-            group = [r for r in ok if r["policy"] == policy and r["scenario"] == case]
-            vals = [r["score"] for r in group if r.get("score") is not None]
-            if not vals:
-                parts.append(f"{case} -")
-                continue
-            arrived = sum(bool(r["arrived"]) for r in group)
-            parts.append(f"{case} {sum(vals) / len(vals):.3f} [{min(vals):.3f}-{max(vals):.3f}], "
-                         f"{arrived}/{len(group)} arrived")
-        lines.append(f"- {policy}: " + "; ".join(parts))
-    return "\n".join(lines)
+#: Test terrains each budget evaluates on (the tracks of baselines.evaluate).
+N_TEST = {"smoke": 3, "quick": 20, "full": 100}
+EVAL_TRACKS = ("test", "paper", "train")
 
 
 def vec_env_for(aid: str) -> str:
@@ -104,29 +88,16 @@ def _train_one(settings):
     return state
 
 
-def _train_all(settings_list, jobs: int):
-    """Yield ``(settings, outcome)`` of every run, ``jobs`` worker processes at a time.
+def _train_all(settings_list, jobs: int, backend=None):
+    """Yield ``(settings, outcome)`` of every run, in the order given, on ``backend``.
 
-    Every run is a pure function of its settings (seeded, one torch thread), so the results do
-    not depend on ``jobs``; runs are yielded in the order given.
+    The default backend is ``jobs`` local worker processes (:mod:`baselines.backends`). Every run
+    is a pure function of its settings (seeded, one torch thread), so the results depend on
+    neither ``jobs`` nor the backend.
     """
-    if jobs <= 1:
-        for settings in settings_list:
-            yield settings, _train_one(settings)
-        return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from baselines.backends import LocalBackend
 
-    with ProcessPoolExecutor(max_workers=jobs,
-                             mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(_train_one, settings) for settings in settings_list]
-        try:
-            for settings, future in zip(settings_list, futures):
-                yield settings, future.result()
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            raise
+    yield from (backend or LocalBackend(jobs)).map(_train_one, settings_list)
 
 
 def default_jobs() -> int:
@@ -138,10 +109,11 @@ def _log(line: str) -> None:
     print(line, flush=True)  # a line per finished run, also when stdout is a file
 
 
-def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1) -> Path:
+def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1, backend=None) -> Path:
     """Run (or resume) the whole benchmark into ``out``; return the report path.
 
-    ``jobs`` training runs go at a time, each in its own process (results do not depend on it).
+    ``jobs`` training runs go at a time, each in its own process (results do not depend on it);
+    a ``backend`` of :mod:`baselines.backends` (Ray) runs them instead.
     """
 
     if int(jobs) != jobs or jobs < 1:
@@ -150,14 +122,17 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1) -> Path:
     if budget_name not in BUDGETS:
         raise UserError(f"unknown budget {budget_name!r}; choose one of {', '.join(BUDGETS)}")
     budget = BUDGETS[budget_name]
+    n_test = getattr(budget, "n_test", N_TEST.get(budget_name, N_TEST["smoke"]))
     out = Path(out)
     from baselines.lock import DirectoryLock
 
     with DirectoryLock(out, "benchmark output directory"):  # one `tfbench run` per --out
-        return _run_locked(budget_name, budget, out, log, jobs)
+        return _run_locked(budget_name, budget, out, log, jobs, backend, n_test)
 
 
-def _run_locked(budget_name: str, budget: Budget, out: Path, log, jobs: int) -> Path:
+def _run_locked(budget_name: str, budget: Budget, out: Path, log, jobs: int, backend,
+                n_test: int) -> Path:
+    from baselines.backends import LocalBackend
     from baselines.evaluate import BUILTIN_POLICIES, evaluate, print_table, write_records
     from baselines.report import build_report
     from baselines.train import TrainSettings
@@ -174,7 +149,7 @@ def _run_locked(budget_name: str, budget: Budget, out: Path, log, jobs: int) -> 
 
     # 1. the optimum (cached by content hash; evaluation reads the cache)
     t0 = time.perf_counter()
-    evaluate(["optimal"], (), "paper", cache_dir=cache)
+    evaluate(["optimal"], (), tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache)
     manifest["steps"]["solve_s"] = round(time.perf_counter() - t0, 1)
 
     # 2. training, resumable run by run, `jobs` runs at a time
@@ -186,8 +161,8 @@ def _run_locked(budget_name: str, budget: Budget, out: Path, log, jobs: int) -> 
     run_dirs = [settings.run_dir for settings in jobs_list]
     todo = sum(not (d / "done.json").exists() for d in run_dirs)
     log(f"training: {len(run_dirs)} runs ({len(run_dirs) - todo} finished before), "
-        f"{min(jobs, max(todo, 1))} at a time; a line per run as it finishes")
-    for settings, outcome in _train_all(jobs_list, jobs):
+        f"{(backend or LocalBackend(jobs)).describe(todo)}; a line per run as it finishes")
+    for settings, outcome in _train_all(jobs_list, jobs, backend):
         if isinstance(outcome, BaseException):
             log(f"FAILED  {settings.algo}+{settings.aid} seed {settings.seed}: {outcome}")
         else:
@@ -197,7 +172,7 @@ def _run_locked(budget_name: str, budget: Budget, out: Path, log, jobs: int) -> 
 
     # 3. evaluation of everything, 4. the report
     t0 = time.perf_counter()
-    records = evaluate(BUILTIN_POLICIES, run_dirs, "paper", cache_dir=cache,
+    records = evaluate(BUILTIN_POLICIES, run_dirs, tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache,
                        trajectories_dir=out / "trajectories")
     write_records(records, out / "metrics.json", out / "metrics.csv")
     manifest["steps"]["evaluate_s"] = round(time.perf_counter() - t0, 1)
@@ -206,8 +181,7 @@ def _run_locked(budget_name: str, budget: Budget, out: Path, log, jobs: int) -> 
     notes = (f"`tfbench run --budget {budget_name}` on {manifest['machine']}: "
              f"{len(budget.seeds)} seeds per learned policy; training steps "
              + ", ".join(f"{a}+{aid} {n:,}" for a, aid, n in budget.runs)
-             + f"; total training wall time {sum(d['wall_time_s'] for d in trained) / 60:.1f} min."
-             + "\n\n" + _closing_note(records))
+             + f"; total training wall time {sum(d['wall_time_s'] for d in trained) / 60:.1f} min.")
     path = build_report(out, out, run_dirs, title=f"tfenv benchmark ({budget_name})", notes=notes)
     write_json(manifest_path, manifest)
     log(f"wrote {path}, {path.with_suffix('.html')} and {out / 'metrics.json'}")
@@ -225,10 +199,11 @@ def add_parser(subparsers):
     parser.add_argument("--jobs", type=int, default=default_jobs(),
                         help="training runs at a time, one process each (default: one per CPU, "
                              "at most 4; the results do not depend on it)")
+    add_backend_arguments(parser)
     parser.set_defaults(func=main)
     return parser
 
 
 def main(args) -> int:
-    run_benchmark(args.budget, args.out, jobs=args.jobs)
+    run_benchmark(args.budget, args.out, jobs=args.jobs, backend=backend_from_args(args))
     return 0

@@ -153,17 +153,18 @@ def test_fuzzed_train_arguments_are_refused_before_anything_is_written(tmp_path,
 
 
 @pytest.mark.parametrize("content, message", [
-    (b"null", "must hold a JSON list"), (b"[1, 2]", "record 0 must be a JSON object"),
-    (b"[{}]", "record 0 lacks policy, scenario, seed, status"), (b"{}", "must hold a JSON list"),
-    (b"[]", "holds no evaluation records"), (bytes(range(256)), "not a metrics.json"),
+    (b"null", "must hold a list"), (b"[1, 2]", "record 0 must be an object"),
+    (b"[{}]", "record 0 lacks"), (b"{}", "must hold a list"),
+    (b"[]", "holds no records"), (bytes(range(256)), "is not a metrics file"),
     (b"{not json", "is not valid JSON"),
-    (b'[{"policy": "p", "scenario": "paper-1", "seed": 0, "status": "ok"}]', "lacks cost, arrived"),
+    (b'[{"policy": "p", "scenario": "paper-1", "seed": 0, "status": "ok"}]', "older tfbench"),
 ])
 def test_malformed_metrics_json_is_a_clear_error(tmp_path, capsys, content, message):
     (tmp_path / "metrics.json").write_bytes(content)
     assert main(["report", "--eval", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert message in err and str(tmp_path / "metrics.json") in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "report.md").exists()
 
 
