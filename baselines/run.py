@@ -115,10 +115,6 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1, backend=None) 
     ``jobs`` training runs go at a time, each in its own process (results do not depend on it);
     a ``backend`` of :mod:`baselines.backends` (Ray) runs them instead.
     """
-    from baselines.backends import LocalBackend
-    from baselines.evaluate import BUILTIN_POLICIES, evaluate, print_table, write_records
-    from baselines.report import build_report
-    from baselines.train import TrainSettings
 
     if int(jobs) != jobs or jobs < 1:
         raise UserError(f"--jobs must be a positive integer, got {jobs!r}")
@@ -128,7 +124,19 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1, backend=None) 
     budget = BUDGETS[budget_name]
     n_test = getattr(budget, "n_test", N_TEST.get(budget_name, N_TEST["smoke"]))
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    from baselines.lock import DirectoryLock
+
+    with DirectoryLock(out, "benchmark output directory"):  # one `tfbench run` per --out
+        return _run_locked(budget_name, budget, out, log, jobs, backend, n_test)
+
+
+def _run_locked(budget_name: str, budget: Budget, out: Path, log, jobs: int, backend,
+                n_test: int) -> Path:
+    from baselines.backends import LocalBackend
+    from baselines.evaluate import BUILTIN_POLICIES, evaluate, print_table, write_records
+    from baselines.report import build_report
+    from baselines.train import TrainSettings
+
     manifest_path = out / "run.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     if manifest.get("budget", budget_name) != budget_name:

@@ -319,6 +319,7 @@ class TerrainFollowVectorEnv(VectorEnv):
                     self._rngs[i], self._seeds[i] = seeding.np_random()
                 indices[j] = self._rngs[i].integers(size)  # as TerrainFollowEnv.reset
             self._load_bank_rows(rows, indices)
+            self._check_bank_ceiling(rows)
         if options:
             for i in rows.tolist():
                 self._prepare_initial(i, self._episode_of_row(i), options)
@@ -401,6 +402,43 @@ class TerrainFollowVectorEnv(VectorEnv):
         self._gamma0[rows] = gamma0
         self._ground0[rows] = ground0
 
+    #: The per-row arrays that :meth:`_begin_episodes` may change.
+    _ROW_ARRAYS = ("_knots", "_coeffs", "_n_knots", "_clearance", "_ep", "_limits", "_x0", "_y0",
+                   "_v0", "_gamma0", "_ground0", "_terrain_index")
+
+    def _save_rows(self, rows: np.ndarray):
+        """What :meth:`_begin_episodes` may change in ``rows``, for :meth:`_restore_rows`."""
+        arrays = {name: getattr(self, name)[rows].copy() for name in self._ROW_ARRAYS
+                  if hasattr(self, name)}
+        shapes = (self._knots.shape, self._coeffs.shape)
+        rngs = [(rng, None if rng is None else rng.bit_generator.state) for rng in self._rngs]
+        return arrays, shapes, rngs, list(self._seeds), list(self._episodes)
+
+    def _restore_rows(self, rows: np.ndarray, saved) -> None:
+        arrays, shapes, rngs, seeds, episodes = saved
+        if (self._knots.shape, self._coeffs.shape) != shapes:  # the padding grew: cut it back
+            self._knots = np.ascontiguousarray(self._knots[:, :shapes[0][1]])
+            self._coeffs = np.ascontiguousarray(self._coeffs[:, :shapes[1][1]])
+        for name, values in arrays.items():
+            getattr(self, name)[rows] = values
+        for i, (rng, state) in enumerate(rngs):
+            self._rngs[i] = rng
+            if rng is not None:
+                rng.bit_generator.state = state
+        self._seeds[:] = seeds
+        self._episodes[:] = episodes
+
+    def _check_bank_ceiling(self, rows: np.ndarray) -> None:
+        """A ``ceiling_ft`` below the reference F of a drawn terrain: the single env's error."""
+        t = self._template
+        if t._ceiling_ft is None:
+            return
+        top = self._bank.highest_ground_ft[self._terrain_index[rows]] + self._bank_clearance
+        if np.all(top < float(t._ceiling_ft)):
+            return
+        i = int(rows[int(np.argmax(top >= float(t._ceiling_ft)))])
+        t._check_reference_below_ceiling(self._episode_of_row(i).scenario)  # raises
+
     def _run(self, actions: np.ndarray, mode: np.ndarray) -> None:
         self._kernel(self._ac, self._cp, self._knots, self._coeffs, self._n_knots, self._clearance,
                    self._ep, self._s, self._prev, actions, self._low, self._high, self._obs,
@@ -454,10 +492,15 @@ class TerrainFollowVectorEnv(VectorEnv):
             if not mask.any():
                 raise ValueError("options['reset_mask'] must have at least one True value")
         rows = np.flatnonzero(mask)
-        for i in rows:
-            if seeds[i] is not None:
-                self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
-        self._begin_episodes(rows, options)
+        new_rngs = {int(i): seeding.np_random(seeds[i]) for i in rows if seeds[i] is not None}
+        saved = self._save_rows(rows)
+        try:  # a reset that raises leaves every row, its terrain and its RNG as they were
+            for i, (rng, row_seed) in new_rngs.items():
+                self._rngs[i], self._seeds[i] = rng, row_seed
+            self._begin_episodes(rows, options)
+        except BaseException:
+            self._restore_rows(rows, saved)
+            raise
         self._run(self._no_actions, np.where(mask, MODE_RESET, MODE_SKIP).astype(np.int8))
         self._elapsed[mask] = 0
         self._terminations[mask] = False
@@ -470,9 +513,16 @@ class TerrainFollowVectorEnv(VectorEnv):
         """Step every sub-environment (NEXT_STEP: reset those that ended on the last step)."""
         if not self._started:
             raise RuntimeError("step() called before reset()")
-        actions = np.asarray(actions)
-        if actions.shape != (self.num_envs, 2):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
+        if hasattr(actions, "detach") and hasattr(actions, "cpu"):  # a torch tensor
+            actions = actions.detach().cpu().numpy()
+        try:
+            actions = np.asarray(actions)
+        except ValueError as exc:  # ragged nesting
+            raise ValueError(f"actions must be an array of shape ({self.num_envs}, 2): {exc}") from None
+        if actions.shape != (self.num_envs, 2) or actions.dtype.kind not in "fiu":
+            raise ValueError(f"actions must be an array of shape ({self.num_envs}, 2) with a real "
+                             f"numeric dtype (float32 like the action space), got shape "
+                             f"{actions.shape} and dtype {actions.dtype}")
         # float32 and float64 actions both reach env_step as the same float64 values.
         actions = np.ascontiguousarray(actions, dtype=np.float64)
         resetting = self._autoreset
