@@ -20,13 +20,17 @@ Both wrappers can be named in the zoo's ``env_wrapper`` key of a hyperparameter 
 
 from __future__ import annotations
 
+import copy
+
 import gymnasium as gym
 import numpy as np
+from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from baselines.classical import ClassicalController
 
-__all__ = ["RandomStarts", "BatchRandomStarts", "ProgressShaping", "draw_starts",
+__all__ = ["RandomStarts", "BatchRandomStarts", "ProgressShaping", "draw_starts", "next_terrain",
+           "next_terrains",
            "ResidualClassical", "ResidualPolicy", "AIDS", "pretrain_bc"]
 
 # Aid name -> env_wrapper entries appended to the hyperparameter file's (zoo format).
@@ -62,13 +66,61 @@ class _StartBox:
         self.along_reference = float(along_reference)
         self.along_max_fraction = float(along_max_fraction)
 
-    def _draw(self, rng, base, size):
-        return draw_starts(rng, base, self.height_above_reference_ft, self.mach, size,
+    def _draw(self, rng, terrains, size):
+        return draw_starts(rng, terrains, self.height_above_reference_ft, self.mach, size,
                            self.along_reference, self.along_max_fraction)
+
+
+def next_terrain(base, seed: int | None = None):
+    """The terrain that the next ``reset(seed=seed)`` of the single env ``base`` will fly.
+
+    A fixed-terrain env flies its own; a random-terrain env (``TerrainFollowRandom-v0``) draws
+    the index from its RNG at reset (``np_random.integers(split_size)``, after re-seeding with
+    ``seed``): the same draw on a copy of that RNG names the terrain before the reset, so that
+    the start can be drawn relative to that terrain's F (``tests/test_baselines_aids.py``
+    checks that the prediction is the terrain flown).
+    """
+    if not getattr(base, "random_terrain", False):
+        return base.terrain
+    rng = seeding.np_random(seed)[0] if seed is not None else copy.deepcopy(base.np_random)
+    return _drawn_terrain(base.terrain_generator, base.split, rng)
+
+
+def next_terrains(venv, rows, seeds=None) -> list:
+    """:func:`next_terrain` for the rows of a :class:`tfenv.vector.TerrainFollowVectorEnv`.
+
+    ``seeds[i]`` (or None) is the seed row i is reset with; a row whose RNG does not exist yet
+    needs one (:class:`baselines.vec_env.TerrainFollowSB3VecEnv` gives every row a seed).
+    """
+    if not venv.random_terrain:
+        terrain = venv.terrains[0]
+        return [terrain] * len(rows)
+    template = venv._template  # the batched env's own settings (generator, split)
+    rngs = venv.np_random
+    out = []
+    for i in rows:
+        seed = None if seeds is None else seeds[i]
+        if seed is not None:
+            rng = seeding.np_random(seed)[0]
+        elif rngs[i] is not None:
+            rng = copy.deepcopy(rngs[i])
+        else:
+            raise ValueError(f"row {i} of the batched env has no RNG yet: seed it to draw starts "
+                             "relative to its terrain")
+        out.append(_drawn_terrain(template.terrain_generator, template.split, rng))
+    return out
+
+
+def _drawn_terrain(generator, split: str, rng):
+    return generator.sample(split, int(rng.integers(generator.split_size(split))))
 
 
 class RandomStarts(_StartBox, gym.Wrapper):
     """Start each episode at a random height above F and a random Mach number.
+
+    The height is drawn above F(x0) of the terrain the episode flies: on
+    ``TerrainFollowRandom-v0`` that is the terrain the reset draws (:func:`next_terrain`), so
+    every procedural terrain gets the same box relative to its own F(0).
 
     With ``along_reference`` > 0 this is also a curriculum of start states along the reference
     (aid ``curriculum``): that fraction of the episodes starts at a random downrange
@@ -80,7 +132,7 @@ class RandomStarts(_StartBox, gym.Wrapper):
     Parameters
     ----------
     env : gym.Env
-        A ``TerrainFollow`` environment.
+        A ``TerrainFollow`` environment (fixed or random terrain).
     height_above_reference_ft : (float, float)
         Range of y0 - F(x0) [ft]; the paper cases start at 0 ft (paper-1, paper-3) and 300 ft
         (paper-2).
@@ -88,7 +140,6 @@ class RandomStarts(_StartBox, gym.Wrapper):
         Range of the initial Mach number [-]; the paper cases start at 0.5 and 1.45.
     along_reference : float
         Probability of a start along the reference instead of at x = 0 [-]; 0: always x = 0.
-        Needs a fixed terrain (a random-terrain env draws its terrain inside reset).
     along_max_fraction : float
         The starts along the reference lie in [0, along_max_fraction * Xf] [-].
     seed : int, None
@@ -100,9 +151,6 @@ class RandomStarts(_StartBox, gym.Wrapper):
                  seed: int | None = None):
         gym.Wrapper.__init__(self, env)
         self._init_box(height_above_reference_ft, mach, along_reference, along_max_fraction)
-        if self.along_reference > 0 and getattr(env.unwrapped, "random_terrain", False):
-            raise ValueError("along_reference needs a fixed terrain; TerrainFollowRandom draws "
-                             "its terrain inside reset")
         self._rng = np.random.default_rng(seed)
 
     def reset(self, *, seed=None, options=None):
@@ -110,35 +158,45 @@ class RandomStarts(_StartBox, gym.Wrapper):
             self._rng = np.random.default_rng(seed)
         options = dict(options or {})
         if not options:
+            terrain = next_terrain(self.env.unwrapped, seed)
             options = {key: float(value) for key, value in
-                       self._draw(self._rng, self.env.unwrapped, size=None).items()}
+                       self._draw(self._rng, [terrain], size=None).items()}
         return self.env.reset(seed=seed, options=options)
 
 
-def draw_starts(rng: np.random.Generator, base, height_above_reference_ft, mach, size,
+def draw_starts(rng: np.random.Generator, terrains, height_above_reference_ft, mach, size,
                 along_reference: float = 0.0, along_max_fraction: float = 0.9):
     """Reset options of random starts (see :class:`RandomStarts`).
 
-    ``base`` is a :class:`tfenv.env.TerrainFollowEnv` or a
-    :class:`tfenv.vector.TerrainFollowVectorEnv` (its terrain and ``random_terrain``); ``size``
-    None draws one start, an int an array of that many. Gives ``initial_mach`` and, on a fixed
-    terrain, ``initial_altitude_ft`` (and ``initial_x_ft``, ``initial_flight_path_deg`` when
-    ``along_reference`` > 0).
+    ``terrains`` holds the terrain of each start (one for ``size`` None, else ``size`` of them,
+    or one for all); ``size`` None draws one start, an int an array of that many. Gives
+    ``initial_mach``, ``initial_altitude_ft`` (the drawn height above F(x0) of each start's
+    terrain) and, when ``along_reference`` > 0, ``initial_x_ft`` and ``initial_flight_path_deg``.
     """
+    terrains = list(terrains)
+    count = 1 if size is None else int(size)
+    if len(terrains) == 1:
+        terrains = terrains * count
+    if len(terrains) != count:
+        raise ValueError(f"draw_starts needs 1 or {count} terrains, got {len(terrains)}")
     height = rng.uniform(*height_above_reference_ft, size=size)
     options = {"initial_mach": rng.uniform(*mach, size=size)}
-    # A random-terrain env draws its terrain inside reset: keep its own F(0) start there.
-    if getattr(base, "random_terrain", False):
-        return options
     if along_reference <= 0.0:
-        options["initial_altitude_ft"] = base.reference_altitude_ft(0.0) + height
+        f0 = np.array([float(t.reference(0.0)) for t in terrains])
+        options["initial_altitude_ft"] = (f0[0] if size is None else f0) + height
         return options
-    terrain = base.terrain if hasattr(base, "terrain") else base.terrains[0]
     along = rng.uniform(size=size) < along_reference
-    x0 = np.where(along, rng.uniform(0.0, along_max_fraction * terrain.length_ft, size=size), 0.0)
+    lengths = np.array([t.length_ft for t in terrains])
+    x0 = np.where(along, rng.uniform(0.0, 1.0, size=size) * along_max_fraction
+                  * (lengths[0] if size is None else lengths), 0.0)
+    x0_rows = np.atleast_1d(x0)
+    f = np.array([float(t.reference(x)) for t, x in zip(terrains, x0_rows)])
+    slope = np.array([float(t.reference(x, 1)) for t, x in zip(terrains, x0_rows)])
+    if size is None:
+        f, slope = f[0], slope[0]
     options["initial_x_ft"] = x0
-    options["initial_altitude_ft"] = terrain.reference(x0) + height
-    options["initial_flight_path_deg"] = np.degrees(np.arctan(terrain.reference(x0, 1)))
+    options["initial_altitude_ft"] = f + height
+    options["initial_flight_path_deg"] = np.degrees(np.arctan(slope))
     return options
 
 
@@ -146,9 +204,12 @@ class BatchRandomStarts(_StartBox):
     """:class:`RandomStarts` for the batched environment: the options of every reset.
 
     Given to :class:`baselines.vec_env.TerrainFollowSB3VecEnv` as ``start_options``; called with
-    the batched environment and the reset mask, it draws one start per sub-environment from the
-    same box as :class:`RandomStarts` (one generator for the batch, so the starts are not those
-    of N wrapped single environments, but as random and as reproducible).
+    the batched environment, the reset mask and the seeds of the reset, it draws one start per
+    sub-environment from the same box as :class:`RandomStarts`, relative to the terrain each
+    reset row will fly (:func:`next_terrains`; one generator for the batch, so the starts are
+    not those of N wrapped single environments, but as random and as reproducible). Starts
+    along the reference work on random terrain too: each row's x0, F(x0) and F'(x0) are its own
+    terrain's.
     """
 
     def __init__(self, height_above_reference_ft=(0.0, 300.0), mach=(0.5, 1.45),
@@ -157,10 +218,17 @@ class BatchRandomStarts(_StartBox):
         self._init_box(height_above_reference_ft, mach, along_reference, along_max_fraction)
         self._rng = np.random.default_rng(seed)
 
-    def __call__(self, venv, mask: np.ndarray) -> dict:
-        if self.along_reference > 0 and venv.random_terrain:
-            raise ValueError("along_reference needs a fixed terrain")
-        return self._draw(self._rng, venv, size=venv.num_envs)
+    def __call__(self, venv, mask: np.ndarray, seeds=None) -> dict:
+        rows = np.flatnonzero(mask)
+        terrains = [None] * venv.num_envs
+        fixed = not venv.random_terrain
+        for i, terrain in zip(rows, next_terrains(venv, rows, seeds)):
+            terrains[i] = terrain
+        if fixed:
+            terrains = [terrains[rows[0]]]
+        else:  # rows not reset take any terrain (their entries are ignored)
+            terrains = [t if t is not None else terrains[rows[0]] for t in terrains]
+        return self._draw(self._rng, terrains, size=venv.num_envs)
 
 
 class ProgressShaping(VecEnvWrapper):
@@ -292,8 +360,9 @@ def pretrain_bc(model, venv, env_id: str, params: dict, seed: int, episodes: int
     """
     import torch
 
-    base_kwargs = dict(params.get("env_kwargs") or {})
-    env = RandomStarts(gym.make(env_id, **base_kwargs), seed=seed)
+    from baselines.train import training_env_kwargs
+
+    env = RandomStarts(gym.make(env_id, **training_env_kwargs(env_id, params)), seed=seed)
     controller = classical_for(env)
     observations, actions = [], []
     for episode in range(episodes):

@@ -8,13 +8,21 @@ A run directory holds everything a run is:
                             ``replay_buffer.pkl`` (SAC) and ``state.json`` (written last:
                             a checkpoint exists only once its ``state.json`` does)
 ``model.zip``               the final model, ``vecnormalize.pkl`` its observation statistics
-``learning_curve.csv``      periodic evaluation: steps, wall time, J and events per paper case
+``learning_curve.csv``      periodic evaluation: steps, wall time, J, events and scores
+                            J*/(J + penalty) on the paper cases and a few terrains of the
+                            test split (or the held-out validation terrains of the train split)
 ``monitor/``, ``tb/``       SB3 Monitor files and TensorBoard logs
 ``done.json``               written at the end: steps, wall time
 ==========================  ===========================================================
 
 ``--resume`` continues from ``checkpoint/`` with the step counter, the normalization
 statistics, the replay buffer and the learning curve so far.
+
+Learned runs train on ``TerrainFollowRandom-v0``'s train split (the default ``--env``) without
+its last :data:`VALIDATION_TERRAINS` terrains, which are held out for tuning
+(:func:`validation_cases`); the test split is never trained on. The agent's decision interval
+(``env_kwargs.decision_interval_s`` of the hyperparameters) is part of a policy:
+:func:`run_env_kwargs` gives the env kwargs a trained policy must be flown with.
 """
 
 from __future__ import annotations
@@ -37,10 +45,18 @@ import tfenv  # noqa: F401  (registers the environments)
 from baselines.cli import UserError
 from baselines.io import atomic_path, write_json, write_text
 
-__all__ = ["TrainSettings", "train", "load_hyperparams", "load_run_policy", "ALGOS", "ENV_IDS"]
+__all__ = ["TrainSettings", "train", "load_hyperparams", "load_run_policy", "run_env_kwargs",
+           "validation_cases", "test_cases", "ALGOS", "ENV_IDS", "DEFAULT_ENV_ID"]
 
 ALGOS = ("ppo", "sac")
 ENV_IDS = ("TerrainFollow-v0", "TerrainFollowRandom-v0")
+#: The training environment of every learned baseline: random terrain of the train split.
+DEFAULT_ENV_ID = "TerrainFollowRandom-v0"
+#: The last terrains of the train split, held out of training: the tuning objective's terrains.
+VALIDATION_TERRAINS = 10
+#: Env kwargs that belong to the agent: a policy is trained, saved and flown with them.
+AGENT_ENV_KWARGS = ("decision_interval_s",)
+EVAL_SPLITS = ("test", "validation")
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 _CURVE_FIELDS = ("steps", "wall_time_s", "episodes")
 
@@ -51,8 +67,8 @@ class TrainSettings:
 
     algo: str = "ppo"
     """``ppo`` or ``sac``."""
-    env_id: str = "TerrainFollow-v0"
-    """Gymnasium id of the training environment."""
+    env_id: str = DEFAULT_ENV_ID
+    """Gymnasium id of the training environment (random terrain of the train split)."""
     aid: str = "none"
     """Learning aid: ``none``, ``residual``, ``bc``, ``curriculum`` or ``shaping`` (see
     :mod:`baselines.aids`)."""
@@ -67,7 +83,15 @@ class TrainSettings:
     hyperparams: str | None = None
     """YAML file; None: ``baselines/hyperparams/<algo>.yml``."""
     eval_freq: int = 50_000
-    """Evaluate on the three paper cases every this many steps (0: never)."""
+    """Evaluate on the paper cases and ``eval_terrains`` terrains every this many steps (0:
+    never)."""
+    eval_split: str = "test"
+    """Terrains of the learning curve: ``test`` (the first of the test split) or ``validation``
+    (the held-out end of the train split; the tuner's)."""
+    eval_terrains: int = 5
+    """Number of those terrains (0: the paper cases only)."""
+    optima_cache: str | None = None
+    """Directory of the cached optima J* of the learning curve; None: ``<out>/optima-cache``."""
     checkpoint_freq: int = 50_000
     """Write a checkpoint every this many steps (0: only at the end)."""
     resume: bool = False
@@ -115,13 +139,16 @@ def load_hyperparams(algo: str, env_id: str, aid: str = "none", path=None) -> di
     path = Path(path) if path else HYPERPARAMS_DIR / f"{algo}.yml"
     with open(path, encoding="utf-8") as handle:
         table = yaml.safe_load(handle)
-    key = env_id if aid == "none" else f"{env_id}/{aid}"
-    if key not in table:
-        if env_id not in table:
-            raise UserError(f"{path} has no hyperparameters for {env_id!r}")
+    # The keys of the training env; a fixed-terrain id falls back on the random-terrain keys.
+    ids = list(dict.fromkeys([env_id, DEFAULT_ENV_ID]))
+    keys = [f"{i}/{aid}" for i in ids] if aid != "none" else []
+    if aid not in FILE_AIDS or aid == "none":
+        keys += ids
+    key = next((k for k in keys if k in table), None)
+    if key is None:
         if aid in FILE_AIDS:
-            raise UserError(f"{path} has no {key!r} key: the {aid} aid is configured there")
-        key = env_id
+            raise UserError(f"{path} has no {env_id}/{aid!r} key: the {aid} aid is configured there")
+        raise UserError(f"{path} has no hyperparameters for {env_id!r}")
     params = dict(table[key])
     params["env_wrapper"] = list(params.get("env_wrapper") or []) + AIDS[aid]
     return params
@@ -151,13 +178,65 @@ def _normalize_kwargs(value) -> dict | None:
     return dict(_eval_kwargs(value))
 
 
-def _algo_kwargs(params: dict) -> dict:
-    skip = {"n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "env_wrapper",
-            "callback", "frame_stack", "vec_env_wrapper", "bc_episodes", "bc_epochs"}
-    kwargs = {k: v for k, v in params.items() if k not in skip}
+#: Keys of a hyperparameter entry that are not the algorithm's own (zoo and tfbench keys).
+NON_ALGO_KEYS = {"n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "env_wrapper",
+                 "callback", "frame_stack", "vec_env_wrapper", "bc_episodes", "bc_epochs"}
+
+
+def _algo_kwargs(params: dict, algo: str | None = None) -> dict:
+    """The keyword arguments of the algorithm; with ``algo``, unknown keys are refused."""
+    kwargs = {k: v for k, v in params.items() if k not in NON_ALGO_KEYS}
     if "policy_kwargs" in kwargs:
         kwargs["policy_kwargs"] = _eval_kwargs(kwargs["policy_kwargs"])
+    if algo is not None:
+        import inspect
+
+        known = set(inspect.signature(_algo_class(algo).__init__).parameters)
+        unknown = sorted(set(kwargs) - known)
+        if unknown:
+            raise UserError(f"hyperparameter key(s) {unknown} are not {algo}'s; its keys: "
+                            f"{', '.join(sorted(known - {'self', 'env', 'policy'}))}, and "
+                            f"{', '.join(sorted(NON_ALGO_KEYS))}")
     return kwargs
+
+
+def agent_env_kwargs(params: dict) -> dict:
+    """The agent's env kwargs in ``params["env_kwargs"]`` (:data:`AGENT_ENV_KWARGS`).
+
+    ``decision_interval_s`` is always there (None: every physics step).
+    """
+    env_kwargs = dict(params.get("env_kwargs") or {})
+    out = {key: env_kwargs.get(key) for key in AGENT_ENV_KWARGS}
+    return out
+
+
+def _env_kwargs(params: dict) -> dict:
+    """``params["env_kwargs"]`` as the env takes them (an unset decision interval left out)."""
+    env_kwargs = dict(params.get("env_kwargs") or {})
+    for key in AGENT_ENV_KWARGS:
+        if env_kwargs.get(key, 0) is None:
+            del env_kwargs[key]
+    return env_kwargs
+
+
+def run_env_kwargs(run_dir) -> dict:
+    """The env kwargs a trained policy must be flown with, from the run's ``settings.json``.
+
+    At least ``decision_interval_s`` (None: the env's physics step, 0.1 s). Evaluation passes
+    them to ``gym.make`` beside the plain env's defaults.
+
+    Raises
+    ------
+    UserError
+        The run directory has no readable ``settings.json``.
+    """
+    path = Path(run_dir) / "settings.json"
+    try:
+        meta = json.loads(path.read_text())
+        params = meta["hyperparams"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise UserError(f"cannot read the settings of {run_dir}: {type(exc).__name__}: {exc}") from None
+    return agent_env_kwargs(params)
 
 
 # ---------------------------------------------------------------- environments
@@ -188,11 +267,61 @@ def _native_starts(entries, seed: int):
     return starts
 
 
+def training_terrains():
+    """The terrain generator of training: the train split without its held-out end.
+
+    A :class:`tfenv.terrain.TerrainGenerator` (the same terrains) whose train split stops
+    :data:`VALIDATION_TERRAINS` before its end, so that a random-terrain env draws only from
+    ``train-0000`` .. ``train-(N - 11)``; the test split is never drawn (the training env is
+    refused any other split).
+    """
+    return _HeldOutGenerator(held_out=VALIDATION_TERRAINS)
+
+
+def _held_out_class():
+    from tfenv.terrain import TerrainGenerator
+
+    @dataclasses.dataclass(frozen=True)
+    class HeldOutGenerator(TerrainGenerator):
+        """The default generator with the last ``held_out`` train terrains left out."""
+
+        held_out: int = 0
+
+        def split_size(self, split: str) -> int:
+            size = super().split_size(split)
+            return size - self.held_out if split == "train" else size
+
+    HeldOutGenerator.__qualname__ = HeldOutGenerator.__name__ = "HeldOutGenerator"
+    return HeldOutGenerator
+
+
+_HeldOutGenerator = _held_out_class()
+
+
+def training_env_kwargs(env_id: str, params: dict) -> dict:
+    """The env kwargs of training: the file's, on random terrain the held-out train split.
+
+    Raises
+    ------
+    UserError
+        The hyperparameters ask a random-terrain env for another split than ``train``.
+    """
+    env_kwargs = _env_kwargs(params)
+    if gym.spec(env_id).kwargs.get("random_terrain") or env_kwargs.get("random_terrain"):
+        split = env_kwargs.get("split", "train")
+        if split != "train":
+            raise UserError(f"env_kwargs.split must be 'train' for training, got {split!r}: the "
+                            "test split is only for evaluation")
+        env_kwargs.setdefault("terrain_generator", training_terrains())
+    return env_kwargs
+
+
 def make_train_env(env_id: str, params: dict, seed: int, monitor_dir=None, vec_env: str = "dummy"):
     """The vectorized, normalized training environment of the hyperparameters.
 
     ``vec_env="native"`` steps all ``n_envs`` aircraft in tfenv's batched vector env; of the
-    ``env_wrapper`` entries it applies ``RandomStarts`` (batched) and refuses the others.
+    ``env_wrapper`` entries it applies ``RandomStarts`` (batched) and refuses the others. A
+    random-terrain env trains on :func:`training_terrains`.
     """
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
@@ -200,7 +329,7 @@ def make_train_env(env_id: str, params: dict, seed: int, monitor_dir=None, vec_e
     if vec_env not in VEC_ENVS:
         raise UserError(f"unknown vec env {vec_env!r}; choose one of {', '.join(VEC_ENVS)}")
     n_envs = int(params.get("n_envs", 1))
-    env_kwargs = dict(params.get("env_kwargs") or {})
+    env_kwargs = training_env_kwargs(env_id, params)
     if vec_env == "native":
         start_options = _native_starts(params.get("env_wrapper") or [], seed)
         from stable_baselines3.common.vec_env import VecMonitor
@@ -285,6 +414,9 @@ def load_run_policy(run_dir, env=None):
     if not (run_dir / "done.json").exists() or not settings_path.exists():
         raise UserError(f"{run_dir} is not a finished training run (no done.json)")
     meta = json.loads(settings_path.read_text())
+    flown_with = run_env_kwargs(run_dir)
+    if env is not None:
+        _check_flown_with(env, flown_with, run_dir)
     model, vecnorm = _load_model(meta["settings"]["algo"], run_dir / "model.zip",
                                  run_dir / "vecnormalize.pkl")
     policy = NormalizedPolicy(model, None if vecnorm is None else vecnorm.obs_rms,
@@ -293,44 +425,141 @@ def load_run_policy(run_dir, env=None):
         name, kwargs = (entry, {}) if isinstance(entry, str) else next(iter(entry.items()))
         if name.endswith("ResidualClassical"):
             if env is None:
-                env = gym.make(meta["settings"]["env_id"])
+                env = gym.make("TerrainFollow-v0")
             policy = ResidualPolicy(policy, classical_for(env), (kwargs or {}).get("scale", 0.3))
+    policy.env_kwargs = flown_with  # what evaluation must pass to gym.make
     return policy
 
 
-# ---------------------------------------------------------------- callbacks
-def evaluate_paper_cases(policy, env_id: str = "TerrainFollow-v0") -> dict:
-    """Fly the three paper cases in the plain env: J, event and return of each."""
+def _check_flown_with(env, flown_with: dict, run_dir) -> None:
+    """Refuse an env whose agent settings (decision interval) are not the run's."""
+    base = env.unwrapped
+    for key, value in flown_with.items():
+        have = getattr(base, key, None)
+        if key == "decision_interval_s":
+            want = value if value is not None else getattr(base, "dt", None)
+            have = have if have is not None else getattr(base, "dt", None)
+            if want is not None and have is not None and not math.isclose(have, want):
+                raise UserError(f"{run_dir} was trained with decision_interval_s={value}; the env "
+                                f"has {have}: make it with run_env_kwargs(run_dir)")
+
+
+# ---------------------------------------------------------------- evaluation cases
+def validation_cases(n: int = VALIDATION_TERRAINS) -> list[tuple[str, dict]]:
+    """``(label, TerrainFollow-v0 kwargs)`` of the first ``n`` held-out train terrains.
+
+    The terrains ``train-9990`` .. ``train-9999`` (the end of the train split that
+    :func:`training_terrains` leaves out), flown as paper-1 like the test terrains: the
+    tuner's objective, never the test split.
+    """
+    generator = tfenv.TerrainGenerator()
+    size = generator.split_size("train")
+    if not 0 <= n <= VALIDATION_TERRAINS:
+        raise UserError(f"validation terrains must be in [0, {VALIDATION_TERRAINS}], got {n}")
+    first = size - VALIDATION_TERRAINS
+    return [(f"train-{i:04d}", {"scenario": "paper-1", "terrain": generator.sample("train", i)})
+            for i in range(first, first + n)]
+
+
+def test_cases(n: int) -> list[tuple[str, dict]]:
+    """``(label, TerrainFollow-v0 kwargs)`` of the first ``n`` terrains of the test split."""
+    generator = tfenv.TerrainGenerator()
+    size = generator.split_size("test")
+    if not 0 <= n <= size:
+        raise UserError(f"test terrains must be in [0, {size}], got {n}")
+    return [(f"test-{i:04d}", {"scenario": "paper-1", "terrain": generator.sample("test", i)})
+            for i in range(n)]
+
+
+def paper_cases() -> list[tuple[str, dict]]:
+    return [(case, {"scenario": case}) for case in tfenv.PAPER_CASES]
+
+
+def curve_cases(split: str, n: int) -> list[tuple[str, dict]]:
+    """The learning curve's cases: ``n`` terrains of ``split`` and the three paper cases."""
+    if split not in EVAL_SPLITS:
+        raise UserError(f"eval split must be one of {', '.join(EVAL_SPLITS)}, got {split!r}")
+    terrains = test_cases(n) if split == "test" else validation_cases(n)
+    return terrains + paper_cases()
+
+
+def case_optima(cases, cache_dir=None) -> dict[str, float]:
+    """J* of every case (the priced optimum where the solver gives one), cached on disk."""
+    from baselines.evaluate import make_env, optimal_solution
+
+    optima = {}
+    for label, kwargs in cases:
+        env = make_env(kwargs)
+        result = optimal_solution(env, cache_dir)
+        optima[label] = float(getattr(result, "priced_cost", result.cost))
+        env.close()
+    return optima
+
+
+def evaluate_cases(policy, cases, optima: dict | None = None, env_kwargs: dict | None = None,
+                   ) -> dict:
+    """Fly every case deterministically: J, return, event and score J*/(J + penalty) of each.
+
+    ``env_kwargs`` are the agent's (:func:`run_env_kwargs`); the rest is the plain env. The
+    row also holds ``score_<group>``, the mean score of each group (``test``, ``train``
+    (validation) and ``paper``), when ``optima`` is given.
+    """
+    from baselines.evaluate import make_env
     from baselines.rollout import rollout
 
-    row = {}
-    for case in tfenv.PAPER_CASES:
-        env = gym.make("TerrainFollow-v0", scenario=case)
+    agent = {k: v for k, v in (env_kwargs or {}).items() if v is not None}
+    row: dict = {}
+    groups: dict[str, list[float]] = {}
+    for label, kwargs in cases:
+        env = make_env({**kwargs, **agent})
         trajectory = rollout(env, policy, seed=0)
-        row[f"{case}_cost"] = round(trajectory.cost, 4)
-        row[f"{case}_return"] = round(trajectory.episode_return, 4)
-        row[f"{case}_event"] = trajectory.event
         env.close()
+        row[f"{label}_cost"] = round(trajectory.cost, 4)
+        row[f"{label}_return"] = round(trajectory.episode_return, 4)
+        row[f"{label}_event"] = trajectory.event
+        if optima is not None:
+            priced = trajectory.cost + trajectory.terminal_penalty
+            score = optima[label] / priced if trajectory.event == "arrived" and priced > 0 else 0.0
+            row[f"{label}_score"] = round(score, 4)
+            groups.setdefault(label.split("-")[0], []).append(score)
+    for group, values in groups.items():
+        row[f"score_{group}"] = round(float(np.mean(values)), 4)
     return row
 
 
-def _make_callback(settings: TrainSettings, state: dict, params: dict):
+def evaluate_paper_cases(policy, env_kwargs: dict | None = None) -> dict:
+    """Fly the three paper cases in the plain env: J, event and return of each."""
+    return evaluate_cases(policy, paper_cases(), None, env_kwargs)
+
+
+# ---------------------------------------------------------------- callbacks
+
+
+def _make_callback(settings: TrainSettings, state: dict, params: dict, total: int,
+                   on_eval=None):
     from stable_baselines3.common.callbacks import BaseCallback
 
     class RunCallback(BaseCallback):
-        """Periodic evaluation on the paper cases and atomic checkpoints."""
+        """Periodic evaluation on the curve's cases, atomic checkpoints, the progress file."""
 
         def __init__(self):
             super().__init__()
             self.t0 = time.perf_counter() - state["wall_time_s"]
             self.next_eval = _next_multiple(state["steps"], settings.eval_freq)
             self.next_ckpt = _next_multiple(state["steps"], settings.checkpoint_freq)
+            self.cases = curve_cases(settings.eval_split, settings.eval_terrains)
+            self.optima = None
+            self.env_kwargs = agent_env_kwargs(params)
+            self.next_progress = 0.0
 
         def wall(self) -> float:
             return time.perf_counter() - self.t0
 
         def _on_step(self) -> bool:
             n = self.num_timesteps
+            if time.perf_counter() >= self.next_progress:
+                self.next_progress = time.perf_counter() + 1.0
+                write_progress(settings.run_dir, n, total, self.wall())
             if settings.eval_freq and n >= self.next_eval:
                 self.next_eval = _next_multiple(n, settings.eval_freq)
                 self.evaluate()
@@ -343,14 +572,22 @@ def _make_callback(settings: TrainSettings, state: dict, params: dict):
             venv = self.model.get_env()
             rms = getattr(venv, "obs_rms", None)
             policy = _policy_from(self.model, rms, venv, params)
+            if self.optima is None:
+                cache = settings.optima_cache or Path(settings.out) / "optima-cache"
+                self.optima = case_optima(self.cases, cache)
             row = {"steps": self.num_timesteps, "wall_time_s": round(self.wall(), 2),
                    "episodes": _episodes(venv)}
-            row.update(evaluate_paper_cases(policy))
+            row.update(evaluate_cases(policy, self.cases, self.optima, self.env_kwargs))
             state["curve"].append(row)
             if self.logger is not None:
                 for case in tfenv.PAPER_CASES:
                     self.logger.record(f"eval/{case}_cost", row[f"{case}_cost"])
                     self.logger.record(f"eval/{case}_arrived", float(row[f"{case}_event"] == "arrived"))
+                for key in row:
+                    if key.startswith("score_"):
+                        self.logger.record(f"eval/{key}", row[key])
+            if on_eval is not None:
+                on_eval(row)
 
         def checkpoint(self):
             state["steps"] = int(self.num_timesteps)
@@ -434,11 +671,17 @@ def _write_curve(path: Path, curve: list[dict]) -> None:
 
 
 # ---------------------------------------------------------------- training
-def _learn_and_save(model, settings, state, params, total, resuming) -> None:
+def write_progress(run_dir: Path, steps: int, total: int, wall_time_s: float) -> None:
+    """``progress.json`` of a run: steps so far, of total, and wall time (polled by tfbench run)."""
+    write_json(Path(run_dir) / "progress.json", {"steps": int(steps), "total": int(total),
+                                                 "wall_time_s": round(float(wall_time_s), 1)})
+
+
+def _learn_and_save(model, settings, state, params, total, resuming, on_eval=None) -> None:
     from stable_baselines3.common.vec_env import VecNormalize
 
     run_dir = settings.run_dir
-    callback = _make_callback(settings, state, params)
+    callback = _make_callback(settings, state, params, total, on_eval)
     remaining = total - int(state["steps"])
     if remaining > 0:
         model.learn(remaining, callback=callback, reset_num_timesteps=not resuming,
@@ -454,6 +697,7 @@ def _learn_and_save(model, settings, state, params, total, resuming) -> None:
         _write_bytes(run_dir / "vecnormalize.pkl", pickle.dumps(model.get_env()))
     _write_curve(run_dir / "learning_curve.csv", state["curve"])
     write_json(run_dir / "learning_curve.json", state["curve"])
+    write_progress(run_dir, state["steps"], total, state["wall_time_s"])
     write_json(run_dir / "done.json", {"steps": state["steps"], "wall_time_s": state["wall_time_s"]})
 
 
@@ -470,15 +714,24 @@ def _zero_action_layer(model) -> None:
             layer.bias.zero_()
 
 
-def train(settings: TrainSettings) -> Path:
-    """Train (or resume) one run; return its directory."""
+def train(settings: TrainSettings, params: dict | None = None, on_eval=None) -> Path:
+    """Train (or resume) one run; return its directory.
+
+    ``params`` replaces the hyperparameter file's (the tuner's trials); ``on_eval(row)`` is
+    called with every learning-curve row (the tuner's pruning; it may raise to stop the run).
+    """
     import torch
     from stable_baselines3.common.vec_env import VecNormalize
 
-    params = load_hyperparams(settings.algo, settings.env_id, settings.aid, settings.hyperparams)
+    if settings.eval_split not in EVAL_SPLITS:
+        raise UserError(f"eval split must be one of {', '.join(EVAL_SPLITS)}, got "
+                        f"{settings.eval_split!r}")
+    if params is None:
+        params = load_hyperparams(settings.algo, settings.env_id, settings.aid, settings.hyperparams)
     total = int(settings.timesteps if settings.timesteps is not None else params["n_timesteps"])
     if total <= 0:
         raise UserError(f"timesteps must be > 0, got {total}")
+    _algo_kwargs(params, settings.algo)  # unknown keys: an error before anything is written
     run_dir = settings.run_dir
     ckpt = run_dir / "checkpoint"
     if (run_dir / "done.json").exists() and settings.resume:
@@ -512,7 +765,8 @@ def train(settings: TrainSettings) -> Path:
         venv = make_train_env(settings.env_id, params, seed=settings.seed,
                               monitor_dir=run_dir / "monitor" / "from0", vec_env=settings.vec_env)
         model = algo_cls(params.get("policy", "MlpPolicy"), venv, seed=settings.seed, device="cpu",
-                         tensorboard_log=str(run_dir / "tb"), verbose=0, **_algo_kwargs(params))
+                         tensorboard_log=str(run_dir / "tb"), verbose=0,
+                         **_algo_kwargs(params, settings.algo))
     if settings.aid == "residual" and not resuming:
         _zero_action_layer(model)
     try:
@@ -522,7 +776,7 @@ def train(settings: TrainSettings) -> Path:
             state["bc"] = pretrain_bc(model, venv, settings.env_id, params, settings.seed,
                                       episodes=int(params.get("bc_episodes", 32)),
                                       epochs=int(params.get("bc_epochs", 30)))
-        _learn_and_save(model, settings, state, params, total, resuming)
+        _learn_and_save(model, settings, state, params, total, resuming, on_eval)
     finally:
         venv.close()
     return run_dir
@@ -537,7 +791,8 @@ def add_parser(subparsers):
         description="Train a stable-baselines3 policy with the zoo-format hyperparameters of "
                     "baselines/hyperparams/<algo>.yml; resumable from atomic checkpoints.")
     parser.add_argument("--algo", required=True, help="ppo or sac")
-    parser.add_argument("--env", dest="env_id", default="TerrainFollow-v0", help="environment id")
+    parser.add_argument("--env", dest="env_id", default=DEFAULT_ENV_ID,
+                        help="environment id (default: random terrain of the train split)")
     parser.add_argument("--aid", default="none", help=f"learning aid: {', '.join(AIDS)}")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timesteps", type=int, default=None,
@@ -546,6 +801,11 @@ def add_parser(subparsers):
     parser.add_argument("--name", default=None, help="run directory name")
     parser.add_argument("--hyperparams", default=None, help="another zoo-format YAML file")
     parser.add_argument("--eval-freq", type=int, default=50_000)
+    parser.add_argument("--eval-split", default="test", choices=EVAL_SPLITS,
+                        help="terrains of the learning curve beside the paper cases: the test "
+                             "split's first, or the held-out validation end of the train split")
+    parser.add_argument("--eval-terrains", type=int, default=5,
+                        help="number of those terrains (0: the paper cases only)")
     parser.add_argument("--checkpoint-freq", type=int, default=50_000)
     parser.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     parser.add_argument("--progress-bar", action=argparse_bool(), default=False)
@@ -565,6 +825,7 @@ def run(args) -> int:
     settings = TrainSettings(algo=args.algo, env_id=args.env_id, aid=args.aid, seed=args.seed,
                              timesteps=args.timesteps, out=args.out, name=args.name,
                              hyperparams=args.hyperparams, eval_freq=args.eval_freq,
+                             eval_split=args.eval_split, eval_terrains=args.eval_terrains,
                              checkpoint_freq=args.checkpoint_freq, resume=args.resume,
                              progress_bar=args.progress_bar, vec_env=args.vec_env)
     run_dir = train(settings)
@@ -574,6 +835,9 @@ def run(args) -> int:
           f"in {done['wall_time_s']:.1f} s -> {run_dir}")
     if curve:
         last = curve[-1]
+        means = ", ".join(f"{k[6:]} {v:.3f}" for k, v in last.items() if k.startswith("score_"))
+        if means:
+            print(f"  mean J*/(J + penalty): {means}")
         for case in tfenv.PAPER_CASES:
             cost, total = last[f"{case}_cost"], -last[f"{case}_return"]
             print(f"  {case}: J = {cost:.3f} s, penalty {total - cost:.3f} s (terminal or crash), "

@@ -47,9 +47,11 @@ class TerrainFollowSB3VecEnv(VecEnv):
     venv : TerrainFollowVectorEnv
         The batched environment, in its default ``NEXT_STEP`` autoreset mode.
     start_options : callable, optional
-        ``start_options(venv, mask) -> dict``: the reset options (numbers or arrays of shape
-        (N,), see :meth:`TerrainFollowVectorEnv.reset`) of every reset of the sub-environments
-        of ``mask``, e.g. :class:`baselines.aids.BatchRandomStarts`; None: the scenario's start.
+        ``start_options(venv, mask, seeds) -> dict``: the reset options (numbers or arrays of
+        shape (N,), see :meth:`TerrainFollowVectorEnv.reset`) of every reset of the
+        sub-environments of ``mask``, with ``seeds`` the seeds of that reset (a list, or None:
+        the rows' RNGs go on), e.g. :class:`baselines.aids.BatchRandomStarts`; None: the
+        scenario's start.
     """
 
     def __init__(self, venv: TerrainFollowVectorEnv, start_options=None):
@@ -71,9 +73,15 @@ class TerrainFollowSB3VecEnv(VecEnv):
             raise NotImplementedError("TerrainFollowSB3VecEnv takes the same reset options for all "
                                       "sub-environments")
         options = dict(options or {})
+        seeds = list(self._seeds)
         if self.start_options is not None and not options:
-            options = self.start_options(self.venv, np.ones(self.num_envs, bool))
-        obs, info = self.venv.reset(seed=list(self._seeds), options=options or None)
+            if self.venv.random_terrain:
+                # the starts are drawn relative to each row's next terrain, which needs its RNG
+                rngs = self.venv.np_random
+                seeds = [int(np.random.SeedSequence().generate_state(1)[0])
+                         if s is None and rngs[i] is None else s for i, s in enumerate(seeds)]
+            options = self.start_options(self.venv, np.ones(self.num_envs, bool), seeds)
+        obs, info = self.venv.reset(seed=seeds, options=options or None)
         self.reset_infos = self._split(info)
         self._reset_seeds()
         self._reset_options()
@@ -92,7 +100,8 @@ class TerrainFollowSB3VecEnv(VecEnv):
         if dones.any():
             for i in np.flatnonzero(dones):
                 infos[i]["terminal_observation"] = obs[i].copy()
-            options = {} if self.start_options is None else self.start_options(self.venv, dones)
+            options = {} if self.start_options is None else \
+                self.start_options(self.venv, dones, None)
             first, reset_info = self.venv.reset(options={**options, "reset_mask": dones})
             obs[dones] = first[dones]
             reset_infos = self._split(reset_info)

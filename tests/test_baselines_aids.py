@@ -15,6 +15,7 @@ from baselines.aids import (
     ResidualClassical,
     ResidualPolicy,
     classical_for,
+    next_terrain,
 )
 from baselines.rollout import rollout
 
@@ -65,8 +66,48 @@ def test_starts_along_the_reference_lie_on_f_and_fly_along_it():
     assert 0.5 < along < 0.95  # about 3/4 start along the reference, the rest at x = 0
     with pytest.raises(ValueError, match="along_reference must be a probability"):
         RandomStarts(gym.make("TerrainFollow-v0"), along_reference=1.5)
-    with pytest.raises(ValueError, match="fixed terrain"):
-        RandomStarts(gym.make("TerrainFollowRandom-v0"), along_reference=0.5)
+
+
+@pytest.mark.parametrize("along", [0.0, 0.6])
+def test_random_starts_on_random_terrain_are_drawn_on_the_terrain_flown(along):
+    env = RandomStarts(gym.make("TerrainFollowRandom-v0"), height_above_reference_ft=(50.0, 250.0),
+                       along_reference=along)
+    base = env.unwrapped
+    names, heights = set(), []
+    for seed in [3, None, None, 11, None, None, None, None]:
+        predicted = next_terrain(base, seed)
+        _, info = env.reset(seed=seed)
+        assert base.terrain == predicted  # the start was drawn for the terrain flown
+        names.add(base.terrain.name)
+        height = info["altitude_ft"] - float(base.terrain.reference(info["x_ft"]))
+        heights.append(height)
+        if info["x_ft"] > 0:
+            slope = float(base.terrain.reference(info["x_ft"], 1))
+            assert np.tan(np.radians(info["flight_path_deg"])) == pytest.approx(slope, abs=1e-12)
+    assert len(names) >= 6 and all(n.startswith("train-") for n in names)
+    assert 50.0 <= min(heights) and max(heights) <= 250.0 and np.ptp(heights) > 50.0
+
+
+def test_batched_random_starts_follow_each_rows_terrain():
+    from baselines.aids import BatchRandomStarts
+    from baselines.vec_env import make_sb3_vec_env
+
+    starts = BatchRandomStarts(height_above_reference_ft=(50.0, 250.0), along_reference=0.5, seed=1)
+    venv = make_sb3_vec_env("TerrainFollowRandom-v0", n_envs=16, seed=5, monitor=False,
+                            start_options=starts)
+    venv.reset()
+    batched = venv.venv
+    checked, along = 0, 0
+    for _ in range(300):  # nose down: crashes, and the immediate resets on new terrains
+        infos = venv.reset_infos
+        for i, info in enumerate(infos):
+            terrain = batched.terrains[i]
+            height = info["altitude_ft"] - float(terrain.reference(info["x_ft"]))
+            assert 50.0 - 1e-6 <= height <= 250.0 + 1e-6, (i, terrain.name, height)
+            along += info["x_ft"] > 0
+            checked += 1
+        _, _, dones, _ = venv.step(np.tile([-1.0, 1.0], (16, 1)))
+    assert checked > 16 and 0 < along < checked
 
 
 def _classical_episode(venv):

@@ -167,7 +167,7 @@ def test_rl_zoo_starts_with_our_hyperparams(tmp_path):
 def test_behaviour_cloning_aid(tmp_path):
     path = small_hyperparams(tmp_path, "ppo")
     table = yaml.safe_load(path.read_text())
-    table["TerrainFollow-v0/bc"].update(bc_episodes=2, bc_epochs=2)
+    table["TerrainFollowRandom-v0/bc"].update(bc_episodes=2, bc_epochs=2)
     path.write_text(yaml.safe_dump(table))
     run_dir = train(TrainSettings(algo="ppo", aid="bc", seed=0, timesteps=128, out=str(tmp_path),
                                   hyperparams=str(path), eval_freq=0, checkpoint_freq=0))
@@ -236,4 +236,68 @@ def test_curriculum_and_shaping_aids_train(tmp_path, aid, vec_env):
 
 def test_an_aid_configured_in_the_file_needs_its_key(tmp_path, capsys):
     assert main(["train", "--algo", "sac", "--aid", "shaping", "--out", str(tmp_path)]) == 2
-    assert "TerrainFollow-v0/shaping" in capsys.readouterr().err
+    assert "TerrainFollowRandom-v0/shaping" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("vec_env", ["native", "dummy"])
+def test_training_draws_only_the_train_split_without_its_validation_end(vec_env):
+    from baselines.train import VALIDATION_TERRAINS, make_train_env, validation_cases
+
+    params = load_hyperparams("ppo", "TerrainFollowRandom-v0", aid="curriculum")
+    params["n_envs"] = 8
+    venv = make_train_env("TerrainFollowRandom-v0", params, seed=0, vec_env=vec_env)
+    size = tfenv_train_size()
+    seen = set()
+    venv.reset()
+    for _ in range(200):
+        _, _, dones, _ = venv.step(np.tile([-1.0, 1.0], (8, 1)))
+        seen |= set(_terrain_names(venv, vec_env))
+    venv.close()
+    assert len(seen) > 20
+    indices = {int(name.split("-")[1]) for name in seen}
+    assert all(name.startswith("train-") for name in seen)
+    assert max(indices) < size - VALIDATION_TERRAINS
+    held_out = {case[1]["terrain"].fingerprint() for case in validation_cases()}
+    test = {case[1]["terrain"].fingerprint() for case in train_mod.test_cases(100)}
+    assert not held_out & test  # the validation and test terrains are different ground
+    with pytest.raises(UserError, match="split must be 'train'"):
+        make_train_env("TerrainFollowRandom-v0", {**params, "env_kwargs": {"split": "test"}},
+                       seed=0, vec_env=vec_env)
+
+
+def tfenv_train_size() -> int:
+    import tfenv
+
+    return tfenv.TerrainGenerator().split_size("train")
+
+
+def _terrain_names(venv, vec_env):
+    if vec_env == "native":
+        return [t.name for t in venv.unwrapped.venv.terrains]
+    return [e.unwrapped.terrain.name for e in venv.unwrapped.envs]
+
+
+def test_run_env_kwargs_carry_the_decision_interval(tmp_path):
+    path = small_hyperparams(tmp_path, "ppo")
+    run_dir = train(TrainSettings(algo="ppo", seed=0, timesteps=128, out=str(tmp_path),
+                                  hyperparams=str(path), eval_freq=0, checkpoint_freq=0,
+                                  vec_env="native"))
+    assert train_mod.run_env_kwargs(run_dir) == {"decision_interval_s": None}
+    assert load_run_policy(run_dir).env_kwargs == {"decision_interval_s": None}
+    curve = json.loads((run_dir / "learning_curve.json").read_text())
+    assert {"score_test", "score_paper", "test-0000_score"} <= set(curve[-1])
+    assert 0.0 <= curve[-1]["score_test"] <= 1.01
+    progress = json.loads((run_dir / "progress.json").read_text())
+    assert progress["steps"] == progress["total"] >= 128
+    with pytest.raises(UserError, match="settings"):
+        train_mod.run_env_kwargs(tmp_path / "nothing")
+
+
+def test_unknown_hyperparameter_keys_are_refused(tmp_path, capsys):
+    path = small_hyperparams(tmp_path, "ppo")
+    table = yaml.safe_load(path.read_text())
+    table["TerrainFollowRandom-v0"]["gamma_typo"] = 0.9
+    path.write_text(yaml.safe_dump(table))
+    assert main(["train", "--algo", "ppo", "--out", str(tmp_path), "--timesteps", "64",
+                 "--hyperparams", str(path)]) == 2
+    assert "gamma_typo" in capsys.readouterr().err

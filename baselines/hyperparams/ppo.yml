@@ -1,12 +1,12 @@
 # PPO on TerrainFollow-v0, in rl-baselines3-zoo's format:
-#   python -m rl_zoo3.train --algo ppo --env TerrainFollow-v0 --gym-packages tfenv \
+#   python -m rl_zoo3.train --algo ppo --env TerrainFollowRandom-v0 --gym-packages tfenv \
 #       --conf-file baselines/hyperparams/ppo.yml
 # tfbench train reads the same keys. Training-only aids (evaluation always flies the plain env):
 #   env_kwargs.max_deviation_ft: the deviation corridor ends an episode 300 ft off F;
 #   RandomStarts: start states drawn around the three paper cases' (one policy flies all three).
-# Keys "TerrainFollow-v0/<aid>" hold the variants of `tfbench train --aid <aid>` (the zoo
+# Keys "TerrainFollowRandom-v0/<aid>" hold the variants of `tfbench train --aid <aid>` (the zoo
 # ignores them).
-TerrainFollow-v0: &ppo_defaults
+TerrainFollowRandom-v0: &ppo_defaults
   # Tuned on the batched env (`--vec-env native`, one seed, 2-8M steps; notes in
   # docs/baselines.md): 32 envs x 256 steps per update, gamma 0.99 and an initial action noise
   # of exp(-1) = 0.37 learned fastest; 8 envs with gamma 0.995 and noise 0.61 (the first
@@ -17,6 +17,7 @@ TerrainFollow-v0: &ppo_defaults
   normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
   env_kwargs:
     max_deviation_ft: 300.0
+    decision_interval_s: null  # None: every 0.1 s physics step
   env_wrapper:
     - baselines.aids.RandomStarts
   n_steps: 256
@@ -30,14 +31,14 @@ TerrainFollow-v0: &ppo_defaults
   max_grad_norm: 0.5
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.0)"
 
-TerrainFollow-v0/residual:
+TerrainFollowRandom-v0/residual:
   <<: *ppo_defaults
   n_timesteps: !!float 3e5
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-2.0)"
 
 # Behaviour cloning of the classical controller (bc_episodes demonstrations, bc_epochs epochs)
 # before PPO; a small initial noise and learning rate keep PPO from unlearning it at once.
-TerrainFollow-v0/bc:
+TerrainFollowRandom-v0/bc:
   <<: *ppo_defaults
   n_timesteps: !!float 3e5
   learning_rate: !!float 1e-4
@@ -47,7 +48,7 @@ TerrainFollow-v0/bc:
 
 # A curriculum of start states along the reference: half the episodes start at a random
 # x0 in [0, 0.9 Xf] on F + the drawn height, flying along F (baselines.aids.RandomStarts).
-TerrainFollow-v0/curriculum:
+TerrainFollowRandom-v0/curriculum:
   <<: *ppo_defaults
   env_wrapper:
     - baselines.aids.RandomStarts:
@@ -55,9 +56,12 @@ TerrainFollow-v0/curriculum:
 
 # Potential-based progress shaping (baselines.aids.ProgressShaping): gamma must be the
 # algorithm's, phi the env's; the optimum is unchanged (Ng et al. 1999).
-TerrainFollow-v0/shaping:
+TerrainFollowRandom-v0/shaping:
   <<: *ppo_defaults
   vec_env_wrapper:
     - baselines.aids.ProgressShaping:
         gamma: 0.99
         phi: 0.5
+
+# The paper terrain's id takes the same settings (its aid variants: the keys above).
+TerrainFollow-v0: *ppo_defaults
