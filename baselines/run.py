@@ -36,6 +36,8 @@ class Budget:
     """Steps between evaluations on the paper cases (learning curves)."""
     checkpoint_freq: int
     """Steps between checkpoints."""
+    eval_terrains: int = 5
+    """Test terrains of the learning curves (beside the paper cases)."""
 
 
 BUDGETS = {
@@ -43,7 +45,7 @@ BUDGETS = {
     "smoke": Budget(seeds=(0, 1), runs=(("ppo", "none", 2048), ("sac", "none", 1000),
                                         ("ppo", "residual", 2048), ("sac", "residual", 1000),
                                         ("ppo", "curriculum", 2048), ("ppo", "shaping", 2048)),
-                    eval_freq=1024, checkpoint_freq=1024),
+                    eval_freq=1024, checkpoint_freq=1024, eval_terrains=2),
     # The README's main command: under 20 minutes on 2 cores (11.8 min measured, --jobs 2).
     "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 3_000_000), ("sac", "none", 150_000),
                                         ("ppo", "residual", 500_000), ("sac", "residual", 30_000),
@@ -104,25 +106,29 @@ def _train_one(settings):
     return state
 
 
-def _train_all(settings_list, jobs: int):
-    """Yield ``(settings, outcome)`` of every run, ``jobs`` worker processes at a time.
+def _train_all(settings_list, jobs: int, poll=None, poll_s: float = 0.5):
+    """Yield ``(settings, outcome)`` of every run as it ends, ``jobs`` at a time.
 
-    Every run is a pure function of its settings (seeded, one torch thread), so the results do
-    not depend on ``jobs``; runs are yielded in the order given.
+    ``jobs`` > 1: worker processes; 1: one worker thread (the same process, so that the caller
+    can show progress meanwhile). ``poll()`` is called every ``poll_s`` seconds while runs go
+    on (the progress display reads the runs' progress files). Every run is a pure function of
+    its settings (seeded, one torch thread), so the results do not depend on ``jobs``.
     """
-    if jobs <= 1:
-        for settings in settings_list:
-            yield settings, _train_one(settings)
-        return
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
 
-    with ProcessPoolExecutor(max_workers=jobs,
-                             mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(_train_one, settings) for settings in settings_list]
+    pool = ThreadPoolExecutor(max_workers=1) if jobs <= 1 else \
+        ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+    with pool:
+        futures = {pool.submit(_train_one, settings): settings for settings in settings_list}
+        pending = set(futures)
         try:
-            for settings, future in zip(settings_list, futures):
-                yield settings, future.result()
+            while pending:
+                finished, pending = wait(pending, timeout=poll_s, return_when=FIRST_COMPLETED)
+                if poll is not None:
+                    poll()
+                for future in sorted(finished, key=lambda f: settings_list.index(futures[f])):
+                    yield futures[future], future.result()
         except BaseException:
             for future in futures:
                 future.cancel()
@@ -138,11 +144,41 @@ def _log(line: str) -> None:
     print(line, flush=True)  # a line per finished run, also when stdout is a file
 
 
-def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1) -> Path:
+def _compile_kernels() -> None:
+    """Compile (or load from Numba's cache) the env kernels once, before the workers need them."""
+    import gymnasium as gym
+    import numpy as np
+
+    import tfenv  # noqa: F401
+
+    env = gym.make("TerrainFollowRandom-v0")
+    env.reset(seed=0)
+    env.step(np.zeros(2, np.float32))
+    venv = gym.make_vec("TerrainFollowRandom-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    venv.step(np.zeros((2, 2)))
+    venv.close()
+
+
+def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1, live: bool | None = None) -> Path:
     """Run (or resume) the whole benchmark into ``out``; return the report path.
 
     ``jobs`` training runs go at a time, each in its own process (results do not depend on it).
+    ``live``: the live progress display (None: when ``log`` is the default and stdout a
+    terminal); otherwise one line per stage and per run goes to ``log``.
     """
+    from baselines.progress import JobProgress
+
+    if live is None:
+        live = None if log is _log else False
+    progress = JobProgress(log=log, live=live)
+    try:
+        return _run_benchmark(budget_name, out, progress, jobs)
+    finally:
+        progress.close()
+
+
+def _run_benchmark(budget_name: str, out, progress, jobs: int) -> Path:
     from baselines.evaluate import BUILTIN_POLICIES, evaluate, print_table, write_records
     from baselines.report import build_report
     from baselines.train import TrainSettings
@@ -165,35 +201,52 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1) -> Path:
     write_json(manifest_path, manifest)
     cache = out / "cache"
 
-    # 1. the optimum (cached by content hash; evaluation reads the cache)
+    log = progress.log
+    # 1. the optimum (cached by content hash; evaluation reads the cache) and the kernels
     t0 = time.perf_counter()
-    evaluate(["optimal"], (), "paper", cache_dir=cache)
-    manifest["steps"]["solve_s"] = round(time.perf_counter() - t0, 1)
+    with progress.stage("solving the optima of the paper cases and the learning curves' terrains"):
+        from baselines.train import case_optima, curve_cases
 
-    # 2. training, resumable run by run, `jobs` runs at a time
+        evaluate(["optimal"], (), "paper", cache_dir=cache)
+        case_optima(curve_cases("test", budget.eval_terrains), cache)
+    manifest["steps"]["solve_s"] = round(time.perf_counter() - t0, 1)
+    with progress.stage("compiling the environment kernels (cached after the first run)"):
+        _compile_kernels()
+
+    # 2. training, resumable run by run, `jobs` runs at a time, on the train split
+    t0 = time.perf_counter()
     runs_dir = out / "runs"
     jobs_list = [TrainSettings(algo=algo, aid=aid, seed=seed, timesteps=steps, out=str(runs_dir),
                                eval_freq=budget.eval_freq, checkpoint_freq=budget.checkpoint_freq,
-                               resume=True, vec_env=vec_env_for(aid))
+                               resume=True, vec_env=vec_env_for(aid), eval_split="test",
+                               eval_terrains=budget.eval_terrains, optima_cache=str(cache))
                  for algo, aid, steps in budget.runs for seed in budget.seeds]
     run_dirs = [settings.run_dir for settings in jobs_list]
     todo = sum(not (d / "done.json").exists() for d in run_dirs)
-    log(f"training: {len(run_dirs)} runs ({len(run_dirs) - todo} finished before), "
-        f"{min(jobs, max(todo, 1))} at a time; a line per run as it finishes")
-    for settings, outcome in _train_all(jobs_list, jobs):
+    log(f"training: {len(run_dirs)} runs on TerrainFollowRandom-v0's train split "
+        f"({len(run_dirs) - todo} finished before), {min(jobs, max(todo, 1))} at a time")
+    progress.add_runs([(str(s.run_dir), f"{s.algo}+{s.aid} seed {s.seed}", s.run_dir, s.timesteps)
+                       for s in jobs_list])
+    for settings, outcome in _train_all(jobs_list, jobs, poll=progress.poll_runs):
+        key = str(settings.run_dir)
         if isinstance(outcome, BaseException):
-            log(f"FAILED  {settings.algo}+{settings.aid} seed {settings.seed}: {outcome}")
+            progress.finish_run(key, f"FAILED  {settings.algo}+{settings.aid} seed "
+                                f"{settings.seed}: {outcome}")
         else:
             done = json.loads((settings.run_dir / "done.json").read_text())
-            log(f"{outcome:7s} {settings.algo}+{settings.aid} seed {settings.seed}: "
-                f"{done['steps']} steps, {done['wall_time_s']:.0f} s")
+            progress.finish_run(key, f"{outcome:7s} {settings.algo}+{settings.aid} seed "
+                                f"{settings.seed}: {done['steps']} steps, {done['wall_time_s']:.0f} s")
+    manifest["steps"]["train_s"] = round(time.perf_counter() - t0, 1)
 
     # 3. evaluation of everything, 4. the report
+    evaluating = progress.stage("evaluating every policy")
+    evaluating.__enter__()
     t0 = time.perf_counter()
     records = evaluate(BUILTIN_POLICIES, run_dirs, "paper", cache_dir=cache,
                        trajectories_dir=out / "trajectories")
     write_records(records, out / "metrics.json", out / "metrics.csv")
     manifest["steps"]["evaluate_s"] = round(time.perf_counter() - t0, 1)
+    evaluating.__exit__(None, None, None)
     print_table(records)
     trained = [json.loads((d / "done.json").read_text()) for d in run_dirs if (d / "done.json").exists()]
     notes = (f"`tfbench run --budget {budget_name}` on {manifest['machine']}: "
@@ -201,7 +254,9 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1) -> Path:
              + ", ".join(f"{a}+{aid} {n:,}" for a, aid, n in budget.runs)
              + f"; total training wall time {sum(d['wall_time_s'] for d in trained) / 60:.1f} min."
              + "\n\n" + _closing_note(records))
-    path = build_report(out, out, run_dirs, title=f"tfenv benchmark ({budget_name})", notes=notes)
+    with progress.stage("writing the report"):
+        path = build_report(out, out, run_dirs, title=f"tfenv benchmark ({budget_name})", notes=notes)
+    manifest["steps"]["total_s"] = round(time.perf_counter() - progress.t0, 1)
     write_json(manifest_path, manifest)
     log(f"wrote {path}, {path.with_suffix('.html')} and {out / 'metrics.json'}")
     return path

@@ -16,7 +16,7 @@ def test_run_end_to_end_and_resume(tmp_path, monkeypatch):
     from baselines.train import TrainSettings
 
     tiny = run_mod.Budget(seeds=(0, 1), runs=(("ppo", "none", 128), ("sac", "residual", 64)),
-                          eval_freq=0, checkpoint_freq=0)
+                          eval_freq=0, checkpoint_freq=0, eval_terrains=1)
     monkeypatch.setitem(run_mod.BUDGETS, "tiny", tiny)
     small = {"ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1},
              "sac": {"n_envs": 2, "learning_starts": 32, "batch_size": 16, "buffer_size": 500}}

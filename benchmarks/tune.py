@@ -1,0 +1,276 @@
+"""Tune PPO or SAC with Optuna on the held-out validation terrains of the train split.
+
+    nice -n 5 python benchmarks/tune.py --algo ppo --trials 12 --timesteps 600000 \
+        --storage sqlite:///runs/tune/ppo.db --out runs/tune/ppo
+
+Each trial trains one seed on ``TerrainFollowRandom-v0``'s train split (``tfbench train``'s
+settings: the batched env, random starts per terrain, the validation end of the split held
+out) with the sampled hyperparameters, and is scored by the mean J*/(J + terminal penalty)
+(0 without arrival) of the deterministic policy on ``--validation`` held-out train terrains
+(``baselines.train.validation_cases``): never the test split, which stays for the report.
+The learning curve's intermediate evaluations feed Optuna's MedianPruner; the sampler is TPE.
+The study lives in ``--storage`` (SQLite: an interrupted search resumes where it stopped);
+``<out>/trials.json`` and ``<out>/trials.md`` are rewritten after every trial. The first
+trials of a new study are the shipped defaults and the issue's probe (0.5 s decisions,
+gamma 0.999), so that the search starts from measured points.
+
+``--show`` prints the table of a study without running anything. Not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from baselines.io import write_json, write_text  # noqa: E402
+from baselines.train import DEFAULT_ENV_ID, TrainSettings, load_hyperparams, train  # noqa: E402
+
+DECISION_INTERVALS_S = (0.1, 0.2, 0.3, 0.5, 0.7, 1.0)
+NETS = {"small": [64, 64], "medium": [128, 128], "large": [256, 256]}
+
+
+# ---------------------------------------------------------------- search spaces
+def _common(trial) -> dict:
+    return {
+        "decision_interval_s": trial.suggest_categorical("decision_interval_s", DECISION_INTERVALS_S),
+        # 1 - gamma log-uniform in [5e-4, 1e-2]: horizons of 100 to 2000 decisions
+        "gamma": 1.0 - trial.suggest_float("one_minus_gamma", 5e-4, 1e-2, log=True),
+        "net": trial.suggest_categorical("net", tuple(NETS)),
+        "norm_reward": trial.suggest_categorical("norm_reward", (True, False)),
+        "log_std_init": trial.suggest_float("log_std_init", -2.5, 0.0),
+        "learning_rate": trial.suggest_float("learning_rate", 5e-5, 1e-3, log=True),
+    }
+
+
+def sample_ppo(trial) -> dict:
+    """PPO's hyperparameters of a trial (see docs/baselines.md for the space)."""
+    values = _common(trial)
+    values.update(
+        gae_lambda=trial.suggest_categorical("gae_lambda", (0.9, 0.95, 0.98, 0.99)),
+        n_envs=trial.suggest_categorical("n_envs", (8, 16, 32, 64, 128, 256)),
+        n_steps=trial.suggest_categorical("n_steps", (32, 64, 128, 256, 512)),
+        batch_size=trial.suggest_categorical("batch_size", (256, 512, 1024, 2048, 4096)),
+        n_epochs=trial.suggest_categorical("n_epochs", (5, 10, 20)),
+        ent_coef=trial.suggest_float("ent_coef", 1e-6, 1e-2, log=True),
+    )
+    return values
+
+
+def sample_sac(trial) -> dict:
+    """SAC's hyperparameters of a trial; the replay ratio is gradient steps per transition."""
+    values = _common(trial)
+    values.update(
+        n_envs=trial.suggest_categorical("n_envs", (4, 8, 16, 32)),
+        replay_ratio=trial.suggest_categorical("replay_ratio", (0.0625, 0.125, 0.25, 0.5)),
+        batch_size=trial.suggest_categorical("batch_size", (256, 512, 1024)),
+        tau=trial.suggest_categorical("tau", (0.005, 0.01, 0.02, 0.05)),
+        target_entropy=trial.suggest_float("target_entropy", -6.0, -0.5),
+        learning_starts=trial.suggest_categorical("learning_starts", (2000, 10000)),
+    )
+    return values
+
+
+def to_params(algo: str, values: dict, max_rollout: int = 10**9) -> dict:
+    """The zoo-format hyperparameters of sampled values (the shipped file's as the base).
+
+    PPO's ``n_steps`` is halved until a rollout (``n_envs * n_steps``) is at most
+    ``max_rollout`` transitions (the tuner: a tenth of a trial).
+    """
+    params = load_hyperparams(algo, DEFAULT_ENV_ID)
+    params.pop("n_timesteps", None)
+    v = dict(values)
+    env_kwargs = dict(params.get("env_kwargs") or {})
+    env_kwargs["decision_interval_s"] = float(v["decision_interval_s"])
+    params["env_kwargs"] = env_kwargs
+    params["gamma"] = float(v["gamma"])
+    params["learning_rate"] = float(v["learning_rate"])
+    params["n_envs"] = int(v["n_envs"])
+    params["normalize"] = (f"{{'norm_obs': True, 'norm_reward': {bool(v['norm_reward'])}, "
+                           f"'gamma': {v['gamma']!r}}}")
+    net = NETS[v["net"]]
+    if algo == "ppo":
+        params.update(gae_lambda=float(v["gae_lambda"]), n_steps=int(v["n_steps"]),
+                      n_epochs=int(v["n_epochs"]), ent_coef=float(v["ent_coef"]))
+        # at least ~10 updates per trial: a rollout of at most a tenth of the trial's steps
+        while params["n_steps"] > 16 and params["n_envs"] * params["n_steps"] > max_rollout:
+            params["n_steps"] //= 2
+        rollout = params["n_envs"] * params["n_steps"]
+        params["batch_size"] = int(min(v["batch_size"], rollout))
+        params["policy_kwargs"] = (f"dict(net_arch=dict(pi={net}, vf={net}), "
+                                   f"log_std_init={v['log_std_init']!r})")
+    else:
+        params["train_freq"] = 1
+        params["gradient_steps"] = max(1, round(v["replay_ratio"] * params["n_envs"]))
+        params.update(batch_size=int(v["batch_size"]), tau=float(v["tau"]),
+                      target_entropy=float(v["target_entropy"]),
+                      learning_starts=int(v["learning_starts"]))
+        params["policy_kwargs"] = f"dict(net_arch={net}, log_std_init={v['log_std_init']!r})"
+    return params
+
+
+#: The first trials of a new study: the shipped defaults' values and the issue's probe.
+SEEDS = {
+    "ppo": [
+        {"decision_interval_s": 0.5, "one_minus_gamma": 1e-3, "net": "small", "norm_reward": True,
+         "log_std_init": -1.0, "learning_rate": 3e-4, "gae_lambda": 0.95, "n_envs": 32,
+         "n_steps": 256, "batch_size": 1024, "n_epochs": 10, "ent_coef": 1e-6},
+        {"decision_interval_s": 0.1, "one_minus_gamma": 1e-2, "net": "small", "norm_reward": True,
+         "log_std_init": -1.0, "learning_rate": 3e-4, "gae_lambda": 0.95, "n_envs": 32,
+         "n_steps": 256, "batch_size": 1024, "n_epochs": 10, "ent_coef": 1e-6},
+    ],
+    "sac": [
+        {"decision_interval_s": 0.5, "one_minus_gamma": 2e-3, "net": "small", "norm_reward": True,
+         "log_std_init": -1.0, "learning_rate": 7.3e-4, "n_envs": 16, "replay_ratio": 0.125,
+         "batch_size": 256, "tau": 0.02, "target_entropy": -2.0, "learning_starts": 10000},
+        {"decision_interval_s": 0.1, "one_minus_gamma": 1e-2, "net": "small", "norm_reward": True,
+         "log_std_init": -1.0, "learning_rate": 7.3e-4, "n_envs": 16, "replay_ratio": 0.125,
+         "batch_size": 256, "tau": 0.02, "target_entropy": -2.0, "learning_starts": 10000},
+    ],
+}
+
+
+# ---------------------------------------------------------------- objective
+def training_returns(run_dir: Path) -> dict:
+    """Spread of the training episodes' returns (the monitor files): the penalty scale."""
+    import numpy as np
+
+    returns = []
+    for path in Path(run_dir, "monitor").rglob("*.csv"):
+        lines = path.read_text().splitlines()[2:]
+        returns += [float(line.split(",")[0]) for line in lines if line]
+    if not returns:
+        return {}
+    r = np.asarray(returns)
+    last = r[-max(1, len(r) // 5):]
+    return {"episodes": int(r.size), "return_min": float(r.min()),
+            "return_median_last20pct": float(np.median(last)), "return_max": float(r.max())}
+
+
+def make_objective(args):
+    import optuna
+
+    sample = sample_ppo if args.algo == "ppo" else sample_sac
+
+    def objective(trial):
+        values = sample(trial)
+        params = to_params(args.algo, values, max_rollout=max(512, args.timesteps // 10))
+        trial.set_user_attr("params", params)
+        name = f"trial-{trial.number:03d}"
+        run_dir = Path(args.out) / "runs" / name
+        if run_dir.exists():  # a trial interrupted by a crash of the search: start it again
+            shutil.rmtree(run_dir)
+        evals = []
+
+        def on_eval(row):
+            value = row["score_train"]
+            evals.append((row["steps"], value, row.get("score_paper"), row["wall_time_s"]))
+            trial.report(value, row["steps"])
+            if row["steps"] < args.timesteps and trial.should_prune():
+                raise optuna.TrialPruned(f"pruned at {row['steps']} steps: {value:.3f}")
+
+        settings = TrainSettings(algo=args.algo, seed=args.seed, timesteps=args.timesteps,
+                                 out=str(run_dir.parent), name=name, vec_env="native",
+                                 eval_freq=max(1, args.timesteps // args.evals), checkpoint_freq=0,
+                                 eval_split="validation", eval_terrains=args.validation,
+                                 optima_cache=str(Path(args.out) / "optima-cache"))
+        t0 = time.perf_counter()
+        try:
+            train(settings, params=params, on_eval=on_eval)
+        finally:
+            trial.set_user_attr("curve", evals)
+            trial.set_user_attr("wall_s", round(time.perf_counter() - t0, 1))
+            trial.set_user_attr("training_returns", training_returns(run_dir))
+        return evals[-1][1]
+
+    return objective
+
+
+# ---------------------------------------------------------------- results
+def trial_rows(study) -> list[dict]:
+    rows = []
+    for t in study.trials:
+        curve = t.user_attrs.get("curve", [])
+        rows.append({"number": t.number, "state": t.state.name, "value": t.value,
+                     "params": t.params, "wall_s": t.user_attrs.get("wall_s"),
+                     "curve": curve, "paper_score": curve[-1][2] if curve else None,
+                     "training_returns": t.user_attrs.get("training_returns"),
+                     "hyperparams": t.user_attrs.get("params")})
+    return rows
+
+
+def _fmt(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def write_results(study, out: Path, algo: str, command: str) -> None:
+    rows = trial_rows(study)
+    write_json(out / "trials.json", {"algo": algo, "command": command, "trials": rows})
+    keys = sorted({k for r in rows for k in r["params"]})
+    lines = [f"# Optuna search: {algo}", "", f"`{command}`", "",
+             "| # | state | validation J*/(J+pen) | paper | wall s | " + " | ".join(keys) + " |",
+             "|" + "---|" * (5 + len(keys))]
+    done = [r for r in rows if r["value"] is not None or r["curve"]]
+    for r in sorted(done, key=lambda r: -(r["value"] if r["value"] is not None else
+                                          (r["curve"][-1][1] if r["curve"] else -1))):
+        value = r["value"] if r["value"] is not None else (r["curve"][-1][1] if r["curve"] else None)
+        lines.append(f"| {r['number']} | {r['state']} | {_fmt(value)} | {_fmt(r['paper_score'])} | "
+                     f"{_fmt(r['wall_s'])} | " + " | ".join(_fmt(r["params"].get(k)) for k in keys)
+                     + " |")
+    write_text(out / "trials.md", "\n".join(lines) + "\n")
+
+
+def main(argv=None) -> None:
+    import optuna
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--algo", required=True, choices=("ppo", "sac"))
+    parser.add_argument("--trials", type=int, default=10, help="trials to run in this call")
+    parser.add_argument("--timesteps", type=int, default=600_000, help="agent steps per trial")
+    parser.add_argument("--evals", type=int, default=4, help="intermediate evaluations per trial")
+    parser.add_argument("--validation", type=int, default=6, help="validation terrains (<= 10)")
+    parser.add_argument("--storage", default=None, help="Optuna storage, e.g. sqlite:///tune.db")
+    parser.add_argument("--study", default=None, help="study name (default tfenv-<algo>)")
+    parser.add_argument("--out", default=None, help="directory of the runs and the tables")
+    parser.add_argument("--seed", type=int, default=0, help="training seed of every trial")
+    parser.add_argument("--show", action="store_true", help="only write/print the tables")
+    args = parser.parse_args(argv)
+    for name, low in (("trials", 0), ("timesteps", 1), ("evals", 1)):
+        if getattr(args, name) < low:
+            parser.error(f"--{name} must be >= {low}, got {getattr(args, name)}")
+    if not 1 <= args.validation <= 10:
+        parser.error(f"--validation must be in [1, 10], got {args.validation}")
+    args.out = args.out or f"runs/tune/{args.algo}"
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    command = "python benchmarks/tune.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    sampler = optuna.samplers.TPESampler(seed=args.seed, n_startup_trials=4, multivariate=True)
+    pruner = optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=0)
+    study = optuna.create_study(study_name=args.study or f"tfenv-{args.algo}", storage=args.storage,
+                                load_if_exists=True, direction="maximize", sampler=sampler,
+                                pruner=pruner)
+    if not args.show and not study.trials:
+        for values in SEEDS[args.algo]:
+            study.enqueue_trial(values)
+    if not args.show and args.trials:
+        study.optimize(make_objective(args), n_trials=args.trials, gc_after_trial=True,
+                       catch=(ValueError, RuntimeError),
+                       callbacks=[lambda s, t: write_results(s, out, args.algo, command)])
+    write_results(study, out, args.algo, command)
+    print((out / "trials.md").read_text())
+    complete = [t for t in study.trials if t.value is not None and not math.isnan(t.value)]
+    if complete:
+        best = max(complete, key=lambda t: t.value)
+        print(f"best: trial {best.number}, {best.value:.4f}: {json.dumps(best.params)}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,46 @@
+"""The tuner's search spaces give hyperparameters that the algorithms and the env accept."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+optuna = pytest.importorskip("optuna")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+import tune  # noqa: E402
+
+from baselines import train as train_mod  # noqa: E402
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_sampled_hyperparameters_are_valid(algo):
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    sample = tune.sample_ppo if algo == "ppo" else tune.sample_sac
+    seen = set()
+    for _ in range(12):
+        trial = study.ask()
+        values = sample(trial)
+        params = tune.to_params(algo, values, max_rollout=20_000)
+        kwargs = train_mod._algo_kwargs(params, algo)  # unknown keys would raise
+        interval = params["env_kwargs"]["decision_interval_s"]
+        assert interval in tune.DECISION_INTERVALS_S
+        assert 0.99 <= params["gamma"] <= 0.9995
+        if algo == "ppo":
+            assert params["n_envs"] * params["n_steps"] <= 20_000 or params["n_steps"] == 16
+            assert kwargs["batch_size"] <= params["n_envs"] * params["n_steps"]
+        else:
+            assert params["gradient_steps"] >= 1 and params["train_freq"] == 1
+        seen.add(interval)
+        study.tell(trial, 0.0)
+    assert len(seen) > 1
+
+
+def test_seed_trials_are_points_of_the_space():
+    for algo, seeds in tune.SEEDS.items():
+        for values in seeds:
+            trial = optuna.trial.FixedTrial(values)
+            sampled = (tune.sample_ppo if algo == "ppo" else tune.sample_sac)(trial)
+            assert sampled["decision_interval_s"] == values["decision_interval_s"]
