@@ -682,6 +682,7 @@ def _learn_and_save(model, settings, state, params, total, resuming, on_eval=Non
 
     run_dir = settings.run_dir
     callback = _make_callback(settings, state, params, total, on_eval)
+    cpu0 = time.process_time() - float(state.get("cpu_time_s", 0.0))
     remaining = total - int(state["steps"])
     if remaining > 0:
         model.learn(remaining, callback=callback, reset_num_timesteps=not resuming,
@@ -698,7 +699,10 @@ def _learn_and_save(model, settings, state, params, total, resuming, on_eval=Non
     _write_curve(run_dir / "learning_curve.csv", state["curve"])
     write_json(run_dir / "learning_curve.json", state["curve"])
     write_progress(run_dir, state["steps"], total, state["wall_time_s"])
-    write_json(run_dir / "done.json", {"steps": state["steps"], "wall_time_s": state["wall_time_s"]})
+    # CPU time of this process (the budgets are sized from it: it hardly depends on the load)
+    state["cpu_time_s"] = round(time.process_time() - cpu0, 2)
+    write_json(run_dir / "done.json", {"steps": state["steps"], "wall_time_s": state["wall_time_s"],
+                                       "cpu_time_s": state["cpu_time_s"]})
 
 
 def _zero_action_layer(model) -> None:

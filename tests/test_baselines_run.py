@@ -72,3 +72,41 @@ def test_bad_jobs(tmp_path, capsys):
 def test_unknown_budget(tmp_path, capsys):
     assert main(["run", "--budget", "huge", "--out", str(tmp_path)]) == 2
     assert "unknown budget" in capsys.readouterr().err
+
+
+def test_progress_is_one_line_per_stage_off_a_terminal(tmp_path):
+    from baselines.progress import JobProgress, read_progress
+    from baselines.train import write_progress
+
+    lines = []
+    progress = JobProgress(log=lines.append, live=False)
+    with progress.stage("solving"):
+        pass
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    assert read_progress(run_dir) is None
+    write_progress(run_dir, 64, 128, 1.5)
+    assert read_progress(run_dir) == {"steps": 64, "total": 128, "wall_time_s": 1.5}
+    progress.add_runs([("a", "ppo seed 0", run_dir, 128)])
+    progress.poll_runs()
+    progress.finish_run("a", "trained ppo seed 0")
+    progress.close()
+    assert lines[0].startswith("solving ...") and lines[1].startswith("solving: ")
+    assert lines[2].startswith("trained ppo seed 0") and lines[-1].startswith("done")
+    assert len(lines) == 4
+
+
+def test_live_progress_follows_the_runs(tmp_path):
+    from baselines.progress import JobProgress
+    from baselines.train import write_progress
+
+    progress = JobProgress(live=True)
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    progress.add_runs([("a", "ppo seed 0", run_dir, 100)])
+    write_progress(run_dir, 40, 100, 1.0)
+    progress.poll_runs()
+    tasks = {t.description.strip(): t for t in progress._progress.tasks}
+    assert tasks["ppo seed 0"].completed == 40 and tasks["ppo seed 0"].visible
+    assert tasks["training (all runs)"].completed == 40
+    progress.close()
