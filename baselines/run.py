@@ -1,10 +1,11 @@
 """``tfbench run``: the main job, solve -> train -> evaluate -> report, resumable.
 
 ``tfbench run --budget smoke|quick|full --out DIR`` trains PPO and SAC, plain and with
-the residual-action aid, and PPO with behaviour cloning, starts along the reference and progress
-shaping, for several seeds, evaluates them beside the optimum, the classical controller and a
-random policy on the three paper cases, and writes ``DIR/report.md``, ``DIR/report.html`` and
-``DIR/metrics.json``. A second call with the same ``DIR`` reuses the
+the learning aids (``quick``: the tuned PPO and SAC and the best aid, PPO with the residual
+action; ``full``: every aid, 5 seeds), every run on ``TerrainFollowRandom-v0``'s train split,
+evaluates them beside the optimum, the classical controller and a random policy, and writes
+``DIR/report.md``, ``DIR/report.html`` and ``DIR/metrics.json``. One live progress display
+(:mod:`baselines.progress`) follows the whole job. A second call with the same ``DIR`` reuses the
 cached optimal solutions and finished training runs, and resumes unfinished ones from their
 last checkpoint.
 """
@@ -46,12 +47,13 @@ BUDGETS = {
                                         ("ppo", "residual", 2048), ("sac", "residual", 1000),
                                         ("ppo", "curriculum", 2048), ("ppo", "shaping", 2048)),
                     eval_freq=1024, checkpoint_freq=1024, eval_terrains=2),
-    # The README's main command: under 20 minutes on 2 cores (11.8 min measured, --jobs 2).
+    # The README's main command: at most 15 minutes on 2 cores (--jobs 2), evaluation included.
+    # Sized from measured throughput on one core (docs/baselines.md): PPO ~10k steps/s on the
+    # batched env (2M in 156 s), SAC ~1.3k steps/s, ppo+residual ~9k steps/s (508k in 57 s):
+    # ~8 min of training on two cores, the rest for the optima and the evaluation.
     "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 3_000_000), ("sac", "none", 150_000),
-                                        ("ppo", "residual", 500_000), ("sac", "residual", 30_000),
-                                        ("ppo", "bc", 1_000_000), ("ppo", "curriculum", 1_000_000),
-                                        ("ppo", "shaping", 1_000_000)),
-                    eval_freq=100_000, checkpoint_freq=250_000),
+                                        ("ppo", "residual", 500_000)),
+                    eval_freq=250_000, checkpoint_freq=500_000),
     # The benchmark of the README's table: 79 min measured on 2 cores (with --jobs 2).
     "full": Budget(seeds=(0, 1, 2, 3, 4),
                    runs=(("ppo", "none", 6_000_000), ("sac", "none", 500_000),
