@@ -14,7 +14,12 @@ The study lives in ``--storage`` (SQLite: an interrupted search resumes where it
 trials of a new study are the shipped defaults and the issue's probe (0.5 s decisions,
 gamma 0.999), so that the search starts from measured points.
 
-``--show`` prints the table of a study without running anything. Not a test.
+``--show`` prints the table of a study without running anything. ``--confirm N --seeds 1 2``
+trains trial N's hyperparameters with other seeds (same steps; the learning curve on ``--test``
+test terrains, for the time to quality of ``benchmarks/learning.py --from-runs``) and writes
+``<out>/confirm-<N>.json``: per seed the validation score of the final policy (the objective)
+and, for the record only (nothing is selected on it), its test-split and paper scores.
+``--write-yml N`` prints trial N's hyperparameters as a zoo-format entry. Not a test.
 """
 
 from __future__ import annotations
@@ -228,6 +233,44 @@ def write_results(study, out: Path, algo: str, command: str) -> None:
     write_text(out / "trials.md", "\n".join(lines) + "\n")
 
 
+def confirm(study, args, out: Path) -> dict:
+    """Train trial ``args.confirm``'s hyperparameters with ``args.seeds``; scores per seed."""
+    from baselines.train import case_optima, evaluate_cases, load_run_policy, run_env_kwargs, validation_cases
+
+    trial = next(t for t in study.trials if t.number == args.confirm)
+    params = trial.user_attrs["params"]
+    cases = validation_cases(args.validation)
+    optima = case_optima(cases, Path(args.out) / "optima-cache")
+    path = out / f"confirm-{args.confirm:03d}.json"
+    results = json.loads(path.read_text()) if path.exists() else {"trial": args.confirm,
+                                                                   "params": params, "seeds": {}}
+    for seed in args.seeds:
+        if str(seed) in results["seeds"]:
+            continue
+        name = f"confirm-{args.confirm:03d}-seed{seed}"
+        settings = TrainSettings(algo=args.algo, seed=seed, timesteps=args.timesteps,
+                                 out=str(out / "runs"), name=name, vec_env="native",
+                                 eval_freq=max(1, args.timesteps // args.evals), checkpoint_freq=0,
+                                 eval_split="test", eval_terrains=args.test,
+                                 optima_cache=str(Path(args.out) / "optima-cache"), resume=True)
+        run_dir = train(settings, params=params)
+        curve = json.loads((run_dir / "learning_curve.json").read_text())
+        policy = load_run_policy(run_dir)
+        validation = evaluate_cases(policy, cases, optima, run_env_kwargs(run_dir))
+        done = json.loads((run_dir / "done.json").read_text())
+        results["seeds"][str(seed)] = {"validation": validation["score_train"],
+                                       "paper": curve[-1]["score_paper"],
+                                       "test": curve[-1]["score_test"], "wall_s": done["wall_time_s"]}
+        write_json(path, results)
+    return results
+
+
+def yml_entry(params: dict) -> str:
+    import yaml
+
+    return yaml.safe_dump({DEFAULT_ENV_ID: params}, sort_keys=False)
+
+
 def main(argv=None) -> None:
     import optuna
 
@@ -242,6 +285,10 @@ def main(argv=None) -> None:
     parser.add_argument("--out", default=None, help="directory of the runs and the tables")
     parser.add_argument("--seed", type=int, default=0, help="training seed of every trial")
     parser.add_argument("--show", action="store_true", help="only write/print the tables")
+    parser.add_argument("--confirm", type=int, default=None, help="trial to re-train with --seeds")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--test", type=int, default=10, help="test terrains of --confirm")
+    parser.add_argument("--write-yml", type=int, default=None, help="print a trial's entry")
     args = parser.parse_args(argv)
     for name, low in (("trials", 0), ("timesteps", 1), ("evals", 1)):
         if getattr(args, name) < low:
@@ -257,6 +304,12 @@ def main(argv=None) -> None:
     study = optuna.create_study(study_name=args.study or f"tfenv-{args.algo}", storage=args.storage,
                                 load_if_exists=True, direction="maximize", sampler=sampler,
                                 pruner=pruner)
+    if args.write_yml is not None:
+        print(yml_entry(next(t for t in study.trials if t.number == args.write_yml).user_attrs["params"]))
+        return
+    if args.confirm is not None:
+        print(json.dumps(confirm(study, args, out), indent=1))
+        return
     if not args.show and not study.trials:
         for values in SEEDS[args.algo]:
             study.enqueue_trial(values)
