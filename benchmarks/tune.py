@@ -77,7 +77,7 @@ def sample_sac(trial) -> dict:
         batch_size=trial.suggest_categorical("batch_size", (256, 512)),
         tau=trial.suggest_categorical("tau", (0.005, 0.01, 0.02, 0.05)),
         target_entropy=trial.suggest_float("target_entropy", -6.0, -0.5),
-        learning_starts=trial.suggest_categorical("learning_starts", (2000, 10000)),
+        learning_starts=trial.suggest_categorical("learning_starts", (2000, 5000)),
     )
     return values
 
@@ -133,10 +133,10 @@ SEEDS = {
     "sac": [
         {"decision_interval_s": 0.5, "one_minus_gamma": 2e-3, "net": "small", "norm_reward": True,
          "log_std_init": -1.0, "learning_rate": 7.3e-4, "n_envs": 16, "replay_ratio": 0.125,
-         "batch_size": 256, "tau": 0.02, "target_entropy": -2.0, "learning_starts": 10000},
+         "batch_size": 256, "tau": 0.02, "target_entropy": -2.0, "learning_starts": 5000},
         {"decision_interval_s": 0.1, "one_minus_gamma": 1e-2, "net": "small", "norm_reward": True,
          "log_std_init": -1.0, "learning_rate": 7.3e-4, "n_envs": 16, "replay_ratio": 0.125,
-         "batch_size": 256, "tau": 0.02, "target_entropy": -2.0, "learning_starts": 10000},
+         "batch_size": 256, "tau": 0.02, "target_entropy": -2.0, "learning_starts": 5000},
     ],
 }
 
