@@ -301,3 +301,22 @@ def test_unknown_hyperparameter_keys_are_refused(tmp_path, capsys):
     assert main(["train", "--algo", "ppo", "--out", str(tmp_path), "--timesteps", "64",
                  "--hyperparams", str(path)]) == 2
     assert "gamma_typo" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_shipped_variants_discount_consistently(algo):
+    from baselines.aids import AIDS
+
+    for aid in AIDS:
+        try:
+            params = load_hyperparams(algo, "TerrainFollowRandom-v0", aid=aid)
+        except UserError:
+            continue  # an aid this algorithm's file does not configure
+        norm = train_mod._normalize_kwargs(params.get("normalize"))
+        assert norm is None or norm.get("gamma", params["gamma"]) == params["gamma"], aid
+        for entry in params.get("vec_env_wrapper") or []:
+            name, kwargs = next(iter(entry.items()))
+            if name.endswith("ProgressShaping"):
+                assert kwargs["gamma"] == params["gamma"], aid  # the theorem needs the same one
+        interval = params["env_kwargs"].get("decision_interval_s")
+        assert interval is None or round(interval / 0.1, 9) == round(interval / 0.1)

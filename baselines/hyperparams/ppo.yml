@@ -1,28 +1,31 @@
-# PPO on TerrainFollow-v0, in rl-baselines3-zoo's format:
+# PPO on TerrainFollowRandom-v0 (the train split), in rl-baselines3-zoo's format:
 #   python -m rl_zoo3.train --algo ppo --env TerrainFollowRandom-v0 --gym-packages tfenv \
 #       --conf-file baselines/hyperparams/ppo.yml
 # tfbench train reads the same keys. Training-only aids (evaluation always flies the plain env):
 #   env_kwargs.max_deviation_ft: the deviation corridor ends an episode 300 ft off F;
-#   RandomStarts: start states drawn around the three paper cases' (one policy flies all three).
+#   RandomStarts: start states drawn per terrain (height above its F(0), Mach) in a box that
+#   holds the three paper cases' starts.
+# env_kwargs.decision_interval_s is the agent's decision interval: part of the policy, flown
+# with it at evaluation (baselines.train.run_env_kwargs).
 # Keys "TerrainFollowRandom-v0/<aid>" hold the variants of `tfbench train --aid <aid>` (the zoo
 # ignores them).
 TerrainFollowRandom-v0: &ppo_defaults
-  # Tuned on the batched env (`--vec-env native`, one seed, 2-8M steps; notes in
-  # docs/baselines.md): 32 envs x 256 steps per update, gamma 0.99 and an initial action noise
-  # of exp(-1) = 0.37 learned fastest; 8 envs with gamma 0.995 and noise 0.61 (the first
-  # defaults) kept crashing at 2M steps, and noise 0.14-0.22 learned slower or not at all.
-  n_timesteps: !!float 8e6
+  # Tuned with Optuna on the held-out validation terrains of the train split
+  # (benchmarks/tune.py; space, trials and commands in docs/baselines.md): decisions every
+  # 0.5 s (5 physics steps of 0.1 s) and gamma 0.999 (a ~500 s horizon: the whole flight)
+  # @@PPO_TUNED_NOTE@@
+  n_timesteps: !!float 3e6
   policy: 'MlpPolicy'
   n_envs: 32
-  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.999}"
   env_kwargs:
     max_deviation_ft: 300.0
-    decision_interval_s: null  # None: every 0.1 s physics step
+    decision_interval_s: 0.5
   env_wrapper:
     - baselines.aids.RandomStarts
   n_steps: 256
   batch_size: 1024
-  gamma: 0.99
+  gamma: 0.999
   gae_lambda: 0.95
   n_epochs: 10
   learning_rate: !!float 3e-4
@@ -31,9 +34,16 @@ TerrainFollowRandom-v0: &ppo_defaults
   max_grad_norm: 0.5
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.0)"
 
+# The residual and bc variants keep the settings they were tuned with: 0.1 s decisions (the
+# classical controller acts at every physics step), gamma 0.99.
 TerrainFollowRandom-v0/residual:
   <<: *ppo_defaults
   n_timesteps: !!float 3e5
+  env_kwargs: &per_step
+    max_deviation_ft: 300.0
+    decision_interval_s: null
+  gamma: 0.99
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-2.0)"
 
 # Behaviour cloning of the classical controller (bc_episodes demonstrations, bc_epochs epochs)
@@ -41,6 +51,9 @@ TerrainFollowRandom-v0/residual:
 TerrainFollowRandom-v0/bc:
   <<: *ppo_defaults
   n_timesteps: !!float 3e5
+  env_kwargs: *per_step
+  gamma: 0.99
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
   learning_rate: !!float 1e-4
   bc_episodes: 32
   bc_epochs: 30
@@ -60,7 +73,7 @@ TerrainFollowRandom-v0/shaping:
   <<: *ppo_defaults
   vec_env_wrapper:
     - baselines.aids.ProgressShaping:
-        gamma: 0.99
+        gamma: 0.999
         phi: 0.5
 
 # The paper terrain's id takes the same settings (its aid variants: the keys above).
