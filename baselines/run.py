@@ -46,7 +46,7 @@ BUDGETS = {
     "smoke": Budget(seeds=(0, 1), runs=(("ppo", "none", 2048), ("sac", "none", 1000),
                                         ("ppo", "residual", 2048), ("sac", "residual", 1000),
                                         ("ppo", "curriculum", 2048), ("ppo", "shaping", 2048)),
-                    eval_freq=1024, checkpoint_freq=1024, eval_terrains=2),
+                    eval_freq=4096, checkpoint_freq=4096, eval_terrains=1),
     # The README's main command: at most 15 minutes on 2 cores (--jobs 2), evaluation included.
     # Sized from measured throughput on one core (docs/baselines.md): PPO ~10k steps/s on the
     # batched env (2M in 156 s), SAC ~1.3k steps/s, ppo+residual ~9k steps/s (508k in 57 s):
