@@ -147,7 +147,7 @@ def load_hyperparams(algo: str, env_id: str, aid: str = "none", path=None) -> di
     key = next((k for k in keys if k in table), None)
     if key is None:
         if aid in FILE_AIDS:
-            raise UserError(f"{path} has no {env_id}/{aid!r} key: the {aid} aid is configured there")
+            raise UserError(f"{path} has no '{env_id}/{aid}' key: the {aid} aid is configured there")
         raise UserError(f"{path} has no hyperparameters for {env_id!r}")
     params = dict(table[key])
     params["env_wrapper"] = list(params.get("env_wrapper") or []) + AIDS[aid]

@@ -13,7 +13,8 @@ TerrainFollowRandom-v0: &ppo_defaults
   # Tuned with Optuna on the held-out validation terrains of the train split
   # (benchmarks/tune.py; space, trials and commands in docs/baselines.md): decisions every
   # 0.5 s (5 physics steps of 0.1 s) and gamma 0.999 (a ~500 s horizon: the whole flight)
-  # @@PPO_TUNED_NOTE@@
+  # won 7 trials of 500k steps (validation score 0.163 vs 0.022 for the old 0.1 s / 0.99) and
+  # scored 0.163 / 0.205 / 0.332 on seeds 0 / 1 / 2 at 500k steps.
   n_timesteps: !!float 3e6
   policy: 'MlpPolicy'
   n_envs: 32
