@@ -60,8 +60,9 @@ def main() -> None:
                            seed=0)
         rng = np.random.default_rng(0)
         controller = classical_for(env)
-        for name, policy in (("random", lambda o: rng.uniform(-1, 1, 2).astype(np.float32)),
-                             ("classical", lambda o: controller.act(np.asarray(o, np.float64)))):
+        policies = (("random", lambda o, rng=rng: rng.uniform(-1, 1, 2).astype(np.float32)),
+                    ("classical", lambda o, c=controller: c.act(np.asarray(o, np.float64))))
+        for name, policy in policies:
             step, crash, arrival, returns = fly(env, policy, args.episodes, 0)
             print(f"decision interval {interval} s, {name} policy, {args.episodes} episodes: "
                   f"{len(arrival)} arrivals, {len(crash)} other ends")
