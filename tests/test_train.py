@@ -282,8 +282,14 @@ def test_run_env_kwargs_carry_the_decision_interval(tmp_path):
     run_dir = train(TrainSettings(algo="ppo", seed=0, timesteps=128, out=str(tmp_path),
                                   hyperparams=str(path), eval_freq=0, checkpoint_freq=0,
                                   vec_env="native"))
-    assert train_mod.run_env_kwargs(run_dir) == {"decision_interval_s": None}
-    assert load_run_policy(run_dir).env_kwargs == {"decision_interval_s": None}
+    interval = load_hyperparams("ppo", "TerrainFollowRandom-v0", path=path)["env_kwargs"][
+        "decision_interval_s"]
+    assert interval == 0.5  # the shipped PPO decides every 0.5 s
+    assert train_mod.run_env_kwargs(run_dir) == {"decision_interval_s": interval}
+    assert load_run_policy(run_dir).env_kwargs == {"decision_interval_s": interval}
+    with pytest.raises(UserError, match="decision_interval_s"):
+        load_run_policy(run_dir, env=gym.make("TerrainFollow-v0"))  # every 0.1 s: refused
+    load_run_policy(run_dir, env=gym.make("TerrainFollow-v0", decision_interval_s=interval))
     curve = json.loads((run_dir / "learning_curve.json").read_text())
     assert {"score_test", "score_paper", "test-0000_score"} <= set(curve[-1])
     assert 0.0 <= curve[-1]["score_test"] <= 1.01
