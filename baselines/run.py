@@ -19,6 +19,7 @@ import platform
 import time
 from pathlib import Path
 
+from baselines.backends import add_backend_arguments, backend_from_args
 from baselines.cli import UserError
 from baselines.io import write_json
 
@@ -64,26 +65,9 @@ BUDGETS = {
 }
 
 
-def _closing_note(records) -> str:
-    from baselines.report import scores
-
-    score_name, ok = scores(records)
-    lines = [f"**Closing note: measured {score_name} of the learned policies on each paper case** "
-             "(mean over seeds; min-max in brackets; arrivals out of seeds)", ""]
-    learned = sorted({r["policy"] for r in ok if r["policy"] not in ("optimal", "classical", "random")})
-    for policy in ["classical", *learned]:
-        parts = []
-        for case in ("paper-1", "paper-2", "paper-3"):
-            group = [r for r in ok if r["policy"] == policy and r["scenario"] == case]
-            vals = [r["score"] for r in group if r.get("score") is not None]
-            if not vals:
-                parts.append(f"{case} -")
-                continue
-            arrived = sum(bool(r["arrived"]) for r in group)
-            parts.append(f"{case} {sum(vals) / len(vals):.3f} [{min(vals):.3f}-{max(vals):.3f}], "
-                         f"{arrived}/{len(group)} arrived")
-        lines.append(f"- {policy}: " + "; ".join(parts))
-    return "\n".join(lines)
+#: Test terrains each budget evaluates on (the tracks of baselines.evaluate).
+N_TEST = {"smoke": 3, "quick": 20, "full": 100}
+EVAL_TRACKS = ("test", "paper", "train")
 
 
 def vec_env_for(aid: str) -> str:
@@ -108,33 +92,46 @@ def _train_one(settings):
     return state
 
 
-def _train_all(settings_list, jobs: int, poll=None, poll_s: float = 0.5):
-    """Yield ``(settings, outcome)`` of every run as it ends, ``jobs`` at a time.
+def _train_all(settings_list, jobs: int, backend=None, poll=None, poll_s: float = 0.5):
+    """Yield ``(settings, outcome)`` of every run, in the order given, on ``backend``.
 
-    ``jobs`` > 1: worker processes; 1: one worker thread (the same process, so that the caller
-    can show progress meanwhile). ``poll()`` is called every ``poll_s`` seconds while runs go
-    on (the progress display reads the runs' progress files). Every run is a pure function of
-    its settings (seeded, one torch thread), so the results do not depend on ``jobs``.
+    The default backend is ``jobs`` local worker processes (:mod:`baselines.backends`). Every run
+    is a pure function of its settings (seeded, one torch thread), so the results depend on
+    neither ``jobs`` nor the backend. With ``poll``, the backend's results are consumed in a
+    thread and ``poll()`` is called every ``poll_s`` seconds meanwhile (the progress display).
     """
-    import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
+    from baselines.backends import LocalBackend
 
-    pool = ThreadPoolExecutor(max_workers=1) if jobs <= 1 else \
-        ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
-    with pool:
-        futures = {pool.submit(_train_one, settings): settings for settings in settings_list}
-        pending = set(futures)
+    results = (backend or LocalBackend(jobs)).map(_train_one, settings_list)
+    if poll is None:
+        yield from results
+        return
+    import queue
+    import threading
+
+    box: queue.Queue = queue.Queue()
+
+    def consume():
         try:
-            while pending:
-                finished, pending = wait(pending, timeout=poll_s, return_when=FIRST_COMPLETED)
-                if poll is not None:
-                    poll()
-                for future in sorted(finished, key=lambda f: settings_list.index(futures[f])):
-                    yield futures[future], future.result()
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            raise
+            for pair in results:
+                box.put(("item", pair))
+        except BaseException as exc:  # handed to the caller's thread
+            box.put(("error", exc))
+        box.put(("end", None))
+
+    threading.Thread(target=consume, daemon=True).start()
+    while True:
+        try:
+            kind, value = box.get(timeout=poll_s)
+        except queue.Empty:
+            poll()
+            continue
+        if kind == "end":
+            return
+        if kind == "error":
+            raise value
+        poll()
+        yield value
 
 
 def default_jobs() -> int:
@@ -162,28 +159,15 @@ def _compile_kernels() -> None:
     venv.close()
 
 
-def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1, live: bool | None = None) -> Path:
+def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1, backend=None,
+                  live: bool | None = None) -> Path:
     """Run (or resume) the whole benchmark into ``out``; return the report path.
 
-    ``jobs`` training runs go at a time, each in its own process (results do not depend on it).
-    ``live``: the live progress display (None: when ``log`` is the default and stdout a
-    terminal); otherwise one line per stage and per run goes to ``log``.
+    ``jobs`` training runs go at a time, each in its own process (results do not depend on it);
+    a ``backend`` of :mod:`baselines.backends` (Ray) runs them instead. ``live``: the live
+    progress display (None: when ``log`` is the default and stdout a terminal); otherwise one
+    line per stage and per run goes to ``log``.
     """
-    from baselines.progress import JobProgress
-
-    if live is None:
-        live = None if log is _log else False
-    progress = JobProgress(log=log, live=live)
-    try:
-        return _run_benchmark(budget_name, out, progress, jobs)
-    finally:
-        progress.close()
-
-
-def _run_benchmark(budget_name: str, out, progress, jobs: int) -> Path:
-    from baselines.evaluate import BUILTIN_POLICIES, evaluate, print_table, write_records
-    from baselines.report import build_report
-    from baselines.train import TrainSettings
 
     if int(jobs) != jobs or jobs < 1:
         raise UserError(f"--jobs must be a positive integer, got {jobs!r}")
@@ -191,8 +175,26 @@ def _run_benchmark(budget_name: str, out, progress, jobs: int) -> Path:
     if budget_name not in BUDGETS:
         raise UserError(f"unknown budget {budget_name!r}; choose one of {', '.join(BUDGETS)}")
     budget = BUDGETS[budget_name]
+    n_test = getattr(budget, "n_test", N_TEST.get(budget_name, N_TEST["smoke"]))
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    from baselines.lock import DirectoryLock
+    from baselines.progress import JobProgress
+
+    with DirectoryLock(out, "benchmark output directory"):  # one `tfbench run` per --out
+        progress = JobProgress(log=log, live=None if log is _log and live is None else bool(live))
+        try:
+            return _run_locked(budget_name, budget, out, progress, jobs, backend, n_test)
+        finally:
+            progress.close()
+
+
+def _run_locked(budget_name: str, budget: Budget, out: Path, progress, jobs: int, backend,
+                n_test: int) -> Path:
+    from baselines.backends import LocalBackend
+    from baselines.evaluate import BUILTIN_POLICIES, evaluate, print_table, write_records
+    from baselines.report import build_report
+    from baselines.train import TrainSettings
+
     manifest_path = out / "run.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     if manifest.get("budget", budget_name) != budget_name:
@@ -206,10 +208,10 @@ def _run_benchmark(budget_name: str, out, progress, jobs: int) -> Path:
     log = progress.log
     # 1. the optimum (cached by content hash; evaluation reads the cache) and the kernels
     t0 = time.perf_counter()
-    with progress.stage("solving the optima of the paper cases and the learning curves' terrains"):
+    with progress.stage("solving the optima"):
         from baselines.train import case_optima, curve_cases
 
-        evaluate(["optimal"], (), "paper", cache_dir=cache)
+        evaluate(["optimal"], (), tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache)
         case_optima(curve_cases("test", budget.eval_terrains), cache)
     manifest["steps"]["solve_s"] = round(time.perf_counter() - t0, 1)
     with progress.stage("compiling the environment kernels (cached after the first run)"):
@@ -226,10 +228,10 @@ def _run_benchmark(budget_name: str, out, progress, jobs: int) -> Path:
     run_dirs = [settings.run_dir for settings in jobs_list]
     todo = sum(not (d / "done.json").exists() for d in run_dirs)
     log(f"training: {len(run_dirs)} runs on TerrainFollowRandom-v0's train split "
-        f"({len(run_dirs) - todo} finished before), {min(jobs, max(todo, 1))} at a time")
+        f"({len(run_dirs) - todo} finished before), {(backend or LocalBackend(jobs)).describe(todo)}")
     progress.add_runs([(str(s.run_dir), f"{s.algo}+{s.aid} seed {s.seed}", s.run_dir, s.timesteps)
                        for s in jobs_list])
-    for settings, outcome in _train_all(jobs_list, jobs, poll=progress.poll_runs):
+    for settings, outcome in _train_all(jobs_list, jobs, backend, poll=progress.poll_runs):
         key = str(settings.run_dir)
         if isinstance(outcome, BaseException):
             progress.finish_run(key, f"FAILED  {settings.algo}+{settings.aid} seed "
@@ -244,7 +246,7 @@ def _run_benchmark(budget_name: str, out, progress, jobs: int) -> Path:
     evaluating = progress.stage("evaluating every policy")
     evaluating.__enter__()
     t0 = time.perf_counter()
-    records = evaluate(BUILTIN_POLICIES, run_dirs, "paper", cache_dir=cache,
+    records = evaluate(BUILTIN_POLICIES, run_dirs, tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache,
                        trajectories_dir=out / "trajectories")
     write_records(records, out / "metrics.json", out / "metrics.csv")
     manifest["steps"]["evaluate_s"] = round(time.perf_counter() - t0, 1)
@@ -254,8 +256,7 @@ def _run_benchmark(budget_name: str, out, progress, jobs: int) -> Path:
     notes = (f"`tfbench run --budget {budget_name}` on {manifest['machine']}: "
              f"{len(budget.seeds)} seeds per learned policy; training steps "
              + ", ".join(f"{a}+{aid} {n:,}" for a, aid, n in budget.runs)
-             + f"; total training wall time {sum(d['wall_time_s'] for d in trained) / 60:.1f} min."
-             + "\n\n" + _closing_note(records))
+             + f"; total training wall time {sum(d['wall_time_s'] for d in trained) / 60:.1f} min.")
     with progress.stage("writing the report"):
         path = build_report(out, out, run_dirs, title=f"tfenv benchmark ({budget_name})", notes=notes)
     manifest["steps"]["total_s"] = round(time.perf_counter() - progress.t0, 1)
@@ -275,10 +276,11 @@ def add_parser(subparsers):
     parser.add_argument("--jobs", type=int, default=default_jobs(),
                         help="training runs at a time, one process each (default: one per CPU, "
                              "at most 4; the results do not depend on it)")
+    add_backend_arguments(parser)
     parser.set_defaults(func=main)
     return parser
 
 
 def main(args) -> int:
-    run_benchmark(args.budget, args.out, jobs=args.jobs)
+    run_benchmark(args.budget, args.out, jobs=args.jobs, backend=backend_from_args(args))
     return 0
