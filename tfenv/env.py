@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 import os
 from typing import Any, NamedTuple
 
@@ -18,10 +19,47 @@ from tfenv.observation import observation_bounds, observation_names
 from tfenv.scenarios import PAPER_CASES, Scenario, get_scenario, paper_aircraft
 from tfenv.terrain import Terrain, TerrainArrays, TerrainGenerator, terrain_eval
 
-__all__ = ["TerrainFollowEnv", "EpisodeSetup", "default_max_episode_steps", "decision_repeat",
-           "DT_RANGE_S", "SUBSTEPS_MAX", "DECISION_INTERVAL_MAX_S", "STEP_LIMIT_MARGIN"]
+__all__ = ["TerrainFollowEnv", "EpisodeSetup", "as_action", "default_max_episode_steps",
+           "decision_repeat", "DT_RANGE_S", "SUBSTEPS_MAX", "DECISION_INTERVAL_MAX_S",
+           "STEP_LIMIT_MARGIN"]
 
 _DEG = 180.0 / math.pi
+#: Height of the default ceiling above the terrain's highest ground [ft].
+DEFAULT_CEILING_MARGIN_FT = 5000.0
+_F32, _F64 = np.dtype(np.float32), np.dtype(np.float64)
+_FAST_ACTION_DTYPES = (_F32, _F64)
+
+
+def as_action(action) -> np.ndarray:
+    """``action`` as the C-contiguous float32/float64 array of shape (2,) that the compiled step
+    reads, or ``ValueError``.
+
+    Accepted: an array-like (numpy array, list, tuple, CPU torch tensor) of shape (2,) with a
+    real numeric dtype (float or integer; converted to float64 unless float32/float64). Rejected:
+    scalars, None, strings, bool and complex values and any other shape: the compiled step would
+    read past the array or surface Numba's internals.
+    """
+    if type(action) is np.ndarray:
+        dtype = action.dtype  # builtin dtypes are singletons: `is` is the cheap comparison
+        if (dtype is _F32 or dtype is _F64) and action.shape == (2,):
+            return action  # the fast path: what action_space.sample() and SB3 give (a strided
+            # view is read through its strides by the compiled step, compiled once for it)
+    expected = "an array of shape (2,) with a real numeric dtype (float32 like the action space)"
+    if action is None or isinstance(action, (str, bytes, bool, np.bool_)):
+        raise ValueError(f"action must be {expected}, got {type(action).__name__} {action!r}")
+    if hasattr(action, "detach") and hasattr(action, "cpu"):  # a torch tensor (with grad, on GPU)
+        action = action.detach().cpu().numpy()
+    try:
+        array = np.asarray(action)
+    except Exception as exc:  # ragged lists, objects that refuse conversion
+        raise ValueError(f"action must be {expected}, got {type(action).__name__} "
+                         f"({type(exc).__name__}: {exc})") from None
+    if array.shape != (2,) or array.dtype.kind not in "fiu":
+        raise ValueError(f"action must be {expected}, got {type(action).__name__} of shape "
+                         f"{array.shape} and dtype {array.dtype}")
+    if array.dtype in _FAST_ACTION_DTYPES:
+        return np.ascontiguousarray(array)
+    return array.astype(np.float64)  # float16, integers: the same values in float64
 
 #: Allowed physics step dt [s]: RK4 on these equations stays accurate up to ~0.5 s with one
 #: sub-step (docs/performance.md); beyond 1 s a step spans too much terrain to be meaningful.
@@ -114,7 +152,10 @@ class TerrainFollowEnv(gym.Env):
     factor L/W stays in [-3, +9] g (SPEC section 2); ``info["alpha_deg"]`` is the alpha flown.
     Both controls are held over the agent's decision interval (``decision_interval_s``, k physics
     steps of dt); the g-limiter acts at the start of each physics step. A NaN or infinite action
-    raises ``ValueError``.
+    raises ``ValueError``, and so does anything but two real numbers (:func:`as_action`: an
+    array, list, tuple or torch tensor of shape (2,) with a float or integer dtype is converted;
+    scalars, bool, complex, strings, None and other shapes are refused before the compiled step
+    reads them).
 
     ## Observation Space
     ``Box(low, high, (13 + preview_points,), float32)``; heights on a signed log scale
@@ -162,6 +203,8 @@ class TerrainFollowEnv(gym.Env):
     (at t = 0 with zero cost, so the episode's J is the cost to go; without an altitude the start
     keeps the scenario's height above F). ``TerrainFollowRandom-v0`` draws a new procedural
     terrain of the ``split`` from the environment's RNG at every reset and starts on F(0).
+    A reset that raises (a bad option, a start above the ceiling) changes nothing: the running
+    episode, its terrain and the RNG state stay as they were.
 
     ## Episode End
     Termination, with ``info["event"]``:
@@ -190,7 +233,7 @@ class TerrainFollowEnv(gym.Env):
     | scenario                    | str                 | "paper-1"  | initial and terminal conditions: paper-1..3   |
     | terrain                     | Terrain, path, None | None       | another terrain (object or CSV x_ft,ground_ft)|
     | random_terrain              | bool                | False      | a procedural terrain at every reset           |
-    | split                       | str                 | "train"    | terrain split for random_terrain              |
+    | split                       | str, None           | None       | split of random_terrain; None: "train"        |
     | clearance_ft                | float, None         | None       | F - G [ft]; None: the terrain's (200 ft)      |
     | phi                         | float               | 0.5        | time weight of J, in [0, 1]                   |
     | length_scale_ft             | float               | 30.0       | deviation scale ell [ft] (1 ft: the paper)    |
@@ -237,7 +280,7 @@ class TerrainFollowEnv(gym.Env):
         scenario: str = "paper-1",
         terrain: Terrain | str | os.PathLike | None = None,
         random_terrain: bool = False,
-        split: str = "train",
+        split: str | None = None,
         clearance_ft: float | None = None,
         phi: float = 0.5,
         length_scale_ft: float = 30.0,
@@ -264,8 +307,13 @@ class TerrainFollowEnv(gym.Env):
             terrain = Terrain.from_csv(terrain)
         elif terrain is not None and not isinstance(terrain, Terrain):
             raise ValueError(f"terrain must be a Terrain, a CSV path or None, got {type(terrain).__name__}")
+        if not isinstance(random_terrain, (bool, np.bool_)):
+            raise ValueError(f"random_terrain must be True or False, got {random_terrain!r}")
         if random_terrain and terrain is not None:
             raise ValueError("give either terrain or random_terrain=True, not both")
+        if split is not None and not random_terrain:
+            raise ValueError(f"split={split!r} applies only to random_terrain=True; a fixed terrain "
+                             "has no split")
         if not (isinstance(dt, (int, float, np.floating, np.integer)) and not isinstance(dt, bool)
                 and DT_RANGE_S[0] <= dt <= DT_RANGE_S[1]):
             raise ValueError(f"dt must be in [{DT_RANGE_S[0]:g}, {DT_RANGE_S[1]:g}] s, got {dt!r}")
@@ -300,9 +348,9 @@ class TerrainFollowEnv(gym.Env):
         self.scenario_name = scenario
         self.random_terrain = bool(random_terrain)
         self.terrain_generator = terrain_generator or TerrainGenerator()
-        self.split = split
+        self.split = "train" if split is None else split
         if self.random_terrain:
-            self.terrain_generator.split_size(split)  # validates the split name
+            self.terrain_generator.split_size(self.split)  # validates the split name
         self.clearance_ft = clearance_ft
         self.dt = float(dt)
         self.substeps = int(substeps)
@@ -336,8 +384,12 @@ class TerrainFollowEnv(gym.Env):
         self._ep[stepper.E_PREVIEW_SPACING] = self.preview_spacing_ft
         self._s, self._prev, self._obs, self._out = stepper.empty_buffers(self.preview_points)
         self._aircraft_override = aircraft
+        self._check_clearance_and_ceiling(clearance_ft, ceiling_ft)
         self._set_scenario(get_scenario(scenario, terrain=terrain, clearance_ft=clearance_ft))
+        if not self.random_terrain:
+            self._check_reference_below_ceiling(self.scenario)
         self._done = True
+        self._started = False  # reset() has not been called yet
         self._history: list[tuple[float, float]] = []
         self._figure = None
 
@@ -368,12 +420,49 @@ class TerrainFollowEnv(gym.Env):
         ep[stepper.E_VF] = scenario.final_speed_fps
         ep[stepper.E_GAMMA_F] = math.radians(scenario.final_flight_path_deg)
         ep[stepper.E_YF] = scenario.final_altitude_ft
-        if self._ceiling_ft is None:
-            ep[stepper.E_CEILING] = scenario.terrain.highest_ground_ft + 5000.0
-        else:
-            ep[stepper.E_CEILING] = float(self._ceiling_ft)
+        ep[stepper.E_CEILING] = self._ceiling_of(scenario)
         return EpisodeSetup(scenario, scenario.aircraft.arrays(), scenario.terrain.arrays(),
                             self._cp.copy(), ep, self._low.copy(), self._high.copy())
+
+    def _check_clearance_and_ceiling(self, clearance_ft, ceiling_ft) -> None:
+        """Reject a clearance or a ceiling that leaves no room to fly between F and the ceiling."""
+        if clearance_ft is None:
+            pass
+        elif not (isinstance(clearance_ft, numbers.Real) and math.isfinite(clearance_ft)
+                  and clearance_ft >= 0):
+            raise ValueError(f"clearance_ft must be a finite number >= 0 [ft] or None, got {clearance_ft!r}")
+        elif ceiling_ft is None and clearance_ft >= DEFAULT_CEILING_MARGIN_FT:
+            raise ValueError(
+                f"clearance_ft must be in [0, {DEFAULT_CEILING_MARGIN_FT:g}) ft (the default ceiling "
+                f"lies {DEFAULT_CEILING_MARGIN_FT:g} ft above the highest ground; set ceiling_ft for "
+                f"more), got {clearance_ft!r}")
+        if ceiling_ft is not None and not (isinstance(ceiling_ft, numbers.Real)
+                                           and math.isfinite(ceiling_ft)):
+            raise ValueError(f"ceiling_ft must be a finite altitude [ft] or None, got {ceiling_ft!r}")
+
+    def _check_reference_below_ceiling(self, scenario: Scenario) -> None:
+        """The reference F and the scenario's start must lie below the ceiling."""
+        terrain = scenario.terrain
+        top = terrain.highest_ground_ft + terrain.clearance_ft
+        ceiling = self._ceiling_of(scenario)
+        start = scenario.initial_altitude_ft
+        if top < ceiling and start < ceiling:
+            return
+        if self._ceiling_ft is not None:
+            raise ValueError(
+                f"ceiling_ft must lie above the highest reference altitude F = ground + clearance "
+                f"({top:g} ft) and the start ({start:g} ft) of {terrain.name}, got {ceiling:g}")
+        raise ValueError(
+            f"clearance_ft {terrain.clearance_ft:g} ft puts the reference F ({top:g} ft) or the "
+            f"start ({start:g} ft) of {terrain.name} above the default ceiling ({ceiling:g} ft = "
+            f"highest ground + {DEFAULT_CEILING_MARGIN_FT:g} ft); lower it or set ceiling_ft")
+
+    def _ceiling_of(self, scenario: Scenario) -> float:
+        """The altitude ceiling [ft] over the scenario's terrain: ``ceiling_ft``, or the highest
+        ground plus 5000 ft."""
+        if self._ceiling_ft is None:
+            return scenario.terrain.highest_ground_ft + DEFAULT_CEILING_MARGIN_FT
+        return float(self._ceiling_ft)
 
     def _set_scenario(self, scenario: Scenario) -> None:
         setup = self.episode_setup(scenario)
@@ -431,6 +520,12 @@ class TerrainFollowEnv(gym.Env):
         gamma0 = float(options.get("initial_flight_path_deg", sc.initial_flight_path_deg))
         ground0 = float(terrain.ground(x0))
         if not (math.isfinite(y0) and ground0 <= y0 < ceiling_ft):
+            if "initial_altitude_ft" not in options:
+                raise ValueError(
+                    f"the start altitude {y0:g} ft (scenario {sc.name}, clearance_ft "
+                    f"{terrain.clearance_ft:g}) must lie between the ground ({ground0:g} ft) and "
+                    f"the ceiling ({ceiling_ft:g} ft); set ceiling_ft, clearance_ft or "
+                    "reset(options={'initial_altitude_ft': ...})")
             raise ValueError(
                 f"initial_altitude_ft must be between the ground ({ground0:g} ft) and the ceiling "
                 f"({ceiling_ft:g} ft), got {y0!r}"
@@ -446,14 +541,24 @@ class TerrainFollowEnv(gym.Env):
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
         options = dict(options or {})
-        if self.random_terrain:
-            index = int(self.np_random.integers(self.terrain_generator.split_size(self.split)))
-            terrain = self.terrain_generator.sample(self.split, index)
-            self._set_scenario(get_scenario(self.scenario_name, terrain=terrain,
-                                            clearance_ft=self.clearance_ft))
-        start = self._check_start(self.scenario, self.terrain, options, self.ceiling_ft)
+        rng_before = self._rng_snapshot()
+        try:  # everything is checked before anything of the running episode changes
+            super().reset(seed=seed)
+            scenario, ceiling = self.scenario, self.ceiling_ft
+            if self.random_terrain:
+                index = int(self.np_random.integers(self.terrain_generator.split_size(self.split)))
+                terrain = self.terrain_generator.sample(self.split, index)
+                scenario = get_scenario(self.scenario_name, terrain=terrain,
+                                        clearance_ft=self.clearance_ft)
+                ceiling = self._ceiling_of(scenario)
+                self._check_reference_below_ceiling(scenario)
+            start = self._check_start(scenario, scenario.terrain, options, ceiling)
+        except BaseException:
+            self._rng_restore(rng_before)
+            raise
+        if scenario is not self.scenario:
+            self._set_scenario(scenario)
         x0, y0, mach0, gamma0_deg, ground0 = start
         stepper.reset_state(self._s, self._prev, x0, y0, mach0 * self.aircraft.speed_of_sound_fps,
                             math.radians(gamma0_deg))
@@ -464,6 +569,7 @@ class TerrainFollowEnv(gym.Env):
         self._out[stepper.O_ETA] = eta0
         self._out[stepper.O_GROUND] = ground0
         self._done = False
+        self._started = True
         self._elapsed = 0
         self._limit = self.episode_step_limit()
         if self.render_mode is not None:
@@ -472,9 +578,23 @@ class TerrainFollowEnv(gym.Env):
             self.render()
         return self._obs.copy(), self._info()
 
+    def _rng_snapshot(self):
+        """The RNG and its state, so that a failed :meth:`reset` leaves them as they were."""
+        rng = self._np_random
+        return rng, self._np_random_seed, None if rng is None else rng.bit_generator.state
+
+    def _rng_restore(self, snapshot) -> None:
+        rng, seed, state = snapshot
+        self._np_random, self._np_random_seed = rng, seed
+        if rng is not None:
+            rng.bit_generator.state = state
+
     def step(self, action):
         if self._done:
+            if not getattr(self, "_started", True):  # (pickles of older versions lack it)
+                raise RuntimeError("step() called before reset(); call reset() first")
             raise RuntimeError("step() called after the episode ended; call reset() first")
+        action = as_action(action)
         event = stepper.env_step(self._ac, self._ta, self._cp, self._ep, self._s, self._prev,
                                  action, self._low, self._high, self._obs, self._out)
         if event == stepper.INVALID_ACTION:
