@@ -26,7 +26,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from baselines.classical import ClassicalController
 
-__all__ = ["RandomStarts", "BatchRandomStarts", "ProgressShaping", "draw_starts",
+__all__ = ["IMITATION_KEYS", "RandomStarts", "BatchRandomStarts", "ProgressShaping", "draw_starts",
            "ResidualClassical", "ResidualPolicy", "AIDS", "pretrain_bc"]
 
 # Aid name -> env_wrapper entries appended to the hyperparameter file's (zoo format).
@@ -39,7 +39,17 @@ AIDS = {
     # hyperparameter files set them (RandomStarts' along_reference; vec_env_wrapper).
     "curriculum": [],
     "shaping": [],
+    # Learning from the optimum (baselines.imitation; no wrapper): BC on the optimal flights of
+    # train terrains, DAgger with each terrain's optimum as the expert, and PPO fine-tuning of
+    # either (critic pre-trained, decaying BC regularizer).
+    "bc-optimal": [],
+    "dagger": [],
+    "bc-optimal+ft": [],
+    "dagger+ft": [],
 }
+
+#: Hyperparameter keys of the imitation aids (see baselines.imitation), with their defaults.
+from baselines.imitation import IMITATION_KEYS  # noqa: E402
 
 
 class _StartBox:
@@ -290,7 +300,7 @@ def pretrain_bc(model, venv, env_id: str, params: dict, seed: int, episodes: int
     are set from the demonstrations first, so that the cloned policy sees what it will see in
     training. Returns the final training loss and the number of samples.
     """
-    import torch
+    from baselines.imitation import fit_actions, set_obs_stats
 
     base_kwargs = dict(params.get("env_kwargs") or {})
     env = RandomStarts(gym.make(env_id, **base_kwargs), seed=seed)
@@ -307,34 +317,6 @@ def pretrain_bc(model, venv, env_id: str, params: dict, seed: int, episodes: int
             done = terminated or truncated
     env.close()
     obs = np.asarray(observations, dtype=np.float64)
-    act = np.clip(np.asarray(actions, dtype=np.float32), -0.97, 0.97)
-    if hasattr(venv, "obs_rms"):
-        venv.obs_rms.mean = obs.mean(axis=0)
-        venv.obs_rms.var = obs.var(axis=0)
-        venv.obs_rms.count = float(len(obs))
-        obs = venv.normalize_obs(obs)
-    x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
-    y = torch.as_tensor(act)
-    policy = model.policy
-    actor = getattr(policy, "actor", None)
-    value_parts = ("value_net", "mlp_extractor.value")
-    parameters = list(actor.parameters()) if actor is not None else \
-        [p for name, p in policy.named_parameters() if not name.startswith(value_parts)]
-    optimizer = torch.optim.Adam(parameters, lr=learning_rate)
-    generator = torch.Generator().manual_seed(seed)
-    loss = torch.tensor(0.0)
-    policy.set_training_mode(True)
-    for _ in range(epochs):
-        order = torch.randperm(len(x), generator=generator)
-        for start in range(0, len(x), batch_size):
-            idx = order[start:start + batch_size]
-            if actor is not None:  # SAC: the squashed deterministic action
-                predicted = actor(x[idx], deterministic=True)
-            else:  # PPO: the Gaussian's mean
-                predicted = policy.get_distribution(x[idx]).distribution.mean
-            loss = torch.mean((predicted - y[idx]) ** 2)
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-    policy.set_training_mode(False)
-    return {"bc_loss": float(loss.detach().item()), "bc_samples": int(len(x))}
+    set_obs_stats(venv, obs)
+    loss = fit_actions(model, venv, obs, np.asarray(actions), epochs, seed, batch_size, learning_rate)
+    return {"bc_loss": loss, "bc_samples": int(len(obs))}

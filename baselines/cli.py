@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "baselines.evaluate",
     "baselines.report",
     "baselines.run",
+    "baselines.demos",
 )
 
 

@@ -11,6 +11,7 @@ A run directory holds everything a run is:
 ``learning_curve.csv``      periodic evaluation: steps, wall time, J and events per paper case
 ``monitor/``, ``tb/``       SB3 Monitor files and TensorBoard logs
 ``done.json``               written at the end: steps, wall time
+``imitation.json``          the imitation aids' log (BC and DAgger errors, critic losses)
 ==========================  ===========================================================
 
 ``--resume`` continues from ``checkpoint/`` with the step counter, the normalization
@@ -39,7 +40,9 @@ from baselines.io import atomic_path, write_json, write_text
 
 __all__ = ["TrainSettings", "train", "load_hyperparams", "load_run_policy", "ALGOS", "ENV_IDS"]
 
-ALGOS = ("ppo", "sac")
+ALGOS = ("ppo", "sac", "tqc", "crossq")
+#: Algorithms of sb3-contrib (the ``contrib`` extra).
+CONTRIB_ALGOS = ("tqc", "crossq")
 ENV_IDS = ("TerrainFollow-v0", "TerrainFollowRandom-v0")
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 _CURVE_FIELDS = ("steps", "wall_time_s", "episodes")
@@ -50,7 +53,7 @@ class TrainSettings:
     """Settings of one training run (the hyperparameters live in the YAML file)."""
 
     algo: str = "ppo"
-    """``ppo`` or ``sac``."""
+    """``ppo``, ``sac``, ``tqc`` or ``crossq`` (the last two: sb3-contrib)."""
     env_id: str = "TerrainFollow-v0"
     """Gymnasium id of the training environment."""
     aid: str = "none"
@@ -151,10 +154,25 @@ def _normalize_kwargs(value) -> dict | None:
     return dict(_eval_kwargs(value))
 
 
-def _algo_kwargs(params: dict) -> dict:
-    skip = {"n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "env_wrapper",
-            "callback", "frame_stack", "vec_env_wrapper", "bc_episodes", "bc_epochs"}
+#: Keys of a hyperparameter file that are not arguments of the algorithm's constructor.
+_RUN_KEYS = {"n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "env_wrapper",
+             "callback", "frame_stack", "vec_env_wrapper", "bc_episodes", "bc_epochs"}
+
+
+def _algo_kwargs(params: dict, algo: str | None = None) -> dict:
+    """The constructor arguments of the hyperparameters (``algo`` given: unknown keys refused)."""
+    from baselines.aids import IMITATION_KEYS
+
+    skip = _RUN_KEYS | set(IMITATION_KEYS)
     kwargs = {k: v for k, v in params.items() if k not in skip}
+    if algo is not None:
+        import inspect
+
+        known = set(inspect.signature(_algo_class(algo).__init__).parameters) - {"self", "env"}
+        unknown = sorted(set(kwargs) - known)
+        if unknown:
+            raise UserError(f"hyperparameter keys {unknown} are unknown to {algo}: neither its "
+                            f"constructor's arguments nor the run keys {sorted(skip)}")
     if "policy_kwargs" in kwargs:
         kwargs["policy_kwargs"] = _eval_kwargs(kwargs["policy_kwargs"])
     return kwargs
@@ -229,6 +247,14 @@ def make_train_env(env_id: str, params: dict, seed: int, monitor_dir=None, vec_e
 def _algo_class(algo: str):
     from stable_baselines3 import PPO, SAC
 
+    if algo in CONTRIB_ALGOS:
+        try:
+            from sb3_contrib import TQC, CrossQ
+        except ImportError:
+            raise UserError(f"--algo {algo} needs sb3-contrib: pip install -e '.[contrib]'") from None
+        return {"tqc": TQC, "crossq": CrossQ}[algo]
+    if algo not in ("ppo", "sac"):
+        raise UserError(f"unknown algo {algo!r}; choose one of {', '.join(ALGOS)}")
     return {"ppo": PPO, "sac": SAC}[algo]
 
 
@@ -492,6 +518,15 @@ def train(settings: TrainSettings) -> Path:
     write_json(run_dir / "settings.json", {"settings": dataclasses.asdict(settings) | {"timesteps": total},
                                            "hyperparams": params})
     algo_cls = _algo_class(settings.algo)
+    from baselines.imitation import FINETUNE_AIDS, IMITATION_AIDS
+
+    if settings.aid in FINETUNE_AIDS:
+        if settings.algo != "ppo":
+            raise UserError(f"--aid {settings.aid} fine-tunes with PPO: use --algo ppo "
+                            f"(--aid {settings.aid.split('+')[0]} clones any algorithm's actor)")
+        from baselines.imitation import RegularizedPPO
+
+        algo_cls = RegularizedPPO
     if resuming:
         state = json.loads((ckpt / "state.json").read_text())
         model, vecnorm = _load_model(settings.algo, ckpt / "model.zip", ckpt / "vecnormalize.pkl")
@@ -503,6 +538,8 @@ def train(settings: TrainSettings) -> Path:
             venv = vecnorm
         model = algo_cls.load(ckpt / "model.zip", env=venv, device="cpu",
                               tensorboard_log=str(run_dir / "tb"))
+        if settings.aid in FINETUNE_AIDS:
+            _reattach_demonstrations(model, venv, params, settings)
         if (ckpt / "replay_buffer.pkl").exists():
             model.load_replay_buffer(ckpt / "replay_buffer.pkl")
     else:
@@ -512,7 +549,8 @@ def train(settings: TrainSettings) -> Path:
         venv = make_train_env(settings.env_id, params, seed=settings.seed,
                               monitor_dir=run_dir / "monitor" / "from0", vec_env=settings.vec_env)
         model = algo_cls(params.get("policy", "MlpPolicy"), venv, seed=settings.seed, device="cpu",
-                         tensorboard_log=str(run_dir / "tb"), verbose=0, **_algo_kwargs(params))
+                         tensorboard_log=str(run_dir / "tb"), verbose=0,
+                         **_algo_kwargs(params, settings.algo))
     if settings.aid == "residual" and not resuming:
         _zero_action_layer(model)
     try:
@@ -522,10 +560,31 @@ def train(settings: TrainSettings) -> Path:
             state["bc"] = pretrain_bc(model, venv, settings.env_id, params, settings.seed,
                                       episodes=int(params.get("bc_episodes", 32)),
                                       epochs=int(params.get("bc_epochs", 30)))
+        if settings.aid in IMITATION_AIDS + FINETUNE_AIDS and not resuming:
+            from baselines.imitation import imitate
+
+            state["imitation"] = imitate(model, venv, settings.aid, params, settings.seed,
+                                         settings.out, progress=settings.progress_bar)
+            write_json(run_dir / "imitation.json", state["imitation"])
+            if settings.aid in IMITATION_AIDS:  # no RL: the run is the clone
+                dagger = state["imitation"].get("dagger", {})
+                model.num_timesteps = total = state["steps"] = (
+                    state["imitation"]["demo_transitions"] + dagger.get("dagger_env_steps", 0))
         _learn_and_save(model, settings, state, params, total, resuming)
     finally:
         venv.close()
     return run_dir
+
+
+def _reattach_demonstrations(model, venv, params, settings) -> None:
+    """A resumed fine-tuning run gets its BC regularizer's demonstrations back."""
+    from baselines.demos import demo_arrays
+    from baselines.imitation import IMITATION_KEYS, _normalized, demonstrations
+
+    demos = demo_arrays(demonstrations(params, settings.out))
+    model.set_demonstrations(_normalized(venv, demos["obs"]), demos["actions"],
+                             float(params.get("bc_reg_coef", IMITATION_KEYS["bc_reg_coef"])),
+                             float(params.get("bc_reg_fraction", IMITATION_KEYS["bc_reg_fraction"])))
 
 
 # ---------------------------------------------------------------- CLI
@@ -533,10 +592,10 @@ def add_parser(subparsers):
     from baselines.aids import AIDS
 
     parser = subparsers.add_parser(
-        "train", help="train a PPO or SAC policy",
+        "train", help="train a PPO, SAC, TQC or CrossQ policy",
         description="Train a stable-baselines3 policy with the zoo-format hyperparameters of "
                     "baselines/hyperparams/<algo>.yml; resumable from atomic checkpoints.")
-    parser.add_argument("--algo", required=True, help="ppo or sac")
+    parser.add_argument("--algo", required=True, help=", ".join(ALGOS))
     parser.add_argument("--env", dest="env_id", default="TerrainFollow-v0", help="environment id")
     parser.add_argument("--aid", default="none", help=f"learning aid: {', '.join(AIDS)}")
     parser.add_argument("--seed", type=int, default=0)

@@ -61,3 +61,26 @@ TerrainFollow-v0/shaping:
     - baselines.aids.ProgressShaping:
         gamma: 0.99
         phi: 0.5
+
+# Learning from the optimum (baselines.imitation): PPO fine-tuning of the clone of the optimal
+# flights (bc-optimal+ft) or of the DAgger policy (dagger+ft). Against the unlearning of
+# ppo+bc (0.74 after cloning, 0.25 after PPO): the critic is pre-trained on the expert's
+# returns-to-go first, the policy starts at log_std ft_log_std, the learning rate is low, the
+# observation statistics stay those of the demonstrations, and a BC term toward the
+# demonstrations decays from bc_reg_coef to 0 over the first bc_reg_fraction of the run.
+TerrainFollow-v0/bc-optimal+ft: &ppo_finetune
+  <<: *ppo_defaults
+  n_timesteps: !!float 1e6
+  learning_rate: !!float 1e-4
+  demo_terrains: 16
+  bc_optimal_epochs: 50
+  critic_epochs: 30
+  ft_log_std: -2.5
+  bc_reg_coef: 1.0
+  bc_reg_fraction: 0.5
+
+TerrainFollow-v0/dagger+ft:
+  <<: *ppo_finetune
+  dagger_iterations: 4
+  dagger_episodes: 8
+  dagger_epochs: 20

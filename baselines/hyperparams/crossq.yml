@@ -1,0 +1,32 @@
+# CrossQ (sb3-contrib; Bhatt et al. ICLR 2024) on the terrain-following envs, in
+# rl-baselines3-zoo's format:
+#   python -m rl_zoo3.train --algo crossq --env TerrainFollow-v0 --gym-packages tfenv \
+#       --conf-file baselines/hyperparams/crossq.yml
+# Start: rl-zoo3's CrossQ entries and sb3-contrib's defaults (no target network, batch
+# renormalization in actor and critics, policy_delay 3, learning rate 1e-3, Adam beta1 0.5)
+# with sac.yml's env and throughput settings (16 envs, two gradient steps per 16 transitions,
+# gamma 0.99). The paper's 2048-wide critics are out of reach of a CPU core: 256x256 critics,
+# 64x64 actor. Needs the `contrib` extra.
+TerrainFollow-v0: &crossq_defaults
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  n_envs: 16
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
+  env_kwargs:
+    max_deviation_ft: 300.0
+  env_wrapper:
+    - baselines.aids.RandomStarts
+  learning_rate: !!float 1e-3
+  buffer_size: 1000000
+  batch_size: 256
+  learning_starts: 10000
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 2
+  policy_delay: 3
+  ent_coef: 'auto'
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], qf=[256, 256]), log_std_init=-1.0)"
+
+# The train split of the generalization protocol (random terrain per reset).
+TerrainFollowRandom-v0:
+  <<: *crossq_defaults

@@ -1,0 +1,32 @@
+# TQC (sb3-contrib; Kuznetsov et al. 2020) on the terrain-following envs, in rl-baselines3-zoo's
+# format:
+#   python -m rl_zoo3.train --algo tqc --env TerrainFollow-v0 --gym-packages tfenv \
+#       --conf-file baselines/hyperparams/tqc.yml
+# Start: rl-zoo3's continuous-control TQC entries (MlpPolicy, auto entropy, tau 0.005-0.02,
+# 2 critics x 25 quantiles, 2 top quantiles dropped per net) with the throughput settings of
+# sac.yml (16 envs, two gradient steps per 16 transitions, 64x64 networks, gamma 0.99 as PPO);
+# the quantile critics cost ~1.5x SAC's gradient step. Needs the `contrib` extra.
+TerrainFollow-v0: &tqc_defaults
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  n_envs: 16
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
+  env_kwargs:
+    max_deviation_ft: 300.0
+  env_wrapper:
+    - baselines.aids.RandomStarts
+  learning_rate: !!float 7.3e-4
+  buffer_size: 1000000
+  batch_size: 256
+  learning_starts: 10000
+  gamma: 0.99
+  tau: 0.02
+  train_freq: 1
+  gradient_steps: 2
+  ent_coef: 'auto'
+  top_quantiles_to_drop_per_net: 2
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0, n_critics=2, n_quantiles=25)"
+
+# The train split of the generalization protocol (random terrain per reset).
+TerrainFollowRandom-v0:
+  <<: *tqc_defaults

@@ -1,0 +1,391 @@
+"""Learning from the optimum: behaviour cloning, DAgger and fine-tuning without unlearning.
+
+- :func:`fit_actions`: regress a policy's deterministic action on expert actions (MSE) — the
+  Gaussian's mean for PPO, the squashed deterministic action of SAC, TQC and CrossQ actors.
+- :func:`dagger`: DAgger (Ross, Gordon & Bagnell, AISTATS 2011) with the exact optimum of each
+  train terrain as the expert: roll the learner out on the demonstration terrains (the expert's
+  action executed with probability beta_i = 0.5^i), label every visited state with
+  :class:`optimal.policy.OptimalPolicy`'s action for that terrain's optimum, aggregate, refit.
+- :func:`pretrain_critic`: PPO's value head regressed on the expert's discounted returns-to-go
+  under the run's gamma (in the reward normalization's units), the policy frozen, so that the
+  first PPO updates do not follow the advantages of an untrained critic.
+- :class:`RegularizedPPO`: PPO whose every update is followed by BC steps on the demonstrations,
+  weighted by a coefficient that decays linearly to 0 over a fraction of the run (the measure
+  against PPO unlearning the clone; with a small initial log_std, a low learning rate and the
+  observation statistics frozen at the demonstrations').
+
+Aids (``tfbench train --aid``): ``bc-optimal`` and ``dagger`` (imitation only, no RL steps),
+``bc-optimal+ft`` and ``dagger+ft`` (PPO fine-tuning from the clone). Their hyperparameter keys
+are :data:`IMITATION_KEYS`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from stable_baselines3 import PPO
+
+__all__ = ["fit_actions", "action_error", "dagger", "pretrain_critic", "value_loss",
+           "RegularizedPPO", "IMITATION_KEYS", "IMITATION_AIDS", "FINETUNE_AIDS",
+           "set_obs_stats", "discounted_returns", "imitate"]
+
+#: Aids that only imitate (the run is the cloned policy) and aids that fine-tune it with PPO.
+IMITATION_AIDS = ("bc-optimal", "dagger")
+FINETUNE_AIDS = ("bc-optimal+ft", "dagger+ft")
+
+#: Hyperparameter-file keys of the imitation aids (not arguments of the algorithms), defaults.
+IMITATION_KEYS = {
+    "demos": None,              # a dataset of tfbench demos; None: made under <out>/demos-*
+    "demo_terrains": 16,        # train terrains of that dataset [-]
+    "bc_optimal_epochs": 50,    # epochs of BC on the demonstrations [-]
+    "dagger_iterations": 4,     # DAgger iterations after the BC on the demonstrations [-]
+    "dagger_episodes": 8,       # learner episodes per iteration [-]
+    "dagger_epochs": 20,        # epochs of refitting per iteration, on the aggregate [-]
+    "critic_epochs": 30,        # epochs of value regression before PPO (fine-tuning) [-]
+    "bc_reg_coef": 1.0,         # initial weight of the BC regularizer in PPO [-]
+    "bc_reg_fraction": 0.5,     # fraction of the run over which it decays to 0 [-]
+    "ft_log_std": -2.5,         # log_std of the policy when PPO starts from the clone [-]
+}
+
+_ACTION_LIMIT = 0.97  # targets inside the tanh range of SAC-like actors
+
+
+# ---------------------------------------------------------------- the policy's action
+def _actor_parameters(model):
+    policy = model.policy
+    actor = getattr(policy, "actor", None)
+    if actor is not None:
+        return list(actor.parameters())
+    value_parts = ("value_net", "mlp_extractor.value")
+    return [p for name, p in policy.named_parameters() if not name.startswith(value_parts)]
+
+
+def _mean_action(model, x):
+    policy = model.policy
+    actor = getattr(policy, "actor", None)
+    if actor is not None:  # SAC, TQC, CrossQ: the squashed deterministic action
+        return actor(x, deterministic=True)
+    return policy.get_distribution(x).distribution.mean  # PPO: the Gaussian's mean
+
+
+def set_obs_stats(venv, obs: np.ndarray, count: float | None = None) -> None:
+    """Set a VecNormalize's observation statistics from ``obs`` (no-op without one).
+
+    ``count`` large (e.g. 1e9) freezes them in practice: later updates move them by
+    batch/count.
+    """
+    if hasattr(venv, "obs_rms"):
+        venv.obs_rms.mean = np.asarray(obs, dtype=np.float64).mean(axis=0)
+        venv.obs_rms.var = np.asarray(obs, dtype=np.float64).var(axis=0)
+        venv.obs_rms.count = float(len(obs) if count is None else count)
+
+
+def _normalized(venv, obs):
+    obs = np.asarray(obs, dtype=np.float64)
+    return np.asarray(venv.normalize_obs(obs) if hasattr(venv, "obs_rms") else obs, dtype=np.float32)
+
+
+def fit_actions(model, venv, obs, actions, epochs: int, seed: int, batch_size: int = 256,
+                learning_rate: float = 1e-3) -> float:
+    """Fit the policy's deterministic action to ``actions`` at raw observations ``obs`` (MSE).
+
+    Only the actor's parameters change (PPO: all but the value head). Returns the last
+    minibatch loss.
+    """
+    import torch
+
+    x = torch.as_tensor(_normalized(venv, obs))
+    y = torch.as_tensor(np.clip(np.asarray(actions, dtype=np.float32), -_ACTION_LIMIT, _ACTION_LIMIT))
+    optimizer = torch.optim.Adam(_actor_parameters(model), lr=learning_rate)
+    generator = torch.Generator().manual_seed(seed)
+    loss = torch.tensor(0.0)
+    model.policy.set_training_mode(True)
+    for _ in range(epochs):
+        order = torch.randperm(len(x), generator=generator)
+        for start in range(0, len(x), batch_size):
+            idx = order[start:start + batch_size]
+            if len(idx) < 2:  # batch renormalization needs two samples
+                continue
+            loss = torch.mean((_mean_action(model, x[idx]) - y[idx]) ** 2)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    model.policy.set_training_mode(False)
+    return float(loss.detach().item())
+
+
+def action_error(model, venv, obs, actions) -> float:
+    """Mean squared error of the deterministic action against ``actions`` (clipped targets)."""
+    import torch
+
+    model.policy.set_training_mode(False)
+    with torch.no_grad():
+        predicted = _mean_action(model, torch.as_tensor(_normalized(venv, obs))).numpy()
+    target = np.clip(np.asarray(actions, dtype=np.float32), -_ACTION_LIMIT, _ACTION_LIMIT)
+    return float(np.mean((np.clip(predicted, -1, 1) - target) ** 2))
+
+
+# ---------------------------------------------------------------- DAgger
+def _learner(model, venv):
+    import copy
+
+    from baselines.train import NormalizedPolicy
+
+    rms = getattr(venv, "obs_rms", None)
+    return NormalizedPolicy(model, None if rms is None else copy.deepcopy(rms),
+                            getattr(venv, "clip_obs", 10.0), getattr(venv, "epsilon", 1e-8))
+
+
+def _labelled_flight(learner, expert, env, beta: float, rng, seed: int):
+    """Fly one episode mixing learner and expert; the states and the expert's labels."""
+    obs, _ = env.reset(seed=seed)
+    states, labels = [], []
+    while True:
+        label, _ = expert.predict(obs)
+        states.append(obs)
+        labels.append(label)
+        action = label if rng.uniform() < beta else learner.predict(obs)[0]
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return np.asarray(states), np.asarray(labels), info.get("event", "truncated")
+
+
+def dagger(model, venv, demos: dict, solutions: dict, env_kwargs: dict, iterations: int,
+           episodes: int, epochs: int, seed: int, split: str = "train", progress: bool = False) -> dict:
+    """DAgger iterations after BC: roll out, label with the terrain's optimum, aggregate, refit.
+
+    Parameters
+    ----------
+    demos : dict
+        :func:`baselines.demos.demo_arrays` of the demonstrations (the first aggregate).
+    solutions : dict
+        Terrain index -> its optimal solution (the expert of that terrain).
+    env_kwargs : dict
+        Kwargs of ``TerrainFollow-v0`` the learner flies in (its decision interval included).
+
+    Returns the iteration log: per iteration the beta, the learner's arrivals, the env steps and
+    the learner's action error on the new states before refitting.
+    """
+    from tqdm.auto import tqdm
+
+    from baselines.demos import _interval, make_demo_env
+    from optimal.policy import OptimalPolicy
+
+    rng = np.random.default_rng(seed)
+    obs, labels = [demos["obs"]], [demos["actions"]]
+    terrains = sorted(solutions)
+    log = []
+    for it in tqdm(range(1, iterations + 1), desc="DAgger", disable=not progress or None):
+        beta = 0.5 ** it
+        learner = _learner(model, venv)
+        new_obs, new_labels, arrived = [], [], 0
+        for k in range(episodes):
+            index = terrains[(k + (it - 1) * episodes) % len(terrains)]
+            env = make_demo_env(split, index, env_kwargs)
+            expert = OptimalPolicy(solutions[index], scenario=env.unwrapped.scenario,
+                                   dt_s=_interval(env_kwargs))
+            states, acts, event = _labelled_flight(learner, expert, env, beta, rng, seed + k)
+            env.close()
+            new_obs.append(states)
+            new_labels.append(acts)
+            arrived += event == "arrived"
+        new_obs, new_labels = np.concatenate(new_obs), np.concatenate(new_labels)
+        error = action_error(model, venv, new_obs, new_labels)
+        obs.append(new_obs)
+        labels.append(new_labels)
+        loss = fit_actions(model, venv, np.concatenate(obs), np.concatenate(labels), epochs, seed + it)
+        log.append({"iteration": it, "beta": beta, "arrived": int(arrived), "episodes": episodes,
+                    "env_steps": int(len(new_obs)), "action_error_before": error, "bc_loss": loss,
+                    "aggregate": int(sum(len(o) for o in obs))})
+    return {"iterations": log, "dagger_env_steps": int(sum(row["env_steps"] for row in log))}
+
+
+# ---------------------------------------------------------------- the critic
+def discounted_returns(rewards: np.ndarray, episode: np.ndarray, gamma: float) -> np.ndarray:
+    """Returns-to-go sum_k gamma^k r_{t+k} within each episode (every episode ends terminal)."""
+    out = np.zeros(len(rewards))
+    running = 0.0
+    for t in range(len(rewards) - 1, -1, -1):
+        if t == len(rewards) - 1 or episode[t + 1] != episode[t]:
+            running = 0.0
+        running = rewards[t] + gamma * running
+        out[t] = running
+    return out
+
+
+def _normalized_rewards(venv, rewards, episode, gamma: float) -> np.ndarray:
+    """The rewards as the VecNormalize shows them, its return statistics set from the demos."""
+    if not getattr(venv, "norm_reward", False):
+        return np.asarray(rewards, dtype=np.float64)
+    # VecNormalize scales by the std of the running discounted return (not the return-to-go)
+    running = np.zeros(len(rewards))
+    for t in range(len(rewards)):
+        first = t == 0 or episode[t] != episode[t - 1]
+        running[t] = rewards[t] + (0.0 if first else gamma * running[t - 1])
+    venv.ret_rms.mean = np.float64(running.mean())
+    venv.ret_rms.var = np.float64(running.var())
+    venv.ret_rms.count = float(len(running))
+    scaled = np.asarray(rewards) / np.sqrt(venv.ret_rms.var + venv.epsilon)
+    return np.clip(scaled, -venv.clip_reward, venv.clip_reward)
+
+
+def value_loss(model, venv, obs, targets) -> float:
+    """MSE of PPO's value head against ``targets`` at raw observations ``obs``."""
+    import torch
+
+    with torch.no_grad():
+        values = model.policy.predict_values(torch.as_tensor(_normalized(venv, obs))).flatten()
+    return float(torch.mean((values - torch.as_tensor(targets, dtype=torch.float32)) ** 2))
+
+
+def pretrain_critic(model, venv, demos: dict, gamma: float, epochs: int, seed: int,
+                    batch_size: int = 256, learning_rate: float = 1e-3) -> dict:
+    """Regress PPO's value head on the demonstrations' discounted returns-to-go; policy frozen.
+
+    Returns the value loss before and after (in the reward normalization's units).
+    """
+    import torch
+
+    rewards = _normalized_rewards(venv, demos["rewards"], demos["episode"], gamma)
+    targets = discounted_returns(rewards, demos["episode"], gamma).astype(np.float32)
+    before = value_loss(model, venv, demos["obs"], targets)
+    policy = model.policy
+    params = [p for name, p in policy.named_parameters()
+              if name.startswith(("value_net", "mlp_extractor.value"))]
+    optimizer = torch.optim.Adam(params, lr=learning_rate)
+    x = torch.as_tensor(_normalized(venv, demos["obs"]))
+    y = torch.as_tensor(targets)
+    generator = torch.Generator().manual_seed(seed)
+    for _ in range(epochs):
+        order = torch.randperm(len(x), generator=generator)
+        for start in range(0, len(x), batch_size):
+            idx = order[start:start + batch_size]
+            loss = torch.mean((policy.predict_values(x[idx]).flatten() - y[idx]) ** 2)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    return {"value_loss_before": before, "value_loss_after": value_loss(model, venv, demos["obs"], targets)}
+
+
+# ---------------------------------------------------------------- PPO with a BC regularizer
+class RegularizedPPO(PPO):
+    """PPO plus a decaying behaviour-cloning term toward the demonstrations.
+
+    After every PPO update, one epoch of minibatch steps of ``coef * MSE(mean(s), a*)`` on the
+    demonstrations, with ``coef = bc_reg_coef * max(0, 1 - progress / bc_reg_fraction)``.
+    :meth:`set_demonstrations` gives it the (normalized) states and actions; they are not saved
+    with the model (a saved model is an ordinary PPO model).
+    """
+
+    bc_reg_coef = 0.0
+    bc_reg_fraction = 0.5
+    _bc_x = None
+    _bc_y = None
+
+    def set_demonstrations(self, obs_normalized, actions, coef: float, fraction: float) -> None:
+        import torch
+
+        if not coef >= 0:
+            raise ValueError(f"bc_reg_coef must be >= 0, got {coef!r}")
+        if not 0 < fraction <= 1:
+            raise ValueError(f"bc_reg_fraction must be in (0, 1], got {fraction!r}")
+        self._bc_x = torch.as_tensor(np.asarray(obs_normalized, dtype=np.float32))
+        self._bc_y = torch.as_tensor(np.clip(np.asarray(actions, dtype=np.float32),
+                                             -_ACTION_LIMIT, _ACTION_LIMIT))
+        self.bc_reg_coef, self.bc_reg_fraction = float(coef), float(fraction)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_bc_x", "_bc_y"]
+
+    def bc_coefficient(self) -> float:
+        progress = 1.0 - self._current_progress_remaining
+        return self.bc_reg_coef * max(0.0, 1.0 - progress / self.bc_reg_fraction)
+
+    def train(self) -> None:
+        import torch
+
+        super().train()
+        coef = self.bc_coefficient()
+        if self._bc_x is None or coef <= 0:
+            return
+        self.policy.set_training_mode(True)
+        order = torch.randperm(len(self._bc_x))
+        loss = torch.tensor(0.0)
+        for start in range(0, len(order), self.batch_size):
+            idx = order[start:start + self.batch_size]
+            mean = self.policy.get_distribution(self._bc_x[idx]).distribution.mean
+            loss = coef * torch.mean((mean - self._bc_y[idx]) ** 2)
+            self.policy.optimizer.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+            self.policy.optimizer.step()
+        self.policy.set_training_mode(False)
+        self.logger.record("train/bc_reg_coef", coef)
+        self.logger.record("train/bc_reg_loss", float(loss.item()))
+
+
+# ---------------------------------------------------------------- the aids
+def _imitation_params(params: dict) -> dict:
+    merged = {k: params.get(k, v) for k, v in IMITATION_KEYS.items()}
+    for key in ("demo_terrains", "bc_optimal_epochs", "dagger_iterations", "dagger_episodes",
+                "dagger_epochs", "critic_epochs"):
+        if not (isinstance(merged[key], int) and merged[key] >= (1 if key == "demo_terrains" else 0)):
+            raise ValueError(f"{key} must be an integer >= {1 if key == 'demo_terrains' else 0}, "
+                             f"got {merged[key]!r}")
+    return merged
+
+
+def demonstrations(params: dict, out, progress: bool = False):
+    """The dataset of the run (``demos`` or one made under ``out/demos-<interval>s``)."""
+    from baselines.demos import PHYSICS_DT_S, dataset_id, decision_env_kwargs, load_demos, write_demos
+
+    imitation = _imitation_params(params)
+    interval = (params.get("env_kwargs") or {}).get("decision_interval_s")
+    if imitation["demos"]:
+        return load_demos(imitation["demos"], interval if interval is not None else PHYSICS_DT_S)
+    seconds = float(decision_env_kwargs(interval).get("decision_interval_s", PHYSICS_DT_S))
+    root = Path(out) / f"demos-{imitation['demo_terrains']}x{seconds:g}s"
+    if not (root / dataset_id("train")).exists():
+        write_demos("train", imitation["demo_terrains"], root, interval,
+                    cache_dir=Path(out) / "optima-cache", progress=progress)
+    return load_demos(root, seconds)
+
+
+def imitate(model, venv, aid: str, params: dict, seed: int, out, progress: bool = False) -> dict:
+    """Run an imitation aid on a fresh model in place; return its log (for the run's state).
+
+    ``bc-optimal``/``dagger``: BC on the demonstrations (then DAgger); ``*+ft``: the same, then
+    the critic pre-trained and the BC regularizer of :class:`RegularizedPPO` attached.
+    """
+    from baselines.demos import decision_env_kwargs, demo_arrays, terrain_solution
+
+    imitation = _imitation_params(params)
+    dataset = demonstrations(params, out, progress)
+    demos = demo_arrays(dataset)
+    finetune = aid in FINETUNE_AIDS
+    set_obs_stats(venv, demos["obs"], count=1e9 if finetune else None)
+    log = {"demo_transitions": int(len(demos["obs"])),
+           "action_error_initial": action_error(model, venv, demos["obs"], demos["actions"])}
+    log["bc_loss"] = fit_actions(model, venv, demos["obs"], demos["actions"],
+                                 imitation["bc_optimal_epochs"], seed)
+    log["action_error_bc"] = action_error(model, venv, demos["obs"], demos["actions"])
+    if aid.startswith("dagger"):
+        env_kwargs = dict(params.get("env_kwargs") or {})
+        env_kwargs.update(decision_env_kwargs(env_kwargs.pop("decision_interval_s", None)))
+        cache = Path(out) / "optima-cache"
+        solutions = {int(i): terrain_solution("train", int(i), cache)
+                     for i in np.unique(demos["terrain_index"])}
+        log["dagger"] = dagger(model, venv, demos, solutions, env_kwargs,
+                               imitation["dagger_iterations"], imitation["dagger_episodes"],
+                               imitation["dagger_epochs"], seed, progress=progress)
+    if finetune:
+        import torch
+
+        with torch.no_grad():
+            model.policy.log_std.fill_(float(imitation["ft_log_std"]))
+        log["critic"] = pretrain_critic(model, venv, demos, float(model.gamma),
+                                        imitation["critic_epochs"], seed)
+        model.set_demonstrations(_normalized(venv, demos["obs"]), demos["actions"],
+                                 float(imitation["bc_reg_coef"]), float(imitation["bc_reg_fraction"]))
+    return log
