@@ -373,7 +373,7 @@ def _make_callback(settings: TrainSettings, state: dict, params: dict):
                    "episodes": _episodes(venv)}
             row.update(evaluate_paper_cases(policy))
             state["curve"].append(row)
-            if self.logger is not None:
+            if getattr(self.model, "_logger", None) is not None:
                 for case in tfenv.PAPER_CASES:
                     self.logger.record(f"eval/{case}_cost", row[f"{case}_cost"])
                     self.logger.record(f"eval/{case}_arrived", float(row[f"{case}_event"] == "arrived"))
@@ -469,6 +469,8 @@ def _learn_and_save(model, settings, state, params, total, resuming) -> None:
     if remaining > 0:
         model.learn(remaining, callback=callback, reset_num_timesteps=not resuming,
                     progress_bar=settings.progress_bar, tb_log_name="run")
+    else:  # no RL steps (the imitation-only aids): the callback evaluates the model as it is
+        callback.model, callback.num_timesteps = model, int(model.num_timesteps)
     state["steps"] = int(model.num_timesteps)
     state["wall_time_s"] = round(callback.wall(), 2)
     if not state["curve"] or state["curve"][-1]["steps"] != state["steps"]:
@@ -501,7 +503,13 @@ def train(settings: TrainSettings) -> Path:
     import torch
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from baselines.imitation import FINETUNE_AIDS, IMITATION_AIDS
+
     params = load_hyperparams(settings.algo, settings.env_id, settings.aid, settings.hyperparams)
+    if settings.aid in FINETUNE_AIDS and settings.algo != "ppo":
+        raise UserError(f"--aid {settings.aid} fine-tunes with PPO: use --algo ppo "
+                        f"(--aid {settings.aid.split('+')[0]} clones any algorithm's actor)")
+    _algo_kwargs(params, settings.algo)  # unknown keys: refused before anything is written
     total = int(settings.timesteps if settings.timesteps is not None else params["n_timesteps"])
     if total <= 0:
         raise UserError(f"timesteps must be > 0, got {total}")
@@ -518,12 +526,7 @@ def train(settings: TrainSettings) -> Path:
     write_json(run_dir / "settings.json", {"settings": dataclasses.asdict(settings) | {"timesteps": total},
                                            "hyperparams": params})
     algo_cls = _algo_class(settings.algo)
-    from baselines.imitation import FINETUNE_AIDS, IMITATION_AIDS
-
     if settings.aid in FINETUNE_AIDS:
-        if settings.algo != "ppo":
-            raise UserError(f"--aid {settings.aid} fine-tunes with PPO: use --algo ppo "
-                            f"(--aid {settings.aid.split('+')[0]} clones any algorithm's actor)")
         from baselines.imitation import RegularizedPPO
 
         algo_cls = RegularizedPPO

@@ -1,0 +1,229 @@
+"""Learners that use the optimum: the Minari demonstrations, BC, DAgger, fine-tuning; TQC/CrossQ."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip("stable_baselines3")
+minari = pytest.importorskip("minari", reason="the demos extra (minari) is not installed")
+
+from baselines import demos as demos_mod  # noqa: E402
+from baselines import imitation  # noqa: E402
+from baselines import train as train_mod  # noqa: E402
+from baselines.cli import UserError, main  # noqa: E402
+
+pytestmark = [
+    pytest.mark.filterwarnings("ignore::DeprecationWarning"),
+    pytest.mark.filterwarnings("ignore:.*GPU.*:UserWarning"),
+]
+
+SMALL = {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 2,
+         "policy_kwargs": "dict(net_arch=dict(pi=[16], vf=[16]), log_std_init=-1.0)"}
+SMALL_OFF_POLICY = {"n_envs": 2, "learning_starts": 50, "batch_size": 32, "buffer_size": 2000}
+SMALL_IMITATION = {"demo_terrains": 1, "bc_optimal_epochs": 5, "dagger_iterations": 1,
+                   "dagger_episodes": 1, "dagger_epochs": 2, "critic_epochs": 3}
+
+
+@pytest.fixture(scope="module")
+def dataset_dir(tmp_path_factory) -> Path:
+    """The optimal flight of train terrain 0 (one solve per test session)."""
+    out = tmp_path_factory.mktemp("demos")
+    return demos_mod.write_demos("train", 1, out, progress=False)
+
+
+def _small_file(tmp_path: Path, algo: str, extra: dict) -> Path:
+    table = yaml.safe_load((train_mod.HYPERPARAMS_DIR / f"{algo}.yml").read_text())
+    for key in table:
+        table[key].update(extra)
+    path = tmp_path / f"{algo}-small.yml"
+    path.write_text(yaml.safe_dump(table))
+    return path
+
+
+def _ppo(seed: int = 0):
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    venv = VecNormalize(DummyVecEnv([lambda: gym.make("TerrainFollow-v0")]), gamma=0.99)
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, seed=seed, device="cpu",
+                policy_kwargs={"net_arch": {"pi": [32], "vf": [32]}})
+    return model, venv
+
+
+# ---------------------------------------------------------------- the dataset
+def test_dataset_round_trip(dataset_dir, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(dataset_dir.parent))
+    dataset = minari.load_dataset(dataset_dir.name)
+    assert dataset.total_episodes == 1
+    episode = next(dataset.iterate_episodes())
+    meta = dataset.storage.metadata
+    assert meta["terrain_ids"] == ["train-0000"]
+    assert meta["decision_interval_s"] == pytest.approx(0.1)
+    assert meta["tfenv_env_id"] == "TerrainFollowRandom-v0"
+    assert dataset.spec.env_spec.id == "TerrainFollowRandom-v0"
+    # a re-flight of the same optimum sees the same observations and takes the same actions
+    solution = demos_mod.terrain_solution("train", 0, dataset_dir.parent / "optima-cache")
+    again = demos_mod.fly_optimum("train", 0, solution, {})
+    np.testing.assert_array_equal(episode.observations, again["observations"])
+    np.testing.assert_array_equal(episode.actions, again["actions"])
+    assert episode.terminations[-1] and not episode.terminations[:-1].any()
+    assert -np.sum(episode.rewards) == pytest.approx(meta["optimal_costs"][0], rel=1e-3)
+    arrays = demos_mod.demo_arrays(dataset)
+    assert len(arrays["obs"]) == len(arrays["actions"]) == dataset.total_steps
+    np.testing.assert_array_equal(arrays["next_obs"][:-1], arrays["obs"][1:])
+
+
+def test_dataset_of_another_version_or_interval_is_refused(dataset_dir, tmp_path):
+    with pytest.raises(demos_mod.DemoMismatchError, match=r"0\.1 s.*every 0\.5 s"):
+        demos_mod.load_demos(dataset_dir, decision_interval_s=0.5)
+    copy = tmp_path / dataset_dir.name
+    import shutil
+
+    shutil.copytree(dataset_dir, copy)
+    meta_path = copy / "data" / "metadata.json"
+    meta = json.loads(meta_path.read_text())
+    meta["tfenv_version"] = "0.0.1"
+    meta_path.write_text(json.dumps(meta))
+    import tfenv
+
+    with pytest.raises(demos_mod.DemoMismatchError, match=f"0.0.1.*{tfenv.__version__}"):
+        demos_mod.load_demos(tmp_path)
+    with pytest.raises(FileNotFoundError, match="no tfenv demonstration dataset"):
+        demos_mod.load_demos(tmp_path / "nothing")
+
+
+@pytest.mark.parametrize("interval", [0.25, 0.0, -0.1, float("nan")])
+def test_decision_interval_must_be_whole_physics_steps(interval, tmp_path, capsys):
+    with pytest.raises(ValueError, match=r"whole multiple of the physics step 0\.1 s"):
+        demos_mod.decision_env_kwargs(interval)
+    assert main(["demos", "--n", "1", "--out", str(tmp_path), "--decision-interval",
+                 str(interval)]) == 2
+    assert "decision_interval_s" in capsys.readouterr().err
+
+
+def test_demos_refuses_bad_n_and_an_existing_dataset(dataset_dir, capsys):
+    assert main(["demos", "--n", "0", "--out", str(dataset_dir.parent)]) == 2
+    assert "n must be in [1," in capsys.readouterr().err
+    with pytest.raises(UserError, match="already holds a dataset"):
+        demos_mod.write_demos("train", 1, dataset_dir.parent, progress=False)
+
+
+# ---------------------------------------------------------------- BC, DAgger, the critic
+def test_bc_reduces_the_action_error_on_the_demos(dataset_dir):
+    arrays = demos_mod.demo_arrays(demos_mod.load_demos(dataset_dir))
+    model, venv = _ppo()
+    imitation.set_obs_stats(venv, arrays["obs"])
+    before = imitation.action_error(model, venv, arrays["obs"], arrays["actions"])
+    imitation.fit_actions(model, venv, arrays["obs"], arrays["actions"], epochs=100, seed=0)
+    after = imitation.action_error(model, venv, arrays["obs"], arrays["actions"])
+    assert after < 0.25 * before
+
+
+def test_dagger_aggregates_expert_labels(dataset_dir, monkeypatch):
+    from optimal.policy import OptimalPolicy
+
+    arrays = demos_mod.demo_arrays(demos_mod.load_demos(dataset_dir))
+    solution = demos_mod.terrain_solution("train", 0, dataset_dir.parent / "optima-cache")
+    model, venv = _ppo()
+    imitation.set_obs_stats(venv, arrays["obs"])
+    seen = []
+    flight = imitation._labelled_flight
+    monkeypatch.setattr(imitation, "_labelled_flight",
+                        lambda *a, **k: seen.append(flight(*a, **k)) or seen[-1])
+    log = imitation.dagger(model, venv, arrays, {0: solution}, {"max_deviation_ft": 300.0},
+                           iterations=1, episodes=1, epochs=1, seed=0)
+    states, labels, _ = seen[0]
+    row = log["iterations"][0]
+    assert row["aggregate"] == len(arrays["obs"]) + len(states) == len(arrays["obs"]) + row["env_steps"]
+    # the labels are the expert's actions at the learner's states (a fresh expert, same order)
+    env = demos_mod.make_demo_env("train", 0, {})
+    expert = OptimalPolicy(solution, scenario=env.unwrapped.scenario)
+    np.testing.assert_allclose(labels, [expert.predict(s)[0] for s in states], atol=1e-6)
+    learner_actions = imitation._learner(model, venv).predict(states)[0]
+    assert not np.allclose(learner_actions, labels, atol=1e-3)  # the learner's states, relabelled
+
+
+def test_critic_pretraining_lowers_the_value_loss(dataset_dir):
+    arrays = demos_mod.demo_arrays(demos_mod.load_demos(dataset_dir))
+    model, venv = _ppo()
+    imitation.set_obs_stats(venv, arrays["obs"])
+    log = imitation.pretrain_critic(model, venv, arrays, gamma=0.99, epochs=200, seed=0)
+    assert log["value_loss_after"] < 0.2 * log["value_loss_before"]
+    # the policy is frozen: its mean action did not move
+    model2, _ = _ppo()
+    import torch
+
+    x = torch.as_tensor(imitation._normalized(venv, arrays["obs"][:50]))
+    with torch.no_grad():
+        np.testing.assert_array_equal(model.policy.get_distribution(x).distribution.mean.numpy(),
+                                      model2.policy.get_distribution(x).distribution.mean.numpy())
+
+
+def test_discounted_returns_restart_at_each_episode():
+    returns = imitation.discounted_returns(np.array([1.0, 1.0, 2.0, 2.0]), np.array([0, 0, 1, 1]), 0.5)
+    np.testing.assert_allclose(returns, [1.5, 1.0, 3.0, 2.0])
+
+
+def test_bc_regularizer_decays_to_zero():
+    model, venv = _ppo()
+    model.__class__ = imitation.RegularizedPPO
+    model.set_demonstrations(np.zeros((4, 21)), np.zeros((4, 2)), coef=2.0, fraction=0.5)
+    model._current_progress_remaining = 1.0
+    assert model.bc_coefficient() == pytest.approx(2.0)
+    model._current_progress_remaining = 0.75
+    assert model.bc_coefficient() == pytest.approx(1.0)
+    model._current_progress_remaining = 0.2
+    assert model.bc_coefficient() == 0.0
+    with pytest.raises(ValueError, match=r"bc_reg_fraction must be in \(0, 1\]"):
+        model.set_demonstrations(np.zeros((4, 21)), np.zeros((4, 2)), coef=1.0, fraction=0.0)
+
+
+# ---------------------------------------------------------------- through the CLI
+@pytest.mark.parametrize("aid", ["bc-optimal", "dagger", "bc-optimal+ft", "dagger+ft"])
+def test_imitation_aids_train_through_the_cli(aid, dataset_dir, tmp_path, capsys):
+    path = _small_file(tmp_path, "ppo", {**SMALL, **SMALL_IMITATION, "demos": str(dataset_dir)})
+    assert main(["train", "--algo", "ppo", "--aid", aid, "--timesteps", "256", "--out",
+                 str(tmp_path), "--hyperparams", str(path), "--eval-freq", "0"]) == 0
+    run_dir = tmp_path / f"ppo-{aid}-seed0"
+    log = json.loads((run_dir / "imitation.json").read_text())
+    assert log["action_error_bc"] < log["action_error_initial"]
+    done = json.loads((run_dir / "done.json").read_text())
+    if aid.endswith("+ft"):
+        assert done["steps"] >= 256
+        assert log["critic"]["value_loss_after"] < log["critic"]["value_loss_before"]
+    else:  # imitation only: the env steps are the demonstrations and the DAgger flights
+        assert done["steps"] == log["demo_transitions"] + log.get("dagger", {}).get("dagger_env_steps", 0)
+    assert ("dagger" in log) == aid.startswith("dagger")
+    policy = train_mod.load_run_policy(run_dir)
+    assert policy.predict(np.zeros(21, dtype=np.float32))[0].shape == (2,)
+
+
+def test_fine_tuning_is_ppo_only(tmp_path, capsys):
+    assert main(["train", "--algo", "sac", "--aid", "dagger+ft", "--out", str(tmp_path)]) == 2
+    assert "use --algo ppo" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("algo", ["tqc", "crossq"])
+def test_contrib_algorithms_train_through_the_cli(algo, tmp_path):
+    pytest.importorskip("sb3_contrib", reason="the contrib extra (sb3-contrib) is not installed")
+    net = "dict(net_arch=[16], log_std_init=-1.0)"
+    path = _small_file(tmp_path, algo, {**SMALL_OFF_POLICY, "policy_kwargs": net})
+    assert main(["train", "--algo", algo, "--timesteps", "200", "--out", str(tmp_path),
+                 "--hyperparams", str(path), "--eval-freq", "0", "--checkpoint-freq", "100"]) == 0
+    run_dir = tmp_path / f"{algo}-none-seed0"
+    assert (run_dir / "checkpoint" / "replay_buffer.pkl").exists()
+    policy = train_mod.load_run_policy(run_dir)
+    assert policy.predict(np.zeros(21, dtype=np.float32))[0].shape == (2,)
+
+
+def test_unknown_hyperparameter_keys_are_refused(tmp_path, capsys):
+    path = _small_file(tmp_path, "ppo", {**SMALL, "learning_rat": 1e-3})
+    assert main(["train", "--algo", "ppo", "--timesteps", "64", "--out", str(tmp_path),
+                 "--hyperparams", str(path)]) == 2
+    assert "['learning_rat'] are unknown to ppo" in capsys.readouterr().err
