@@ -566,8 +566,11 @@ def train(settings: TrainSettings) -> Path:
         if settings.aid in IMITATION_AIDS + FINETUNE_AIDS and not resuming:
             from baselines.imitation import imitate
 
+            started = time.perf_counter()
             state["imitation"] = imitate(model, venv, settings.aid, params, settings.seed,
                                          settings.out, progress=settings.progress_bar)
+            state["wall_time_s"] = state["imitation"]["wall_time_s"] = round(
+                time.perf_counter() - started, 2)  # the clock of the run starts with imitation
             write_json(run_dir / "imitation.json", state["imitation"])
             if settings.aid in IMITATION_AIDS:  # no RL: the run is the clone
                 dagger = state["imitation"].get("dagger", {})
