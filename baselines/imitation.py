@@ -46,6 +46,7 @@ IMITATION_KEYS = {
     "bc_reg_coef": 1.0,         # initial weight of the BC regularizer in PPO [-]
     "bc_reg_fraction": 0.5,     # fraction of the run over which it decays to 0 [-]
     "ft_log_std": -2.5,         # log_std of the policy when PPO starts from the clone [-]
+    "init_run": None,           # *+ft: start from this finished bc-optimal/dagger run instead
 }
 
 _ACTION_LIMIT = 0.97  # targets inside the tanh range of SAC-like actors
@@ -356,15 +357,84 @@ def imitate(model, venv, aid: str, params: dict, seed: int, out, progress: bool 
     """Run an imitation aid on a fresh model in place; return its log (for the run's state).
 
     ``bc-optimal``/``dagger``: BC on the demonstrations (then DAgger); ``*+ft``: the same, then
-    the critic pre-trained and the BC regularizer of :class:`RegularizedPPO` attached.
+    the critic pre-trained and the BC regularizer of :class:`RegularizedPPO` attached; with
+    ``init_run`` the clone is that finished run's policy (same network) instead of a new one.
     """
-    from baselines.demos import decision_env_kwargs, demo_arrays, terrain_solution
+    from baselines.demos import demo_arrays
 
     imitation = _imitation_params(params)
     dataset = demonstrations(params, out, progress)
     demos = demo_arrays(dataset)
     finetune = aid in FINETUNE_AIDS
-    set_obs_stats(venv, demos["obs"], count=1e9 if finetune else None)
+    if finetune and imitation["init_run"]:
+        log = _load_clone(model, venv, imitation["init_run"], aid)
+    else:
+        log = _clone(model, venv, aid, params, demos, imitation, seed, out, progress)
+    if finetune:
+        if hasattr(venv, "obs_rms"):
+            venv.obs_rms.count = 1e9  # frozen at the demonstrations' statistics
+        import torch
+
+        with torch.no_grad():
+            model.policy.log_std.fill_(float(imitation["ft_log_std"]))
+        log["critic"] = pretrain_critic(model, venv, demos, float(model.gamma),
+                                        imitation["critic_epochs"], seed)
+        model.set_demonstrations(_normalized(venv, demos["obs"]), demos["actions"],
+                                 float(imitation["bc_reg_coef"]), float(imitation["bc_reg_fraction"]))
+    return log
+
+
+def check_init_run(params: dict, aid: str) -> dict | None:
+    """The imitation log of the ``init_run`` of a fine-tuning aid (None: no init_run).
+
+    Raises
+    ------
+    UserError
+        It is not a finished ppo run of the aid's imitation (``bc-optimal`` or ``dagger``).
+    """
+    import json
+
+    from baselines.cli import UserError
+
+    if aid not in FINETUNE_AIDS or not params.get("init_run"):
+        return None
+    run_dir = Path(params["init_run"])
+    try:
+        meta = json.loads((run_dir / "settings.json").read_text())
+        log = json.loads((run_dir / "imitation.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise UserError(f"init_run {run_dir} is not a finished imitation run ({exc})") from None
+    wanted = aid.split("+")[0]
+    if meta["settings"]["aid"] != wanted or meta["settings"]["algo"] != "ppo" or \
+            not (run_dir / "done.json").exists():
+        raise UserError(f"init_run {run_dir} must be a finished ppo --aid {wanted} run, got "
+                        f"{meta['settings']['algo']} --aid {meta['settings']['aid']}")
+    return log
+
+
+def _load_clone(model, venv, run_dir, aid: str) -> dict:
+    """Copy the policy and observation statistics of a finished imitation run into ``model``."""
+    from baselines.cli import UserError
+    from baselines.train import _load_model
+
+    log = check_init_run({"init_run": run_dir}, aid)
+    run_dir = Path(run_dir)
+    clone, vecnorm = _load_model("ppo", run_dir / "model.zip", run_dir / "vecnormalize.pkl")
+    try:
+        model.policy.load_state_dict(clone.policy.state_dict())
+    except RuntimeError as exc:
+        raise UserError(f"init_run {run_dir} has another network than this run's policy_kwargs: "
+                        f"{str(exc).splitlines()[0]}") from None
+    if vecnorm is not None and hasattr(venv, "obs_rms"):
+        venv.obs_rms = vecnorm.obs_rms
+    return {**log, "init_run": str(run_dir)}
+
+
+def _clone(model, venv, aid, params, demos, imitation, seed, out, progress) -> dict:
+    """BC on the demonstrations, then (aid dagger*) the DAgger iterations."""
+    from baselines.demos import decision_env_kwargs, terrain_solution
+
+    set_obs_stats(venv, demos["obs"])
     log = {"demo_transitions": int(len(demos["obs"])),
            "action_error_initial": action_error(model, venv, demos["obs"], demos["actions"])}
     log["bc_loss"] = fit_actions(model, venv, demos["obs"], demos["actions"],
@@ -379,13 +449,4 @@ def imitate(model, venv, aid: str, params: dict, seed: int, out, progress: bool 
         log["dagger"] = dagger(model, venv, demos, solutions, env_kwargs,
                                imitation["dagger_iterations"], imitation["dagger_episodes"],
                                imitation["dagger_epochs"], seed, progress=progress)
-    if finetune:
-        import torch
-
-        with torch.no_grad():
-            model.policy.log_std.fill_(float(imitation["ft_log_std"]))
-        log["critic"] = pretrain_critic(model, venv, demos, float(model.gamma),
-                                        imitation["critic_epochs"], seed)
-        model.set_demonstrations(_normalized(venv, demos["obs"]), demos["actions"],
-                                 float(imitation["bc_reg_coef"]), float(imitation["bc_reg_fraction"]))
     return log

@@ -510,6 +510,9 @@ def train(settings: TrainSettings) -> Path:
         raise UserError(f"--aid {settings.aid} fine-tunes with PPO: use --algo ppo "
                         f"(--aid {settings.aid.split('+')[0]} clones any algorithm's actor)")
     _algo_kwargs(params, settings.algo)  # unknown keys: refused before anything is written
+    from baselines.imitation import check_init_run
+
+    check_init_run(params, settings.aid)
     total = int(settings.timesteps if settings.timesteps is not None else params["n_timesteps"])
     if total <= 0:
         raise UserError(f"timesteps must be > 0, got {total}")

@@ -204,6 +204,24 @@ def test_imitation_aids_train_through_the_cli(aid, dataset_dir, tmp_path, capsys
     assert policy.predict(np.zeros(21, dtype=np.float32))[0].shape == (2,)
 
 
+def test_fine_tuning_starts_from_a_finished_clone_run(dataset_dir, tmp_path, capsys):
+    path = _small_file(tmp_path, "ppo", {**SMALL, **SMALL_IMITATION, "demos": str(dataset_dir)})
+    base = ["train", "--algo", "ppo", "--timesteps", "128", "--out", str(tmp_path),
+            "--hyperparams", str(path), "--eval-freq", "0"]
+    assert main([*base, "--aid", "bc-optimal"]) == 0
+    clone = tmp_path / "ppo-bc-optimal-seed0"
+    init = _small_file(tmp_path, "ppo", {**SMALL, **SMALL_IMITATION, "demos": str(dataset_dir),
+                                         "init_run": str(clone)})
+    assert main([*base, "--aid", "bc-optimal+ft", "--hyperparams", str(init)]) == 0
+    log = json.loads((tmp_path / "ppo-bc-optimal+ft-seed0" / "imitation.json").read_text())
+    assert log["init_run"] == str(clone)
+    assert log["action_error_bc"] == json.loads((clone / "imitation.json").read_text())["action_error_bc"]
+    # a run of another aid is not a clone to start from
+    assert main([*base, "--aid", "dagger+ft", "--hyperparams", str(init)]) == 2
+    assert "must be a finished ppo --aid dagger run" in capsys.readouterr().err
+    assert not (tmp_path / "ppo-dagger+ft-seed0").exists()  # refused before anything is written
+
+
 def test_fine_tuning_is_ppo_only(tmp_path, capsys):
     assert main(["train", "--algo", "sac", "--aid", "dagger+ft", "--out", str(tmp_path)]) == 2
     assert "use --algo ppo" in capsys.readouterr().err
