@@ -91,9 +91,25 @@ def make_demo_env(split: str, index: int, env_kwargs: dict):
 def terrain_solution(split: str, index: int, cache_dir=None):
     """The optimum of terrain ``index`` of ``split`` (paper-1 start, env phi and ell), cached.
 
-    Solved by :func:`baselines.evaluate.optimal_solution` (content-hashed cache in
-    ``cache_dir``); ``optimal.optima.solve_split`` replaces it when that lands.
+    Solved by ``optimal.optima.solve_terrain`` where that module exists (the ``optima`` branch:
+    the env's terminal set, cached under ``cache_dir``), else by
+    :func:`baselines.evaluate.optimal_solution` (content-hashed cache in ``cache_dir``).
+
+    Raises
+    ------
+    UserError
+        The optimizer failed on that terrain.
     """
+    try:
+        from optimal import optima
+    except ImportError:
+        optima = None
+    if optima is not None:
+        result, _ = optima.solve_terrain(f"{split}-{index:04d}", cache_dir)
+        if not getattr(result, "success", True):
+            raise UserError(f"the optimizer failed on {split}-{index:04d}: "
+                            f"{getattr(result, 'message', 'no message')}")
+        return result
     from baselines.evaluate import optimal_solution
 
     env = make_demo_env(split, index, {})
@@ -138,7 +154,7 @@ def _solve_and_fly(job):
     split, index, cache_dir, env_kwargs = job
     solution = terrain_solution(split, index, cache_dir)
     episode = fly_optimum(split, index, solution, env_kwargs)
-    episode["optimal_cost"] = float(getattr(solution, "priced_cost", solution.cost))
+    episode["optimal_cost"] = float(getattr(solution, "priced_cost", solution.cost))  # J* as priced
     return episode
 
 
