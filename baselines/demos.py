@@ -189,9 +189,15 @@ def write_demos(split: str, n: int, out, decision_interval_s=None, jobs: int = 1
     import minari
     from minari.data_collector import EpisodeBuffer
 
+    from baselines.train import VALIDATION_TERRAINS
+
     size = tfenv.TerrainGenerator().split_size(split)
+    if split == "train":  # the end of the train split is held out of training (validation)
+        size -= VALIDATION_TERRAINS
     if not (isinstance(n, (int, np.integer)) and 1 <= n <= size):
-        raise ValueError(f"n must be in [1, {size}] (the {split} split's terrains), got {n!r}")
+        raise ValueError(f"n must be in [1, {size}] (the {split} split's terrains"
+                         f"{', without the held-out validation end' if split == 'train' else ''}), "
+                         f"got {n!r}")
     if not (isinstance(jobs, (int, np.integer)) and jobs >= 1):
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     env_kwargs = decision_env_kwargs(decision_interval_s)
