@@ -189,7 +189,7 @@ def test_bc_regularizer_decays_to_zero():
 def test_imitation_aids_train_through_the_cli(aid, dataset_dir, tmp_path, capsys):
     path = _small_file(tmp_path, "ppo", {**SMALL, **SMALL_IMITATION, "demos": str(dataset_dir)})
     assert main(["train", "--algo", "ppo", "--aid", aid, "--timesteps", "256", "--out",
-                 str(tmp_path), "--hyperparams", str(path), "--eval-freq", "0"]) == 0
+                 str(tmp_path), "--hyperparams", str(path), "--eval-freq", "0", "--eval-terrains", "0"]) == 0
     run_dir = tmp_path / f"ppo-{aid}-seed0"
     log = json.loads((run_dir / "imitation.json").read_text())
     assert log["action_error_bc"] < log["action_error_initial"]
@@ -207,7 +207,7 @@ def test_imitation_aids_train_through_the_cli(aid, dataset_dir, tmp_path, capsys
 def test_fine_tuning_starts_from_a_finished_clone_run(dataset_dir, tmp_path, capsys):
     path = _small_file(tmp_path, "ppo", {**SMALL, **SMALL_IMITATION, "demos": str(dataset_dir)})
     base = ["train", "--algo", "ppo", "--timesteps", "128", "--out", str(tmp_path),
-            "--hyperparams", str(path), "--eval-freq", "0"]
+            "--hyperparams", str(path), "--eval-freq", "0", "--eval-terrains", "0"]
     assert main([*base, "--aid", "bc-optimal"]) == 0
     clone = tmp_path / "ppo-bc-optimal-seed0"
     init = _small_file(tmp_path, "ppo", {**SMALL, **SMALL_IMITATION, "demos": str(dataset_dir),
@@ -233,7 +233,8 @@ def test_contrib_algorithms_train_through_the_cli(algo, tmp_path):
     net = "dict(net_arch=[16], log_std_init=-1.0)"
     path = _small_file(tmp_path, algo, {**SMALL_OFF_POLICY, "policy_kwargs": net})
     assert main(["train", "--algo", algo, "--timesteps", "200", "--out", str(tmp_path),
-                 "--hyperparams", str(path), "--eval-freq", "0", "--checkpoint-freq", "100"]) == 0
+                 "--hyperparams", str(path), "--eval-freq", "0", "--eval-terrains", "0",
+                 "--checkpoint-freq", "100"]) == 0
     run_dir = tmp_path / f"{algo}-none-seed0"
     assert (run_dir / "checkpoint" / "replay_buffer.pkl").exists()
     policy = train_mod.load_run_policy(run_dir)
@@ -244,4 +245,6 @@ def test_unknown_hyperparameter_keys_are_refused(tmp_path, capsys):
     path = _small_file(tmp_path, "ppo", {**SMALL, "learning_rat": 1e-3})
     assert main(["train", "--algo", "ppo", "--timesteps", "64", "--out", str(tmp_path),
                  "--hyperparams", str(path)]) == 2
-    assert "['learning_rat'] are unknown to ppo" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "['learning_rat'] are not ppo's" in err
+    assert "dagger_iterations" in err  # the imitation keys are known
