@@ -54,4 +54,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # `python -m baselines.cli`: run the importable module's main, so that the UserError the
+    # sub-commands raise (baselines.cli.UserError) is the class caught there, not __main__'s.
+    from baselines.cli import main as _main
+
+    sys.exit(_main())

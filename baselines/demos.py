@@ -3,8 +3,8 @@
 Each episode is the exact optimum of one terrain of a split (``optimal.solve`` of the paper-1
 start on ``tfenv.TerrainGenerator().sample(split, i)``, with the env's phi 0.5 and ell 30 ft),
 flown by :class:`optimal.policy.OptimalPolicy` in ``TerrainFollow-v0`` at the agent's decision
-interval: the observations the agent sees, the actions the optimum takes, the env's rewards and
-its terminal/truncation flags. A dataset is a directory that ``minari.load_dataset`` opens::
+interval (:func:`expert`): the observations the agent sees, the actions the optimum takes, the
+env's rewards and its terminal/truncation flags. A dataset is a directory that ``minari.load_dataset`` opens::
 
     OUT/tfenv-optimal-<split>-v0/data/{main_data.hdf5, metadata.json}
     OUT/optima-cache/                        the solved optima, reused by later calls
@@ -35,7 +35,7 @@ import numpy as np
 import tfenv
 from baselines.cli import UserError
 
-__all__ = ["write_demos", "load_demos", "demo_arrays", "fly_optimum", "DemoMismatchError",
+__all__ = ["write_demos", "load_demos", "demo_arrays", "fly_optimum", "expert", "DemoMismatchError",
            "dataset_id", "decision_env_kwargs", "PHYSICS_DT_S", "terrain_solution"]
 
 #: The env's physics step [s] (TerrainFollowEnv's default ``dt``): decision intervals are
@@ -76,6 +76,19 @@ def decision_env_kwargs(decision_interval_s) -> dict:
 
 def _interval(env_kwargs: dict) -> float:
     return float(env_kwargs.get("decision_interval_s", PHYSICS_DT_S))
+
+
+def expert(solution, env, interval_s: float):
+    """:class:`optimal.policy.OptimalPolicy` of ``solution`` for an agent deciding every ``interval_s``.
+
+    Its altitude loop's bandwidth is lowered for long holds, omega = min(3, 0.6 / interval)
+    rad/s: with the default 3 rad/s the held controls overshoot from 0.3 s on (train-0000
+    stalls at 0.5 s and 1.0 s; 1.5 rad/s arrives at 0.5 s, 0.6 rad/s at 1.0 s).
+    """
+    from optimal.policy import OptimalPolicy
+
+    return OptimalPolicy(solution, scenario=env.unwrapped.scenario, dt_s=interval_s,
+                         bandwidth_rad_s=min(3.0, 0.6 / interval_s))
 
 
 def make_demo_env(split: str, index: int, env_kwargs: dict):
@@ -121,10 +134,8 @@ def terrain_solution(split: str, index: int, cache_dir=None):
 
 def fly_optimum(split: str, index: int, solution, env_kwargs: dict) -> dict:
     """One optimal flight as a Minari episode buffer (a dict of its fields)."""
-    from optimal.policy import OptimalPolicy
-
     env = make_demo_env(split, index, env_kwargs)
-    policy = OptimalPolicy(solution, scenario=env.unwrapped.scenario, dt_s=_interval(env_kwargs))
+    policy = expert(solution, env, _interval(env_kwargs))
     obs, info = env.reset(seed=index)
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
     infos = {key: [info[key]] for key in _INFO_KEYS}

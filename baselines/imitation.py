@@ -170,8 +170,7 @@ def dagger(model, venv, demos: dict, solutions: dict, env_kwargs: dict, iteratio
     """
     from tqdm.auto import tqdm
 
-    from baselines.demos import _interval, make_demo_env
-    from optimal.policy import OptimalPolicy
+    from baselines.demos import _interval, expert, make_demo_env
 
     rng = np.random.default_rng(seed)
     obs, labels = [demos["obs"]], [demos["actions"]]
@@ -184,9 +183,8 @@ def dagger(model, venv, demos: dict, solutions: dict, env_kwargs: dict, iteratio
         for k in range(episodes):
             index = terrains[(k + (it - 1) * episodes) % len(terrains)]
             env = make_demo_env(split, index, env_kwargs)
-            expert = OptimalPolicy(solutions[index], scenario=env.unwrapped.scenario,
-                                   dt_s=_interval(env_kwargs))
-            states, acts, event = _labelled_flight(learner, expert, env, beta, rng, seed + k)
+            teacher = expert(solutions[index], env, _interval(env_kwargs))
+            states, acts, event = _labelled_flight(learner, teacher, env, beta, rng, seed + k)
             env.close()
             new_obs.append(states)
             new_labels.append(acts)

@@ -98,6 +98,19 @@ def test_dataset_of_another_version_or_interval_is_refused(dataset_dir, tmp_path
         demos_mod.load_demos(tmp_path / "nothing")
 
 
+def test_demos_at_a_longer_decision_interval(dataset_dir, tmp_path):
+    path = demos_mod.write_demos("train", 1, tmp_path, decision_interval_s=0.5,
+                                 cache_dir=dataset_dir.parent / "optima-cache", progress=False)
+    coarse = demos_mod.load_demos(path, decision_interval_s=0.5)
+    fine = demos_mod.load_demos(dataset_dir)
+    assert coarse.recover_environment().unwrapped.decision_interval_s == pytest.approx(0.5)
+    assert coarse.storage.metadata["tfenv_env_kwargs"]["decision_interval_s"] == pytest.approx(0.5)
+    # five physics steps per decision: a fifth of the decisions, the same flight (J within 3 %)
+    assert coarse.total_steps == pytest.approx(fine.total_steps / 5, abs=2)
+    coarse_j = -next(coarse.iterate_episodes()).rewards.sum()
+    assert coarse_j == pytest.approx(-next(fine.iterate_episodes()).rewards.sum(), rel=0.03)
+
+
 @pytest.mark.parametrize("interval", [0.25, 0.0, -0.1, float("nan")])
 def test_decision_interval_must_be_whole_physics_steps(interval, tmp_path, capsys):
     with pytest.raises(ValueError, match=r"whole multiple of the physics step 0\.1 s"):
