@@ -39,9 +39,9 @@ IMITATION_KEYS = {
     "demos": None,              # a dataset of tfbench demos; None: made under <out>/demos-*
     "demo_terrains": 16,        # train terrains of that dataset [-]
     "bc_optimal_epochs": 50,    # epochs of BC on the demonstrations [-]
-    "dagger_iterations": 4,     # DAgger iterations after the BC on the demonstrations [-]
+    "dagger_iterations": 6,     # DAgger iterations after the BC on the demonstrations [-]
     "dagger_episodes": 8,       # learner episodes per iteration [-]
-    "dagger_epochs": 20,        # epochs of refitting per iteration, on the aggregate [-]
+    "dagger_epochs": 30,        # epochs of refitting per iteration, on the aggregate [-]
     "critic_epochs": 30,        # epochs of value regression before PPO (fine-tuning) [-]
     "bc_reg_coef": 1.0,         # initial weight of the BC regularizer in PPO [-]
     "bc_reg_fraction": 0.5,     # fraction of the run over which it decays to 0 [-]

@@ -63,18 +63,33 @@ TerrainFollowRandom-v0/shaping:
         gamma: 0.99
         phi: 0.5
 
-# Learning from the optimum (baselines.imitation): PPO fine-tuning of the clone of the optimal
-# flights (bc-optimal+ft) or of the DAgger policy (dagger+ft). Against the unlearning of
-# ppo+bc (0.74 after cloning, 0.25 after PPO): the critic is pre-trained on the expert's
-# returns-to-go first, the policy starts at log_std ft_log_std, the learning rate is low, the
-# observation statistics stay those of the demonstrations, and a BC term toward the
-# demonstrations decays from bc_reg_coef to 0 over the first bc_reg_fraction of the run.
-TerrainFollowRandom-v0/bc-optimal+ft: &ppo_finetune
+# Learning from the optimum (baselines.imitation). bc-optimal: BC on the optimal flights of
+# demo_terrains train terrains; dagger: then dagger_iterations rounds of DAgger with each
+# terrain's optimum as the expert. 256x256 networks, 6 iterations and 30 epochs per refit
+# took DAgger from 0.74 (64x64, 4 iterations, 20 epochs) to 0.92 mean J*/(J + penalty) on
+# test-0000..0009 (one seed; docs/learning_from_the_optimum.md).
+TerrainFollowRandom-v0/bc-optimal: &ppo_imitation
   <<: *ppo_defaults
-  n_timesteps: !!float 1e6
-  learning_rate: !!float 1e-4
   demo_terrains: 16
   bc_optimal_epochs: 50
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-1.0)"
+
+TerrainFollowRandom-v0/dagger:
+  <<: *ppo_imitation
+  dagger_iterations: 6
+  dagger_episodes: 8
+  dagger_epochs: 30
+
+# PPO fine-tuning of the clone (bc-optimal+ft) or of the DAgger policy (dagger+ft). Against
+# the unlearning of ppo+bc (0.74 after cloning, 0.25 after PPO): the critic is pre-trained on
+# the expert's returns-to-go first, the policy starts at log_std ft_log_std, the learning rate
+# is low, the observation statistics stay those of the demonstrations, and a BC term toward
+# the demonstrations decays from bc_reg_coef to 0 over the first bc_reg_fraction of the run.
+# init_run: <a finished bc-optimal/dagger run> starts from that clone instead of cloning again.
+TerrainFollowRandom-v0/bc-optimal+ft: &ppo_finetune
+  <<: *ppo_imitation
+  n_timesteps: !!float 1e6
+  learning_rate: !!float 1e-4
   critic_epochs: 30
   ft_log_std: -2.5
   bc_reg_coef: 1.0
@@ -82,9 +97,9 @@ TerrainFollowRandom-v0/bc-optimal+ft: &ppo_finetune
 
 TerrainFollowRandom-v0/dagger+ft:
   <<: *ppo_finetune
-  dagger_iterations: 4
+  dagger_iterations: 6
   dagger_episodes: 8
-  dagger_epochs: 20
+  dagger_epochs: 30
 
 # The paper terrain's id takes the same settings (its aid variants: the keys above).
 TerrainFollow-v0: *ppo_defaults
