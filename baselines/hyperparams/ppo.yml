@@ -81,8 +81,13 @@ TerrainFollowRandom-v0/shaping:
 # terrain's optimum as the expert. 256x256 networks, 6 iterations and 30 epochs per refit
 # took DAgger from 0.74 (64x64, 4 iterations, 20 epochs) to 0.92 mean J*/(J + penalty) on
 # test-0000..0009 (one seed; docs/learning_from_the_optimum.md).
+# Measured at 0.1 s decisions and gamma 0.99 (the PPO defaults before the 0.5 s / 0.999
+# tuning); the tuned interval is untried with these aids.
 TerrainFollowRandom-v0/bc-optimal: &ppo_imitation
   <<: *ppo_defaults
+  env_kwargs: *per_step
+  gamma: 0.99
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
   demo_terrains: 16
   bc_optimal_epochs: 50
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-1.0)"
