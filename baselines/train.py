@@ -23,6 +23,7 @@ A run directory holds everything a run is, in the layout SB3 and rl-zoo3 users e
 ``monitor/``, ``tb/``       SB3 Monitor files and TensorBoard logs
 ``done.json``               written at the end: steps, wall time
 ``.lock``                   while a process trains it (:mod:`baselines.lock`)
+``imitation.json``          the imitation aids' log (BC and DAgger errors, critic losses)
 ==========================  ===========================================================
 
 ``--resume`` continues from ``checkpoint/`` with the step counter, the normalization
@@ -60,7 +61,9 @@ from baselines.io import atomic_path, write_json, write_text
 __all__ = ["TrainSettings", "train", "load_hyperparams", "load_run_policy", "run_env_kwargs",
            "validation_cases", "test_cases", "ALGOS", "ENV_IDS", "DEFAULT_ENV_ID"]
 
-ALGOS = ("ppo", "sac")
+ALGOS = ("ppo", "sac", "tqc", "crossq")
+#: Algorithms of sb3-contrib (the ``contrib`` extra).
+CONTRIB_ALGOS = ("tqc", "crossq")
 ENV_IDS = ("TerrainFollow-v0", "TerrainFollowRandom-v0")
 #: The training environment of every learned baseline: random terrain of the train split.
 DEFAULT_ENV_ID = "TerrainFollowRandom-v0"
@@ -78,7 +81,7 @@ class TrainSettings:
     """Settings of one training run (the hyperparameters live in the YAML file)."""
 
     algo: str = "ppo"
-    """``ppo`` or ``sac``."""
+    """``ppo``, ``sac``, ``tqc`` or ``crossq`` (the last two: sb3-contrib)."""
     env_id: str = DEFAULT_ENV_ID
     """Gymnasium id of the training environment (random terrain of the train split)."""
     aid: str = "none"
@@ -248,7 +251,10 @@ NON_ALGO_KEYS = {"n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "
 
 def _algo_kwargs(params: dict, algo: str | None = None) -> dict:
     """The keyword arguments of the algorithm; with ``algo``, unknown keys are refused."""
-    kwargs = {k: v for k, v in params.items() if k not in NON_ALGO_KEYS}
+    from baselines.imitation import IMITATION_KEYS
+
+    skip = NON_ALGO_KEYS | set(IMITATION_KEYS)
+    kwargs = {k: v for k, v in params.items() if k not in skip}
     if "policy_kwargs" in kwargs:
         kwargs["policy_kwargs"] = _eval_kwargs(kwargs["policy_kwargs"])
     if algo is not None:
@@ -259,7 +265,7 @@ def _algo_kwargs(params: dict, algo: str | None = None) -> dict:
         if unknown:
             raise UserError(f"hyperparameter key(s) {unknown} are not {algo}'s; its keys: "
                             f"{', '.join(sorted(known - {'self', 'env', 'policy'}))}, and "
-                            f"{', '.join(sorted(NON_ALGO_KEYS))}")
+                            f"{', '.join(sorted(skip))}")
     return kwargs
 
 
@@ -421,6 +427,14 @@ def make_train_env(env_id: str, params: dict, seed: int, monitor_dir=None, vec_e
 def _algo_class(algo: str):
     from stable_baselines3 import PPO, SAC
 
+    if algo in CONTRIB_ALGOS:
+        try:
+            from sb3_contrib import TQC, CrossQ
+        except ImportError:
+            raise UserError(f"--algo {algo} needs sb3-contrib: pip install -e '.[contrib]'") from None
+        return {"tqc": TQC, "crossq": CrossQ}[algo]
+    if algo not in ("ppo", "sac"):
+        raise UserError(f"unknown algo {algo!r}; choose one of {', '.join(ALGOS)}")
     return {"ppo": PPO, "sac": SAC}[algo]
 
 
@@ -734,7 +748,7 @@ def _make_callback(settings: TrainSettings, state: dict, params: dict, total: in
                    "episodes": self.episodes()}
             row.update(evaluate_cases(policy, self.cases, self.optima, self.env_kwargs))
             state["curve"].append(row)
-            if self.logger is not None:
+            if getattr(self.model, "_logger", None) is not None:
                 for case in tfenv.PAPER_CASES:
                     self.logger.record(f"eval/{case}_cost", row[f"{case}_cost"])
                     self.logger.record(f"eval/{case}_arrived", float(row[f"{case}_event"] == "arrived"))
@@ -910,6 +924,8 @@ def _learn_and_save(model, settings, state, params, total, resuming, on_eval=Non
     if remaining > 0:
         model.learn(remaining, callback=callback, reset_num_timesteps=not resuming,
                     progress_bar=settings.progress_bar, tb_log_name="run")
+    else:  # no RL steps (the imitation-only aids): the callback evaluates the model as it is
+        callback.model, callback.num_timesteps = model, int(model.num_timesteps)
     state["steps"] = int(model.num_timesteps)
     state["wall_time_s"] = round(callback.wall(), 2)
     if not state["curve"] or state["curve"][-1]["steps"] != state["steps"]:
@@ -959,6 +975,12 @@ def train(settings: TrainSettings, params: dict | None = None, on_eval=None) -> 
                         f"{settings.eval_split!r}")
     if params is None:
         params = load_hyperparams(settings.algo, settings.env_id, settings.aid, settings.hyperparams)
+    from baselines.imitation import FINETUNE_AIDS, check_init_run
+
+    if settings.aid in FINETUNE_AIDS and settings.algo != "ppo":
+        raise UserError(f"--aid {settings.aid} fine-tunes with PPO: use --algo ppo "
+                        f"(--aid {settings.aid.split('+')[0]} clones any algorithm's actor)")
+    check_init_run(params, settings.aid)
     total = int(settings.timesteps if settings.timesteps is not None else params["n_timesteps"])
     if total <= 0:
         raise UserError(f"timesteps must be > 0, got {total}")
@@ -986,11 +1008,24 @@ def _resume_model(settings: TrainSettings, params: dict, state: dict):
                 "ones; pass --fresh-normalization to do so anyway")
         if saved is not None:
             (_FrozenNorm.apply_to if isinstance(saved, _FrozenNorm) else _copy_norm)(saved, venv)
-    model = _algo_class(settings.algo).load(ckpt / "model.zip", env=venv, device="cpu",
-                                            tensorboard_log=str(run_dir / "tb"))
+    model = _run_algo_class(settings).load(ckpt / "model.zip", env=venv, device="cpu",
+                                           tensorboard_log=str(run_dir / "tb"))
+    from baselines.imitation import FINETUNE_AIDS
+
+    if settings.aid in FINETUNE_AIDS:
+        _reattach_demonstrations(model, venv, params, settings)
     if (ckpt / "replay_buffer.pkl").exists():
         model.load_replay_buffer(ckpt / "replay_buffer.pkl")
     return model, venv
+
+
+def _run_algo_class(settings: TrainSettings):
+    """The SB3 class of a run: the algorithm's, or PPO with the BC regularizer for fine-tuning."""
+    from baselines.imitation import FINETUNE_AIDS, RegularizedPPO
+
+    if settings.aid in FINETUNE_AIDS:
+        return RegularizedPPO
+    return _algo_class(settings.algo)
 
 
 def _copy_norm(saved, vecnorm) -> None:
@@ -1001,6 +1036,8 @@ def _copy_norm(saved, vecnorm) -> None:
 
 def _train_locked(settings: TrainSettings, params: dict, total: int, on_eval=None) -> Path:
     import torch
+
+    from baselines.imitation import FINETUNE_AIDS, IMITATION_AIDS
 
     run_dir = settings.run_dir
     ckpt = run_dir / "checkpoint"
@@ -1020,7 +1057,7 @@ def _train_locked(settings: TrainSettings, params: dict, total: int, on_eval=Non
         venv = make_train_env(settings.env_id, params, seed=settings.seed,
                               monitor_dir=run_dir / "monitor" / "from0", vec_env=settings.vec_env)
         try:
-            model = _algo_class(settings.algo)(
+            model = _run_algo_class(settings)(
                 params.get("policy", "MlpPolicy"), venv, seed=settings.seed, device="cpu",
                 tensorboard_log=str(run_dir / "tb"), verbose=0, **_algo_kwargs(params))
         except (TypeError, ValueError, AssertionError) as exc:  # a hyperparameter SB3 refuses
@@ -1041,10 +1078,34 @@ def _train_locked(settings: TrainSettings, params: dict, total: int, on_eval=Non
         write_json(run_dir / "settings.json",
                    {"settings": dataclasses.asdict(settings) | {"timesteps": total},
                     "hyperparams": params})
+        if settings.aid in IMITATION_AIDS + FINETUNE_AIDS and not resuming:
+            from baselines.imitation import imitate
+
+            started = time.perf_counter()
+            state["imitation"] = imitate(model, venv, settings.aid, params, settings.seed,
+                                         settings.out, progress=settings.progress_bar)
+            state["wall_time_s"] = state["imitation"]["wall_time_s"] = round(
+                time.perf_counter() - started, 2)  # the clock of the run starts with imitation
+            write_json(run_dir / "imitation.json", state["imitation"])
+            if settings.aid in IMITATION_AIDS:  # no RL: the run is the clone
+                dagger = state["imitation"].get("dagger", {})
+                model.num_timesteps = total = state["steps"] = (
+                    state["imitation"]["demo_transitions"] + dagger.get("dagger_env_steps", 0))
         _learn_and_save(model, settings, state, params, total, resuming, on_eval)
     finally:
         venv.close()
     return run_dir
+
+
+def _reattach_demonstrations(model, venv, params, settings) -> None:
+    """A resumed fine-tuning run gets its BC regularizer's demonstrations back."""
+    from baselines.demos import demo_arrays
+    from baselines.imitation import IMITATION_KEYS, _normalized, demonstrations
+
+    demos = demo_arrays(demonstrations(params, settings.out))
+    model.set_demonstrations(_normalized(venv, demos["obs"]), demos["actions"],
+                             float(params.get("bc_reg_coef", IMITATION_KEYS["bc_reg_coef"])),
+                             float(params.get("bc_reg_fraction", IMITATION_KEYS["bc_reg_fraction"])))
 
 
 # ---------------------------------------------------------------- CLI
@@ -1052,10 +1113,10 @@ def add_parser(subparsers):
     from baselines.aids import AIDS
 
     parser = subparsers.add_parser(
-        "train", help="train a PPO or SAC policy",
+        "train", help="train a PPO, SAC, TQC or CrossQ policy",
         description="Train a stable-baselines3 policy with the zoo-format hyperparameters of "
                     "baselines/hyperparams/<algo>.yml; resumable from atomic checkpoints.")
-    parser.add_argument("--algo", required=True, help="ppo or sac")
+    parser.add_argument("--algo", required=True, help=", ".join(ALGOS))
     parser.add_argument("--env", dest="env_id", default=DEFAULT_ENV_ID,
                         help="environment id (default: random terrain of the train split)")
     parser.add_argument("--aid", default="none", help=f"learning aid: {', '.join(AIDS)}")
