@@ -48,20 +48,20 @@ BUDGETS = {
                                         ("ppo", "residual", 2048), ("sac", "residual", 1000),
                                         ("ppo", "curriculum", 2048), ("ppo", "shaping", 2048)),
                     eval_freq=4096, checkpoint_freq=4096, eval_terrains=1),
-    # The README's main command: at most 15 minutes on 2 cores (--jobs 2), evaluation included.
-    # Sized from measured throughput on one core (docs/baselines.md): PPO ~10k steps/s on the
-    # batched env (2M in 156 s), SAC ~1.3k steps/s, ppo+residual ~9k steps/s (508k in 57 s):
-    # ~8 min of training on two cores, the rest for the optima and the evaluation.
-    "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 3_000_000), ("sac", "none", 150_000),
-                                        ("ppo", "residual", 500_000)),
-                    eval_freq=250_000, checkpoint_freq=500_000),
-    # The benchmark of the README's table: 79 min measured on 2 cores (with --jobs 2).
+    # The README's main command: at most 15 minutes on 2 cores (--jobs 2), evaluation included
+    # (20 test terrains, the paper cases, 20 train terrains). 2 seeds: a first look, not a result.
+    "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 1_000_000), ("sac", "none", 30_000),
+                                        ("ppo", "residual", 300_000), ("ppo", "dagger", 100_000)),
+                    eval_freq=250_000, checkpoint_freq=250_000),
+    # The benchmark of the README's leaderboard: 5 seeds, every algorithm, the best aids, on
+    # the 100 shipped test terrains. Sized to about 45 minutes on 2 cores (--jobs 2). An
+    # imitation aid's steps are those of its demonstrations and DAgger flights, whatever is set.
     "full": Budget(seeds=(0, 1, 2, 3, 4),
-                   runs=(("ppo", "none", 6_000_000), ("sac", "none", 500_000),
-                         ("ppo", "residual", 1_000_000), ("sac", "residual", 100_000),
-                         ("ppo", "bc", 2_000_000), ("ppo", "curriculum", 4_000_000),
-                         ("ppo", "shaping", 4_000_000)),
-                   eval_freq=250_000, checkpoint_freq=500_000),
+                   runs=(("ppo", "none", 2_000_000), ("sac", "none", 60_000),
+                         ("tqc", "none", 30_000), ("crossq", "none", 30_000),
+                         ("ppo", "residual", 300_000), ("ppo", "dagger", 100_000),
+                         ("ppo", "dagger+ft", 200_000)),
+                   eval_freq=500_000, checkpoint_freq=500_000),
 }
 
 
