@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "baselines.report",
     "baselines.run",
     "baselines.terrain",
+    "baselines.demos",
 )
 
 

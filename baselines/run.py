@@ -1,10 +1,11 @@
 """``tfbench run``: the main job, solve -> train -> evaluate -> report, resumable.
 
 ``tfbench run --budget smoke|quick|full --out DIR`` trains PPO and SAC, plain and with
-the residual-action aid, and PPO with behaviour cloning, starts along the reference and progress
-shaping, for several seeds, evaluates them beside the optimum, the classical controller and a
-random policy on the three paper cases, and writes ``DIR/report.md``, ``DIR/report.html`` and
-``DIR/metrics.json``. A second call with the same ``DIR`` reuses the
+the learning aids (``quick``: the tuned PPO and SAC and the best aid, PPO with the residual
+action; ``full``: every aid, 5 seeds), every run on ``TerrainFollowRandom-v0``'s train split,
+evaluates them beside the optimum, the classical controller and a random policy, and writes
+``DIR/report.md``, ``DIR/report.html`` and ``DIR/metrics.json``. One live progress display
+(:mod:`baselines.progress`) follows the whole job. A second call with the same ``DIR`` reuses the
 cached optimal solutions and finished training runs, and resumes unfinished ones from their
 last checkpoint.
 """
@@ -37,6 +38,8 @@ class Budget:
     """Steps between evaluations on the paper cases (learning curves)."""
     checkpoint_freq: int
     """Steps between checkpoints."""
+    eval_terrains: int = 5
+    """Test terrains of the learning curves (beside the paper cases)."""
 
 
 BUDGETS = {
@@ -44,20 +47,21 @@ BUDGETS = {
     "smoke": Budget(seeds=(0, 1), runs=(("ppo", "none", 2048), ("sac", "none", 1000),
                                         ("ppo", "residual", 2048), ("sac", "residual", 1000),
                                         ("ppo", "curriculum", 2048), ("ppo", "shaping", 2048)),
-                    eval_freq=1024, checkpoint_freq=1024),
-    # The README's main command: under 20 minutes on 2 cores (11.8 min measured, --jobs 2).
-    "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 3_000_000), ("sac", "none", 150_000),
-                                        ("ppo", "residual", 500_000), ("sac", "residual", 30_000),
-                                        ("ppo", "bc", 1_000_000), ("ppo", "curriculum", 1_000_000),
-                                        ("ppo", "shaping", 1_000_000)),
-                    eval_freq=100_000, checkpoint_freq=250_000),
-    # The benchmark of the README's table: 79 min measured on 2 cores (with --jobs 2).
+                    eval_freq=4096, checkpoint_freq=4096, eval_terrains=1),
+    # The README's main command: at most 15 minutes on 2 cores (--jobs 2), evaluation included
+    # (20 test terrains, the paper cases, 20 train terrains). 2 seeds: a first look, not a result.
+    "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 1_000_000), ("sac", "none", 30_000),
+                                        ("ppo", "residual", 300_000), ("ppo", "dagger", 100_000)),
+                    eval_freq=250_000, checkpoint_freq=250_000),
+    # The benchmark of the README's leaderboard: 5 seeds, every algorithm, the best aids, on
+    # the 100 shipped test terrains. Sized to about 45 minutes on 2 cores (--jobs 2). An
+    # imitation aid's steps are those of its demonstrations and DAgger flights, whatever is set.
     "full": Budget(seeds=(0, 1, 2, 3, 4),
-                   runs=(("ppo", "none", 6_000_000), ("sac", "none", 500_000),
-                         ("ppo", "residual", 1_000_000), ("sac", "residual", 100_000),
-                         ("ppo", "bc", 2_000_000), ("ppo", "curriculum", 4_000_000),
-                         ("ppo", "shaping", 4_000_000)),
-                   eval_freq=250_000, checkpoint_freq=500_000),
+                   runs=(("ppo", "none", 2_000_000), ("sac", "none", 60_000),
+                         ("tqc", "none", 30_000), ("crossq", "none", 30_000),
+                         ("ppo", "residual", 300_000), ("ppo", "dagger", 100_000),
+                         ("ppo", "dagger+ft", 200_000)),
+                   eval_freq=500_000, checkpoint_freq=500_000),
 }
 
 
@@ -88,16 +92,46 @@ def _train_one(settings):
     return state
 
 
-def _train_all(settings_list, jobs: int, backend=None):
+def _train_all(settings_list, jobs: int, backend=None, poll=None, poll_s: float = 0.5):
     """Yield ``(settings, outcome)`` of every run, in the order given, on ``backend``.
 
     The default backend is ``jobs`` local worker processes (:mod:`baselines.backends`). Every run
     is a pure function of its settings (seeded, one torch thread), so the results depend on
-    neither ``jobs`` nor the backend.
+    neither ``jobs`` nor the backend. With ``poll``, the backend's results are consumed in a
+    thread and ``poll()`` is called every ``poll_s`` seconds meanwhile (the progress display).
     """
     from baselines.backends import LocalBackend
 
-    yield from (backend or LocalBackend(jobs)).map(_train_one, settings_list)
+    results = (backend or LocalBackend(jobs)).map(_train_one, settings_list)
+    if poll is None:
+        yield from results
+        return
+    import queue
+    import threading
+
+    box: queue.Queue = queue.Queue()
+
+    def consume():
+        try:
+            for pair in results:
+                box.put(("item", pair))
+        except BaseException as exc:  # handed to the caller's thread
+            box.put(("error", exc))
+        box.put(("end", None))
+
+    threading.Thread(target=consume, daemon=True).start()
+    while True:
+        try:
+            kind, value = box.get(timeout=poll_s)
+        except queue.Empty:
+            poll()
+            continue
+        if kind == "end":
+            return
+        if kind == "error":
+            raise value
+        poll()
+        yield value
 
 
 def default_jobs() -> int:
@@ -109,11 +143,30 @@ def _log(line: str) -> None:
     print(line, flush=True)  # a line per finished run, also when stdout is a file
 
 
-def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1, backend=None) -> Path:
+def _compile_kernels() -> None:
+    """Compile (or load from Numba's cache) the env kernels once, before the workers need them."""
+    import gymnasium as gym
+    import numpy as np
+
+    import tfenv  # noqa: F401
+
+    env = gym.make("TerrainFollowRandom-v0")
+    env.reset(seed=0)
+    env.step(np.zeros(2, np.float32))
+    venv = gym.make_vec("TerrainFollowRandom-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    venv.step(np.zeros((2, 2)))
+    venv.close()
+
+
+def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1, backend=None,
+                  live: bool | None = None) -> Path:
     """Run (or resume) the whole benchmark into ``out``; return the report path.
 
     ``jobs`` training runs go at a time, each in its own process (results do not depend on it);
-    a ``backend`` of :mod:`baselines.backends` (Ray) runs them instead.
+    a ``backend`` of :mod:`baselines.backends` (Ray) runs them instead. ``live``: the live
+    progress display (None: when ``log`` is the default and stdout a terminal); otherwise one
+    line per stage and per run goes to ``log``.
     """
 
     if int(jobs) != jobs or jobs < 1:
@@ -125,12 +178,17 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1, backend=None) 
     n_test = getattr(budget, "n_test", N_TEST.get(budget_name, N_TEST["smoke"]))
     out = Path(out)
     from baselines.lock import DirectoryLock
+    from baselines.progress import JobProgress
 
     with DirectoryLock(out, "benchmark output directory"):  # one `tfbench run` per --out
-        return _run_locked(budget_name, budget, out, log, jobs, backend, n_test)
+        progress = JobProgress(log=log, live=None if log is _log and live is None else bool(live))
+        try:
+            return _run_locked(budget_name, budget, out, progress, jobs, backend, n_test)
+        finally:
+            progress.close()
 
 
-def _run_locked(budget_name: str, budget: Budget, out: Path, log, jobs: int, backend,
+def _run_locked(budget_name: str, budget: Budget, out: Path, progress, jobs: int, backend,
                 n_test: int) -> Path:
     from baselines.backends import LocalBackend
     from baselines.evaluate import BUILTIN_POLICIES, evaluate, print_table, write_records
@@ -147,42 +205,61 @@ def _run_locked(budget_name: str, budget: Budget, out: Path, log, jobs: int, bac
     write_json(manifest_path, manifest)
     cache = out / "cache"
 
-    # 1. the optimum (cached by content hash; evaluation reads the cache)
+    log = progress.log
+    # 1. the optimum (cached by content hash; evaluation reads the cache) and the kernels
     t0 = time.perf_counter()
-    evaluate(["optimal"], (), tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache)
-    manifest["steps"]["solve_s"] = round(time.perf_counter() - t0, 1)
+    with progress.stage("solving the optima"):
+        from baselines.train import case_optima, curve_cases
 
-    # 2. training, resumable run by run, `jobs` runs at a time
+        evaluate(["optimal"], (), tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache)
+        case_optima(curve_cases("test", budget.eval_terrains), cache)
+    manifest["steps"]["solve_s"] = round(time.perf_counter() - t0, 1)
+    with progress.stage("compiling the environment kernels (cached after the first run)"):
+        _compile_kernels()
+
+    # 2. training, resumable run by run, `jobs` runs at a time, on the train split
+    t0 = time.perf_counter()
     runs_dir = out / "runs"
     jobs_list = [TrainSettings(algo=algo, aid=aid, seed=seed, timesteps=steps, out=str(runs_dir),
                                eval_freq=budget.eval_freq, checkpoint_freq=budget.checkpoint_freq,
-                               resume=True, vec_env=vec_env_for(aid))
+                               resume=True, vec_env=vec_env_for(aid), eval_split="test",
+                               eval_terrains=budget.eval_terrains, optima_cache=str(cache))
                  for algo, aid, steps in budget.runs for seed in budget.seeds]
     run_dirs = [settings.run_dir for settings in jobs_list]
     todo = sum(not (d / "done.json").exists() for d in run_dirs)
-    log(f"training: {len(run_dirs)} runs ({len(run_dirs) - todo} finished before), "
-        f"{(backend or LocalBackend(jobs)).describe(todo)}; a line per run as it finishes")
-    for settings, outcome in _train_all(jobs_list, jobs, backend):
+    log(f"training: {len(run_dirs)} runs on TerrainFollowRandom-v0's train split "
+        f"({len(run_dirs) - todo} finished before), {(backend or LocalBackend(jobs)).describe(todo)}")
+    progress.add_runs([(str(s.run_dir), f"{s.algo}+{s.aid} seed {s.seed}", s.run_dir, s.timesteps)
+                       for s in jobs_list])
+    for settings, outcome in _train_all(jobs_list, jobs, backend, poll=progress.poll_runs):
+        key = str(settings.run_dir)
         if isinstance(outcome, BaseException):
-            log(f"FAILED  {settings.algo}+{settings.aid} seed {settings.seed}: {outcome}")
+            progress.finish_run(key, f"FAILED  {settings.algo}+{settings.aid} seed "
+                                f"{settings.seed}: {outcome}")
         else:
             done = json.loads((settings.run_dir / "done.json").read_text())
-            log(f"{outcome:7s} {settings.algo}+{settings.aid} seed {settings.seed}: "
-                f"{done['steps']} steps, {done['wall_time_s']:.0f} s")
+            progress.finish_run(key, f"{outcome:7s} {settings.algo}+{settings.aid} seed "
+                                f"{settings.seed}: {done['steps']} steps, {done['wall_time_s']:.0f} s")
+    manifest["steps"]["train_s"] = round(time.perf_counter() - t0, 1)
 
     # 3. evaluation of everything, 4. the report
+    evaluating = progress.stage("evaluating every policy")
+    evaluating.__enter__()
     t0 = time.perf_counter()
     records = evaluate(BUILTIN_POLICIES, run_dirs, tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache,
                        trajectories_dir=out / "trajectories")
     write_records(records, out / "metrics.json", out / "metrics.csv")
     manifest["steps"]["evaluate_s"] = round(time.perf_counter() - t0, 1)
+    evaluating.__exit__(None, None, None)
     print_table(records)
     trained = [json.loads((d / "done.json").read_text()) for d in run_dirs if (d / "done.json").exists()]
     notes = (f"`tfbench run --budget {budget_name}` on {manifest['machine']}: "
              f"{len(budget.seeds)} seeds per learned policy; training steps "
              + ", ".join(f"{a}+{aid} {n:,}" for a, aid, n in budget.runs)
              + f"; total training wall time {sum(d['wall_time_s'] for d in trained) / 60:.1f} min.")
-    path = build_report(out, out, run_dirs, title=f"tfenv benchmark ({budget_name})", notes=notes)
+    with progress.stage("writing the report"):
+        path = build_report(out, out, run_dirs, title=f"tfenv benchmark ({budget_name})", notes=notes)
+    manifest["steps"]["total_s"] = round(time.perf_counter() - progress.t0, 1)
     write_json(manifest_path, manifest)
     log(f"wrote {path}, {path.with_suffix('.html')} and {out / 'metrics.json'}")
     return path

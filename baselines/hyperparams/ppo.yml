@@ -1,27 +1,32 @@
-# PPO on TerrainFollow-v0, in rl-baselines3-zoo's format:
-#   python -m rl_zoo3.train --algo ppo --env TerrainFollow-v0 --gym-packages tfenv \
+# PPO on TerrainFollowRandom-v0 (the train split), in rl-baselines3-zoo's format:
+#   python -m rl_zoo3.train --algo ppo --env TerrainFollowRandom-v0 --gym-packages tfenv \
 #       --conf-file baselines/hyperparams/ppo.yml
 # tfbench train reads the same keys. Training-only aids (evaluation always flies the plain env):
 #   env_kwargs.max_deviation_ft: the deviation corridor ends an episode 300 ft off F;
-#   RandomStarts: start states drawn around the three paper cases' (one policy flies all three).
-# Keys "TerrainFollow-v0/<aid>" hold the variants of `tfbench train --aid <aid>` (the zoo
+#   RandomStarts: start states drawn per terrain (height above its F(0), Mach) in a box that
+#   holds the three paper cases' starts.
+# env_kwargs.decision_interval_s is the agent's decision interval: part of the policy, flown
+# with it at evaluation (baselines.train.run_env_kwargs).
+# Keys "TerrainFollowRandom-v0/<aid>" hold the variants of `tfbench train --aid <aid>` (the zoo
 # ignores them).
-TerrainFollow-v0: &ppo_defaults
-  # Tuned on the batched env (`--vec-env native`, one seed, 2-8M steps; notes in
-  # docs/baselines.md): 32 envs x 256 steps per update, gamma 0.99 and an initial action noise
-  # of exp(-1) = 0.37 learned fastest; 8 envs with gamma 0.995 and noise 0.61 (the first
-  # defaults) kept crashing at 2M steps, and noise 0.14-0.22 learned slower or not at all.
-  n_timesteps: !!float 8e6
+TerrainFollowRandom-v0: &ppo_defaults
+  # Tuned with Optuna on the held-out validation terrains of the train split
+  # (benchmarks/tune.py; space, trials and commands in docs/baselines.md): decisions every
+  # 0.5 s (5 physics steps of 0.1 s) and gamma 0.999 (a ~500 s horizon: the whole flight)
+  # won 7 trials of 500k steps (validation score 0.163 vs 0.022 for the old 0.1 s / 0.99) and
+  # scored 0.163 / 0.205 / 0.332 on seeds 0 / 1 / 2 at 500k steps.
+  n_timesteps: !!float 3e6
   policy: 'MlpPolicy'
   n_envs: 32
-  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.999}"
   env_kwargs:
     max_deviation_ft: 300.0
+    decision_interval_s: 0.5
   env_wrapper:
     - baselines.aids.RandomStarts
   n_steps: 256
   batch_size: 1024
-  gamma: 0.99
+  gamma: 0.999
   gae_lambda: 0.95
   n_epochs: 10
   learning_rate: !!float 3e-4
@@ -30,16 +35,26 @@ TerrainFollow-v0: &ppo_defaults
   max_grad_norm: 0.5
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.0)"
 
-TerrainFollow-v0/residual:
+# The residual and bc variants keep the settings they were tuned with: 0.1 s decisions (the
+# classical controller acts at every physics step), gamma 0.99.
+TerrainFollowRandom-v0/residual:
   <<: *ppo_defaults
   n_timesteps: !!float 3e5
+  env_kwargs: &per_step
+    max_deviation_ft: 300.0
+    decision_interval_s: null
+  gamma: 0.99
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-2.0)"
 
 # Behaviour cloning of the classical controller (bc_episodes demonstrations, bc_epochs epochs)
 # before PPO; a small initial noise and learning rate keep PPO from unlearning it at once.
-TerrainFollow-v0/bc:
+TerrainFollowRandom-v0/bc:
   <<: *ppo_defaults
   n_timesteps: !!float 3e5
+  env_kwargs: *per_step
+  gamma: 0.99
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
   learning_rate: !!float 1e-4
   bc_episodes: 32
   bc_epochs: 30
@@ -47,7 +62,7 @@ TerrainFollow-v0/bc:
 
 # A curriculum of start states along the reference: half the episodes start at a random
 # x0 in [0, 0.9 Xf] on F + the drawn height, flying along F (baselines.aids.RandomStarts).
-TerrainFollow-v0/curriculum:
+TerrainFollowRandom-v0/curriculum:
   <<: *ppo_defaults
   env_wrapper:
     - baselines.aids.RandomStarts:
@@ -55,9 +70,55 @@ TerrainFollow-v0/curriculum:
 
 # Potential-based progress shaping (baselines.aids.ProgressShaping): gamma must be the
 # algorithm's, phi the env's; the optimum is unchanged (Ng et al. 1999).
-TerrainFollow-v0/shaping:
+TerrainFollowRandom-v0/shaping:
   <<: *ppo_defaults
   vec_env_wrapper:
     - baselines.aids.ProgressShaping:
-        gamma: 0.99
+        gamma: 0.999
         phi: 0.5
+
+# Learning from the optimum (baselines.imitation). bc-optimal: BC on the optimal flights of
+# demo_terrains train terrains; dagger: then dagger_iterations rounds of DAgger with each
+# terrain's optimum as the expert. 256x256 networks, 6 iterations and 30 epochs per refit
+# took DAgger from 0.74 (64x64, 4 iterations, 20 epochs) to 0.92 mean J*/(J + penalty) on
+# test-0000..0009 (one seed; docs/learning_from_the_optimum.md).
+# Measured at 0.1 s decisions and gamma 0.99 (the PPO defaults before the 0.5 s / 0.999
+# tuning); the tuned interval is untried with these aids.
+TerrainFollowRandom-v0/bc-optimal: &ppo_imitation
+  <<: *ppo_defaults
+  env_kwargs: *per_step
+  gamma: 0.99
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
+  demo_terrains: 16
+  bc_optimal_epochs: 50
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-1.0)"
+
+TerrainFollowRandom-v0/dagger:
+  <<: *ppo_imitation
+  dagger_iterations: 6
+  dagger_episodes: 8
+  dagger_epochs: 30
+
+# PPO fine-tuning of the clone (bc-optimal+ft) or of the DAgger policy (dagger+ft). Against
+# the unlearning of ppo+bc (0.74 after cloning, 0.25 after PPO): the critic is pre-trained on
+# the expert's returns-to-go first, the policy starts at log_std ft_log_std, the learning rate
+# is low, the observation statistics stay those of the demonstrations, and a BC term toward
+# the demonstrations decays from bc_reg_coef to 0 over the first bc_reg_fraction of the run.
+# init_run: <a finished bc-optimal/dagger run> starts from that clone instead of cloning again.
+TerrainFollowRandom-v0/bc-optimal+ft: &ppo_finetune
+  <<: *ppo_imitation
+  n_timesteps: !!float 1e6
+  learning_rate: !!float 1e-4
+  critic_epochs: 30
+  ft_log_std: -2.5
+  bc_reg_coef: 1.0
+  bc_reg_fraction: 0.5
+
+TerrainFollowRandom-v0/dagger+ft:
+  <<: *ppo_finetune
+  dagger_iterations: 6
+  dagger_episodes: 8
+  dagger_epochs: 30
+
+# The paper terrain's id takes the same settings (its aid variants: the keys above).
+TerrainFollow-v0: *ppo_defaults
