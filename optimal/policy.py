@@ -58,6 +58,10 @@ __all__ = ["OptimalPolicy", "BRAKE_SHORTFALL"]
 #: Share of the relaxed control's speed drop that the 0.1 s alpha modulation does not brake
 #: (measured on paper-1: 9 ft/s of 315 ft/s; benchmarks/reflight.py) [-].
 BRAKE_SHORTFALL = 0.02
+#: The longest action hold flown with the relaxed control [s]; a longer one (a demonstrator
+#: deciding every 0.5 s) flies the smooth alpha, the schedule and the solution's own arrival,
+#: as before issue 14.
+MAX_CHATTER_STEP_S = 0.1 + 1e-9
 #: The last this many seconds before arrival fly the smooth alpha (gamma arrives on its path) [s].
 FINAL_SMOOTH_S = 0.3
 
@@ -135,6 +139,8 @@ class OptimalPolicy:
         self.tau = float(speed_time_constant_s)
         self._reference_speed(solution)
         self._aim_arrival(cost_model or CostModel(), float(arrival_margin), float(arrival_window_s))
+        if self.dt > MAX_CHATTER_STEP_S:  # a long hold flies the solution as it is
+            self._bend_dz = self._bend_dslope = self._bend_dv = 0.0
         self.reset()
 
     def reset(self):
@@ -258,6 +264,8 @@ class OptimalPolicy:
 
     def _relaxed(self, x, y, v, gamma, alpha, eta, lo, hi):
         """The step's (alpha, eta) of the relaxed control: brake or throttle on the speed error."""
+        if self.dt > MAX_CHATTER_STEP_S:  # a longer hold: the smooth alpha and the schedule
+            return alpha, eta
         if x < self._last_x - 1.0:
             self.reset()
         self._last_x = x
