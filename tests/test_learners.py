@@ -73,7 +73,8 @@ def test_dataset_round_trip(dataset_dir, monkeypatch):
     np.testing.assert_array_equal(episode.observations, again["observations"])
     np.testing.assert_array_equal(episode.actions, again["actions"])
     assert episode.terminations[-1] and not episode.terminations[:-1].any()
-    assert -np.sum(episode.rewards) == pytest.approx(meta["optimal_costs"][0], rel=1e-3)
+    # the relaxed J* is re-flown within 0.5 % (issue 14; by 0.1-s alpha chattering)
+    assert -np.sum(episode.rewards) == pytest.approx(meta["optimal_costs"][0], rel=5e-3)
     arrays = demos_mod.demo_arrays(dataset)
     assert len(arrays["obs"]) == len(arrays["actions"]) == dataset.total_steps
     np.testing.assert_array_equal(arrays["next_obs"][:-1], arrays["obs"][1:])
