@@ -212,7 +212,7 @@ def write_demos(split: str, n: int, out, decision_interval_s=None, jobs: int = 1
     if not (isinstance(jobs, (int, np.integer)) and jobs >= 1):
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     env_kwargs = decision_env_kwargs(decision_interval_s)
-    out = Path(out)
+    out = Path(out).resolve()  # Minari joins a relative datasets path onto itself
     final = out / dataset_id(split)
     if final.exists() and not overwrite:
         raise UserError(f"{final} already holds a dataset; give another --out or --overwrite")
@@ -247,6 +247,9 @@ def write_demos(split: str, n: int, out, decision_interval_s=None, jobs: int = 1
             "tfenv_env_id": DEMO_ENV_ID, "tfenv_env_kwargs": spec_kwargs,
             "terrain_ids": [f"{split}-{i:04d}" for i in range(n)],
             "optimal_costs": [e["optimal_cost"] for e in episodes]})
+    if final.exists() and not overwrite:  # another process built the same dataset meanwhile
+        shutil.rmtree(building, ignore_errors=True)
+        return final
     if final.exists():
         shutil.rmtree(final)
     os.replace(building / dataset_id(split), final)

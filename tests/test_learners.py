@@ -111,6 +111,15 @@ def test_demos_at_a_longer_decision_interval(dataset_dir, tmp_path):
     assert coarse_j == pytest.approx(-next(fine.iterate_episodes()).rewards.sum(), rel=0.03)
 
 
+def test_demos_under_a_relative_out_directory(dataset_dir, tmp_path, monkeypatch):
+    # Minari joined a relative datasets path onto itself (found by `tfbench run --out DIR`)
+    monkeypatch.chdir(tmp_path)
+    path = demos_mod.write_demos("train", 1, Path("relative") / "demos",
+                                 cache_dir=dataset_dir.parent / "optima-cache", progress=False)
+    assert path == (tmp_path / "relative" / "demos" / path.name)
+    assert demos_mod.load_demos(path).total_steps == demos_mod.load_demos(dataset_dir).total_steps
+
+
 @pytest.mark.parametrize("interval", [0.25, 0.0, -0.1, float("nan")])
 def test_decision_interval_must_be_whole_physics_steps(interval, tmp_path, capsys):
     with pytest.raises(ValueError, match=r"whole multiple of the physics step 0\.1 s"):
