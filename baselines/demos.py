@@ -102,34 +102,41 @@ def make_demo_env(split: str, index: int, env_kwargs: dict):
 
 
 def terrain_solution(split: str, index: int, cache_dir=None):
-    """The optimum of terrain ``index`` of ``split`` (paper-1 start, env phi and ell), cached.
+    """The expert's optimum of terrain ``index`` of ``split`` (paper-1 start, env phi and ell).
 
-    Solved by ``optimal.optima.solve_terrain`` where that module exists (the ``optima`` branch:
-    the env's terminal set, cached under ``cache_dir``), else by
-    :func:`baselines.evaluate.optimal_solution` (content-hashed cache in ``cache_dir``).
+    The smooth optimum over the environment's terminal set (``chattering=False``): the
+    benchmark's J* is the relaxed optimum, whose speed brake alternates alpha between its
+    g-limits from one 0.1 s step to the next (docs/optimal.md), which a deterministic policy of
+    the observation cannot imitate; the smooth optimum is ~3 % above it and imitable. Cached
+    under ``cache_dir/smooth`` by the key of :func:`optimal.optima.solution_key`.
 
     Raises
     ------
     UserError
         The optimizer failed on that terrain.
     """
-    try:
-        from optimal import optima
-    except ImportError:
-        optima = None
-    if optima is not None:
-        result, _ = optima.solve_terrain(f"{split}-{index:04d}", cache_dir)
-        if not getattr(result, "success", True):
-            raise UserError(f"the optimizer failed on {split}-{index:04d}: "
-                            f"{getattr(result, 'message', 'no message')}")
-        return result
-    from baselines.evaluate import optimal_solution
+    from optimal import optima
+    from optimal.result import load_result
+    from optimal.solver import solve
 
-    env = make_demo_env(split, index, {})
-    try:
-        return optimal_solution(env, cache_dir=cache_dir)
-    finally:
-        env.close()
+    terrain = f"{split}-{index:04d}"
+    stem = None
+    if cache_dir is not None:
+        stem = Path(cache_dir) / "smooth" / f"{terrain}.{optima.solution_key(terrain)}"
+        if Path(f"{stem}.npz").exists() and Path(f"{stem}.json").exists():
+            try:
+                return load_result(str(stem))
+            except Exception:  # a broken entry: solve again
+                pass
+    result = solve(optima.scenario_for(terrain), "tf", phi=optima.DEFAULT_PHI,
+                   length_scale_ft=optima.DEFAULT_LENGTH_SCALE_FT, throttle="auto",
+                   terminal="env", chattering=False)
+    if not result.success:
+        raise UserError(f"the optimizer failed on {terrain}: {result.message}")
+    if stem is not None:
+        stem.parent.mkdir(parents=True, exist_ok=True)
+        result.save(str(stem))
+    return result
 
 
 def fly_optimum(split: str, index: int, solution, env_kwargs: dict) -> dict:
@@ -246,7 +253,9 @@ def write_demos(split: str, n: int, out, decision_interval_s=None, jobs: int = 1
             "tfenv_version": tfenv.__version__, "decision_interval_s": _interval(env_kwargs),
             "tfenv_env_id": DEMO_ENV_ID, "tfenv_env_kwargs": spec_kwargs,
             "terrain_ids": [f"{split}-{i:04d}" for i in range(n)],
-            "optimal_costs": [e["optimal_cost"] for e in episodes]})
+            "optimal_costs": [e["optimal_cost"] for e in episodes],
+            "expert": "smooth optimum over the env's terminal set (optimal.solve chattering=False), "
+                      "flown by optimal.policy.OptimalPolicy"})
     if final.exists() and not overwrite:  # another process built the same dataset meanwhile
         shutil.rmtree(building, ignore_errors=True)
         return final

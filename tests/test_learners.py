@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
+import optimal.optima
+
 pytest.importorskip("stable_baselines3")
 minari = pytest.importorskip("minari", reason="the demos extra (minari) is not installed")
 
@@ -73,8 +75,13 @@ def test_dataset_round_trip(dataset_dir, monkeypatch):
     np.testing.assert_array_equal(episode.observations, again["observations"])
     np.testing.assert_array_equal(episode.actions, again["actions"])
     assert episode.terminations[-1] and not episode.terminations[:-1].any()
-    # the relaxed J* is re-flown within 0.5 % (issue 14; by 0.1-s alpha chattering)
-    assert -np.sum(episode.rewards) == pytest.approx(meta["optimal_costs"][0], rel=5e-3)
+    # the expert's (smooth) optimum is re-flown within 2 % (OptimalPolicy aims its arrival inside
+    # the tolerance box: +1.1 % on train-0000), and it is no better than the benchmark's relaxed
+    # J* of the same terrain
+    assert -np.sum(episode.rewards) == pytest.approx(meta["optimal_costs"][0], rel=2e-2)
+    assert meta["expert"].startswith("smooth")
+    relaxed = optimal.optima.solve_terrain("train-0000", dataset_dir.parent / "optima-cache")[0]
+    assert meta["optimal_costs"][0] >= relaxed.priced_cost * (1 - 1e-4)
     arrays = demos_mod.demo_arrays(dataset)
     assert len(arrays["obs"]) == len(arrays["actions"]) == dataset.total_steps
     np.testing.assert_array_equal(arrays["next_obs"][:-1], arrays["obs"][1:])
@@ -99,11 +106,6 @@ def test_dataset_of_another_version_or_interval_is_refused(dataset_dir, tmp_path
         demos_mod.load_demos(tmp_path / "nothing")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 14: J* is now the relaxed (chattering) optimum; OptimalPolicy flies its brake only at "
-    "0.1-s holds, and flown smooth at 0.5 s it arrives far too fast (J 560 s vs 24.6 s). Demos at "
-    "longer intervals need a smooth solve (optimal.solve(..., chattering=False)) or an earlier "
-    "throttle cut; open for the learners' owner"))
 def test_demos_at_a_longer_decision_interval(dataset_dir, tmp_path):
     path = demos_mod.write_demos("train", 1, tmp_path, decision_interval_s=0.5,
                                  cache_dir=dataset_dir.parent / "optima-cache", progress=False)
