@@ -53,14 +53,14 @@ BUDGETS = {
     "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 1_000_000), ("sac", "none", 30_000),
                                         ("ppo", "residual", 300_000), ("ppo", "dagger", 100_000)),
                     eval_freq=250_000, checkpoint_freq=250_000),
-    # The benchmark of the README's leaderboard: 5 seeds of every algorithm family the machine's
-    # budget allowed (PPO, SAC, the residual PPO, PPO by DAgger on the optimum) on the 100 shipped
-    # test terrains; about 30 minutes of training on 2 cores (--jobs 2). An imitation aid's steps
-    # are those of its demonstrations and DAgger flights, whatever is set. TQC, CrossQ and the
-    # fine-tuning aids train with `tfbench train --algo tqc|crossq`, `--aid dagger+ft`.
+    # The benchmark of the README's leaderboard: 5 seeds of plain PPO, the residual PPO and PPO
+    # by DAgger on the optimum, on the 100 shipped test terrains; what 2 cores could train in the
+    # time the last session had (~20 min with --jobs 2). An imitation aid's steps are those of
+    # its demonstrations and DAgger flights, whatever is set. SAC, TQC, CrossQ and the
+    # fine-tuning aids train with `tfbench train` (docs/baselines.md).
     "full": Budget(seeds=(0, 1, 2, 3, 4),
-                   runs=(("ppo", "none", 2_000_000), ("sac", "none", 60_000),
-                         ("ppo", "residual", 300_000), ("ppo", "dagger", 100_000)),
+                   runs=(("ppo", "none", 2_000_000), ("ppo", "residual", 300_000),
+                         ("ppo", "dagger", 100_000)),
                    eval_freq=500_000, checkpoint_freq=500_000),
 }
 
