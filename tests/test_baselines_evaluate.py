@@ -36,7 +36,9 @@ def test_optimal_policy_scores_one_on_paper_1(tmp_path):
     paper1 = next(r for r in records if r["scenario"] == "paper-1")
     assert paper1["status"] == "ok", paper1.get("error")
     assert paper1["normalized_score"] == pytest.approx(1.0, abs=0.005)
-    assert list((tmp_path / "cache").glob("optimal-*.npz"))  # cached by content hash
+    # the package ships the paper optima at the env's settings: scoring needs no solver run
+    assert paper1["optimum_source"] == "shipped"
+    assert not list((tmp_path / "cache").glob("optimal-*.npz"))
 
 
 def test_missing_and_corrupt_runs_are_reported(tmp_path):
