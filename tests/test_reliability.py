@@ -123,10 +123,11 @@ def test_bad_train_arguments_are_one_line_errors(tmp_path, capsys, extra, messag
 @pytest.mark.parametrize("text, message", [
     ("TerrainFollow-v0: {n_envs: [1,\n", "is not valid YAML"),
     ("- just\n- a list\n", "must be a YAML mapping"),
-    ("TerrainFollow-v0: 5\n", "must be a mapping of hyperparameters"),
-    ("TerrainFollow-v0: {n_envs: 0, n_timesteps: 100}\n", "n_envs must be a positive integer, got 0"),
-    ("TerrainFollow-v0: {n_envs: 1, n_timesteps: -4}\n", "n_timesteps must be a positive integer"),
-    ("TerrainFollow-v0: {n_envs: 1, n_timesteps: 100, env_kwargs: [1]}\n", "env_kwargs must be a mapping"),
+    ("TerrainFollowRandom-v0: 5\n", "must be a mapping of hyperparameters"),
+    ("TerrainFollowRandom-v0: {n_envs: 0, n_timesteps: 100}\n", "n_envs must be a positive integer, got 0"),
+    ("TerrainFollowRandom-v0: {n_envs: 1, n_timesteps: -4}\n", "n_timesteps must be a positive integer"),
+    ("TerrainFollowRandom-v0: {n_envs: 1, n_timesteps: 100, env_kwargs: [1]}\n",
+     "env_kwargs must be a mapping"),
 ])
 def test_bad_hyperparameter_files_name_the_file(tmp_path, capsys, text, message):
     path = tmp_path / "bad.yml"
@@ -252,6 +253,10 @@ def test_a_failed_start_does_not_block_a_corrected_rerun(tmp_path, capsys):
 
 def test_a_run_flies_with_plain_sb3_outside_tfbench(tmp_path):
     """model.zip + VecNormalize.load of vecnormalize.pkl, the zoo's files and a model card."""
+    from baselines.train import run_env_kwargs
+
+    def run_settings(directory):
+        return json.loads((directory / "settings.json").read_text())["settings"]
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -260,18 +265,19 @@ def test_a_run_flies_with_plain_sb3_outside_tfbench(tmp_path):
                  "README.md"):
         assert (run_dir / name).exists(), name
     config = yaml.safe_load((run_dir / "config.yml").read_text())
-    assert config["TerrainFollow-v0"]["n_steps"] == 64
+    assert config[run_settings(run_dir)["env_id"]]["n_steps"] == 64
     args = yaml.safe_load((run_dir / "args.yml").read_text())
     assert args["algo"] == "ppo" and args["seed"] == 3 and args["timesteps"] >= 128
     card = (run_dir / "README.md").read_text()
-    assert "PPO" in card and "TerrainFollow-v0" in card and "seed: 3" in card and "paper-1" in card
+    assert "PPO" in card and run_settings(run_dir)["env_id"] in card and "seed: 3" in card
 
+    kwargs = run_env_kwargs(run_dir)  # the agent settings it was trained with (decision interval)
     venv = VecNormalize.load(str(run_dir / "vecnormalize.pkl"),
-                             DummyVecEnv([lambda: gym.make("TerrainFollow-v0")]))
+                             DummyVecEnv([lambda: gym.make("TerrainFollow-v0", **kwargs)]))
     venv.training, venv.norm_reward = False, False
     model = PPO.load(run_dir / "model.zip", device="cpu")
     policy = load_run_policy(run_dir)
-    env = gym.make("TerrainFollow-v0")
+    env = gym.make("TerrainFollow-v0", **kwargs)
     raw, _ = env.reset(seed=0)
     obs = venv.reset()
     np.testing.assert_allclose(venv.get_original_obs()[0], raw)

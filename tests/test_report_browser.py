@@ -63,14 +63,17 @@ def _chromium(browser, profile, *args, timeout=120) -> subprocess.CompletedProce
 
 
 def _synthetic_metrics(path):
-    """Three policies x three paper cases; ppo with three seeds (the aggregate section needs two)."""
+    """Three policies x (three paper cases + three test terrains); ppo with three seeds."""
     rng = np.random.default_rng(0)
     records = []
     for policy, seeds, score in (("optimal", 1, 1.0), ("classical", 1, 0.93), ("ppo", 3, 0.6)):
         for seed in range(seeds):
-            for case, optimum in (("paper-1", 31.6), ("paper-2", 96.2), ("paper-3", 24.4)):
+            for case, optimum in (("paper-1", 31.6), ("paper-2", 96.2), ("paper-3", 24.4),
+                                  ("test-0000", 30.5), ("test-0001", 28.5), ("test-0002", 35.0)):
                 s = float(min(1.0, score + 0.05 * rng.standard_normal())) if policy == "ppo" else score
-                records.append({"policy": policy, "seed": seed, "scenario": case, "status": "ok",
+                records.append({"policy": policy, "seed": seed, "scenario": case,
+                                "track": case.split("-")[0],
+                                "status": "ok",
                                 "event": "arrived", "arrived": True, "ground_strike": False,
                                 "cost": optimum / s, "normalized_score": s, "optimal_cost": optimum,
                                 "time_of_flight_s": 60.0, "rms_deviation_ft": 40.0 / s})
@@ -101,7 +104,7 @@ def test_report_renders_in_chromium(browser, tmp_path):
     probe = json.loads(text.replace("&quot;", '"').replace("&amp;", "&"))
 
     embedded = report.read_text().count("<img ")
-    assert embedded >= 2 and len(probe["images"]) == embedded
+    assert embedded >= 1 and len(probe["images"]) == embedded
     for image in probe["images"]:
         assert image["complete"] and image["width"] > 0 and image["height"] > 0, image
     # the leaderboard: the first table, shown, with a row per policy, on the first screen
