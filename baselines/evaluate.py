@@ -1,6 +1,8 @@
 """``tfbench evaluate``: fly every policy on the benchmark's tracks; per-episode metrics as JSON and CSV.
 
 Policies: ``optimal`` (the exact optimum of package ``optimal``, re-flown through the env),
+``optimal-smooth`` (the optimum without the chattering speed brake, re-flown: the ceiling of a
+policy whose alpha does not alternate between its g-limits from one 0.1 s step to the next),
 ``classical``, ``random`` and every training run found under ``--runs`` (a run's identity is its
 directory). Tracks (one protocol for all of them):
 
@@ -48,11 +50,16 @@ from baselines.io import atomic_path, write_json, write_text
 
 __all__ = ["episode_metrics", "scenario_set", "track_cases", "optimal_solution", "evaluate",
            "METRICS", "find_runs", "TRACKS", "Case", "priced_cost", "shipped_optimum",
-           "run_env_kwargs", "terrain_difficulty_score", "score_tolerance", "case_of"]
+           "run_env_kwargs", "terrain_difficulty_score", "score_tolerance", "case_of", "SMOOTH",
+           "REFERENCE_POLICIES", "solve_smooth_optima"]
 
 TRACKS = ("test", "paper", "train")
 SCENARIO_SETS = TRACKS  # the former name of the tracks
 BUILTIN_POLICIES = ("optimal", "classical", "random")
+#: The smooth optimum (``chattering=False``), a reference policy beside the built-ins.
+SMOOTH = "optimal-smooth"
+#: Every reference policy ``--policies`` knows (the built-ins and the smooth optimum).
+REFERENCE_POLICIES = ("optimal", SMOOTH, "classical", "random")
 #: Terrains of the train track (the generalization gap) [-].
 N_TRAIN = 20
 #: Environment arguments of the built-in policies and of J* (the env's defaults).
@@ -220,12 +227,14 @@ def solution_key(env) -> str:
 _SOLUTIONS: dict[str, object] = {}
 
 
-def optimal_solution(env, cache_dir=None):
+def optimal_solution(env, cache_dir=None, chattering: bool = True):
     """The optimizer's solution for ``env``'s scenario, phi and ell; cached by content hash.
 
     The key hashes the terrain's fingerprint, the scenario (name and initial state), phi, ell
     and :func:`optimal.solver_fingerprint` (so a changed solver or model solves again);
-    solutions live in ``cache_dir/optimal-<key>.npz/.json`` and in memory.
+    solutions live in ``cache_dir/optimal-<key>.npz/.json`` and in memory. ``chattering=False``
+    is the smooth optimum (no chattering speed brake, ``smooth-<key>``); a smooth solve that
+    fails is retried on the finer throttle grids of ``optimal.optima.RETRY_THROTTLE_NODES``.
 
     Raises
     ------
@@ -235,33 +244,77 @@ def optimal_solution(env, cache_dir=None):
     optimal = _optimal_module()
     base = env.unwrapped
     cm = base.cost_model
-    key = solution_key(env)
+    name = f"{'optimal' if chattering else 'smooth'}-{solution_key(env)}"
     stem = None
-    result = _SOLUTIONS.get(key)
+    result = _SOLUTIONS.get(name)
     if result is not None:
-        if cache_dir is not None and not (Path(cache_dir) / f"optimal-{key}.npz").exists():
+        if cache_dir is not None and not (Path(cache_dir) / f"{name}.npz").exists():
             Path(cache_dir).mkdir(parents=True, exist_ok=True)
-            result.save(str(Path(cache_dir) / f"optimal-{key}"))
+            result.save(str(Path(cache_dir) / name))
         return result
     if cache_dir is not None:
-        stem = Path(cache_dir) / f"optimal-{key}"
+        stem = Path(cache_dir) / name
         if stem.with_suffix(".npz").exists():
             try:
                 result = optimal.load_result(str(stem))
             except Exception:  # a stale or broken cache entry: solve again
                 result = None
     if result is None:
-        result = optimal.solve(base.scenario, objective="tf", phi=float(cm.phi),
-                               length_scale_ft=float(cm.length_scale_ft), terminal="env",
-                               cost_model=cm)
+        result = _solve(optimal, base.scenario, cm, chattering)
         if stem is not None and getattr(result, "success", False):
             stem.parent.mkdir(parents=True, exist_ok=True)
             result.save(str(stem))
     if not getattr(result, "success", True):
         raise UserError(f"the optimizer failed on {base.scenario.name}: "
                         f"{getattr(result, 'message', 'no message')}")
-    _SOLUTIONS[key] = result
+    _SOLUTIONS[name] = result
     return result
+
+
+def _solve(optimal, scenario, cm, chattering: bool):
+    kwargs = dict(objective="tf", phi=float(cm.phi), length_scale_ft=float(cm.length_scale_ft),
+                  terminal="env", cost_model=cm)
+    if chattering:
+        return optimal.solve(scenario, **kwargs)
+    from optimal.optima import RETRY_THROTTLE_NODES
+
+    first = optimal.solve(scenario, chattering=False, **kwargs)
+    for nodes in () if first.success else RETRY_THROTTLE_NODES:
+        retry = optimal.solve(scenario, chattering=False, throttle_nodes=nodes, **kwargs)
+        if retry.success:
+            return retry
+    return first
+
+
+def _smooth_work(label: str, cache_dir, phi: float, length_scale_ft: float) -> str | None:
+    """Solve (or load) the smooth optimum of one case into ``cache_dir``; None or the error."""
+    try:
+        optimal_solution(case_of(label).env(phi=phi, length_scale_ft=length_scale_ft),
+                         cache_dir, chattering=False)
+        return None
+    except Exception as exc:  # reported by the evaluation that reads the cache
+        return f"{type(exc).__name__}: {exc}"
+
+
+def solve_smooth_optima(labels, cache_dir, jobs: int = 1, phi: float = DEFAULT_PHI,
+                        length_scale_ft: float = DEFAULT_LENGTH_SCALE_FT) -> dict:
+    """Solve the smooth optima of the scenario ``labels`` into ``cache_dir``, ``jobs`` at a time.
+
+    Returns label -> None (solved or cached) or the error; the evaluation then reads the cache.
+    """
+    labels = list(labels)
+    if jobs <= 1 or len(labels) <= 1:
+        return {label: _smooth_work(label, cache_dir, phi, length_scale_ft)
+                for label in _progress(labels, "smooth optima")}
+    import concurrent.futures
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(jobs, mp_context=context) as pool:
+        futures = [pool.submit(_smooth_work, label, cache_dir, phi, length_scale_ft)
+                   for label in labels]
+        return {label: f.result()
+                for label, f in zip(labels, _progress(futures, "smooth optima"))}
 
 
 # The adapters to the solver and optima branches' contracts: J* is the optimum's priced cost, a
@@ -449,12 +502,12 @@ def _row_policies(entry: _Entry, scenarios, optima: dict, cases) -> list:
     if entry.source == "random":
         space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         return [RandomPolicy(copy.deepcopy(space), entry.seed) for _ in scenarios]
-    if entry.source == "optimal":
+    if entry.source in ("optimal", SMOOTH):  # optima: the smooth ones for SMOOTH
         import optimal
 
         return [optimal.OptimalPolicy(optima[c.scenario][0], scenario=s)
                 for c, s in zip(cases, scenarios)]
-    raise UserError(f"unknown policy {entry.source!r}; choose from {', '.join(BUILTIN_POLICIES)} "
+    raise UserError(f"unknown policy {entry.source!r}; choose from {', '.join(REFERENCE_POLICIES)} "
                     "or give training runs with --runs")
 
 
@@ -489,8 +542,8 @@ def evaluate(policies=BUILTIN_POLICIES, runs=(), scenarios: str | None = None, n
     its former name. A learned run's cases fly in one batch of tfenv's vector env.
     """
     for name in policies:
-        if name not in BUILTIN_POLICIES:
-            raise UserError(f"unknown policy {name!r}; choose from {', '.join(BUILTIN_POLICIES)}")
+        if name not in REFERENCE_POLICIES:
+            raise UserError(f"unknown policy {name!r}; choose from {', '.join(REFERENCE_POLICIES)}")
     names = parse_tracks(tracks if tracks is not None else (scenarios or "paper"))
     cases = [c for t in names for c in track_cases(t, n_test, n_train)]
     flight = {"phi": phi, "length_scale_ft": length_scale_ft}
@@ -499,11 +552,26 @@ def evaluate(policies=BUILTIN_POLICIES, runs=(), scenarios: str | None = None, n
     difficulty = {c.scenario: _difficulty(e) for c, e in zip(cases, envs)}
     defaults = (phi, length_scale_ft) == (DEFAULT_PHI, DEFAULT_LENGTH_SCALE_FT)
     optima = _optima(cases, envs, cache_dir, defaults)
+    smooth = _smooth_optima(cases, envs, cache_dir) if SMOOTH in policies else {}
     records: list[dict] = []
     with _one_torch_thread():
         for entry in _progress(policy_entries(policies, runs), "policies"):
-            records += _fly_entry(entry, cases, scen, optima, difficulty, flight, trajectories_dir)
+            records += _fly_entry(entry, cases, scen, optima, difficulty, flight, trajectories_dir,
+                                  smooth)
     return records
+
+
+def _smooth_optima(cases, envs, cache_dir) -> dict:
+    """The smooth optimum of every case: scenario -> (result, None) or (None, error)."""
+    out = {}
+    for case, env in _progress(list(zip(cases, envs)), "smooth optima"):
+        try:
+            out[case.scenario] = (optimal_solution(env, cache_dir, chattering=False), None)
+        except UserError as exc:
+            out[case.scenario] = (None, str(exc))
+        except Exception as exc:  # reported through the records of that scenario
+            out[case.scenario] = (None, f"{type(exc).__name__}: {exc}")
+    return out
 
 
 @contextlib.contextmanager
@@ -539,7 +607,8 @@ def _optimum_fields(optimum) -> dict:
     return {"optimum_source": source, "optimum_terminal": optimum_terminal(result)}
 
 
-def _fly_entry(entry: _Entry, cases, scenarios, optima, difficulty, flight, trajectories_dir):
+def _fly_entry(entry: _Entry, cases, scenarios, optima, difficulty, flight, trajectories_dir,
+               smooth=None):
     """The records of one policy on every case (one batched flight)."""
     is_run = isinstance(entry.source, Path)
     base = {"policy": entry.label, "run": str(entry.source) if is_run else None,
@@ -547,12 +616,17 @@ def _fly_entry(entry: _Entry, cases, scenarios, optima, difficulty, flight, traj
             "seed": entry.seed, "decision_interval_s": _interval_s(entry.env_kwargs)}
     records = [dict(base, track=c.track, scenario=c.scenario, difficulty=difficulty[c.scenario],
                     **_optimum_fields(optima[c.scenario])) for c in cases]
+    needs = {"optimal": optima, SMOOTH: smooth or {}}.get(entry.source)
     fly = [i for i, c in enumerate(cases)
-           if entry.source != "optimal" or optima[c.scenario][0] is not None]
+           if needs is None or needs.get(c.scenario, (None, "not solved"))[0] is not None]
     for i in set(range(len(cases))) - set(fly):
-        records[i].update(status="broken", error=f"no optimum: {optima[cases[i].scenario][1]}")
+        what = "smooth optimum" if entry.source == SMOOTH else "optimum"
+        error = needs.get(cases[i].scenario, (None, "not solved"))[1]
+        records[i].update(status="broken", error=f"no {what}: {error}")
     try:
-        policies = _row_policies(entry, [scenarios[i] for i in fly], optima, [cases[i] for i in fly])
+        policies = _row_policies(entry, [scenarios[i] for i in fly],
+                                 smooth if entry.source == SMOOTH else optima,
+                                 [cases[i] for i in fly])
         trajectories, actions = fly_batch([scenarios[i] for i in fly], policies,
                                           flight | entry.env_kwargs, seed=entry.seed)
     except Exception as exc:
@@ -626,7 +700,8 @@ def add_parser(subparsers):
                     "split; paper: the three paper cases; train: 20 train-split terrains), score "
                     "each episode against the optimum, write metrics.json and metrics.csv.")
     parser.add_argument("--policies", default="optimal,classical,random",
-                        help="comma-separated built-in policies (optimal, classical, random; '' for none)")
+                        help="comma-separated reference policies (optimal, optimal-smooth, classical, "
+                             "random; '' for none)")
     parser.add_argument("--runs", default=None, help="directory of training runs to evaluate")
     parser.add_argument("--tracks", default=None,
                         help="comma-separated tracks: test, paper, train (default: test,paper)")

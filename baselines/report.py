@@ -30,7 +30,7 @@ from baselines.plots import _figure
 __all__ = ["build_report", "aggregate", "iqm_intervals", "leaderboard", "load_records",
            "leaderboard_markdown", "reading"]
 
-_REFERENCE_ORDER = ("optimal", "classical", "random")
+_REFERENCE_ORDER = ("optimal", "optimal-smooth", "classical", "random")
 _REQUIRED = ("policy", "scenario", "seed", "status", "track")
 _REQUIRED_OK = ("arrived", "normalized_score", "cost", "event")
 REPS = 2000
@@ -326,6 +326,11 @@ def reading(rows, ok, gap_rows=()) -> str:
     if "optimal" in by:
         parts.append(f"The optimum re-flown in the environment scores {by['optimal'][key]:.3f}, "
                      "the resolution of the yardstick.")
+    if "optimal-smooth" in by:
+        parts.append(f"The smooth optimum, which does without the chattering speed brake (alpha "
+                     f"alternating between its g-limits from one 0.1 s step to the next), scores "
+                     f"{by['optimal-smooth'][key]:.3f}: the ceiling of a policy that does not "
+                     "chatter.")
     gaps = [g for g in gap_rows if g["gap"] is not None and g["policy"] not in _REFERENCE_ORDER]
     if gaps:
         worst = max(gaps, key=lambda g: g["gap"])

@@ -191,7 +191,8 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1, backend=None,
 def _run_locked(budget_name: str, budget: Budget, out: Path, progress, jobs: int, backend,
                 n_test: int) -> Path:
     from baselines.backends import LocalBackend
-    from baselines.evaluate import BUILTIN_POLICIES, evaluate, print_table, write_records
+    from baselines.evaluate import (REFERENCE_POLICIES, evaluate, print_table, solve_smooth_optima,
+                                    track_cases, write_records)
     from baselines.report import build_report
     from baselines.train import TrainSettings
 
@@ -213,6 +214,12 @@ def _run_locked(budget_name: str, budget: Budget, out: Path, progress, jobs: int
 
         evaluate(["optimal"], (), tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache)
         case_optima(curve_cases("test", budget.eval_terrains), cache)
+        # the smooth optimum, a reference row (the ceiling without the chattering speed brake)
+        labels = [c.scenario for t in EVAL_TRACKS for c in track_cases(t, n_test)]
+        failed = {k: v for k, v in solve_smooth_optima(labels, cache, jobs).items() if v}
+        if failed:
+            log(f"smooth optimum failed on {len(failed)} case(s): "
+                + "; ".join(f"{k}: {v}" for k, v in list(failed.items())[:3]))
     manifest["steps"]["solve_s"] = round(time.perf_counter() - t0, 1)
     with progress.stage("compiling the environment kernels (cached after the first run)"):
         _compile_kernels()
@@ -246,7 +253,7 @@ def _run_locked(budget_name: str, budget: Budget, out: Path, progress, jobs: int
     evaluating = progress.stage("evaluating every policy")
     evaluating.__enter__()
     t0 = time.perf_counter()
-    records = evaluate(BUILTIN_POLICIES, run_dirs, tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache,
+    records = evaluate(REFERENCE_POLICIES, run_dirs, tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache,
                        trajectories_dir=out / "trajectories")
     write_records(records, out / "metrics.json", out / "metrics.csv")
     manifest["steps"]["evaluate_s"] = round(time.perf_counter() - t0, 1)
