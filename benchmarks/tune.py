@@ -73,7 +73,8 @@ def sample_sac(trial) -> dict:
     values = _common(trial)
     values.update(
         n_envs=trial.suggest_categorical("n_envs", (4, 8, 16, 32)),
-        replay_ratio=trial.suggest_categorical("replay_ratio", (0.0625, 0.125, 0.25)),
+        # gradient steps per transition: SAC's usual 1 down to what a core affords cheaply
+        replay_ratio=trial.suggest_categorical("replay_ratio", (0.125, 0.25, 0.5, 1.0)),
         batch_size=trial.suggest_categorical("batch_size", (256, 512)),
         tau=trial.suggest_categorical("tau", (0.005, 0.01, 0.02, 0.05)),
         target_entropy=trial.suggest_float("target_entropy", -6.0, -0.5),

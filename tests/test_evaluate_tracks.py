@@ -192,3 +192,21 @@ def test_an_unreadable_run_is_reported_not_raised(tmp_path):
     bad = [r for r in records if r["run"] == str(broken)]
     assert bad and all(r["status"] == "broken" and "settings.json" in r["error"] for r in bad)
     assert all(r["status"] == "ok" for r in records if r["policy"] == "classical")
+
+
+def test_the_smooth_optimum_is_a_reference_policy_below_the_relaxed_one(tmp_path):
+    """``optimal-smooth`` flies the smooth optimum (no chattering speed brake), cached apart
+    from the relaxed J*; it scores below the relaxed optimum and above 0.9 on paper-1."""
+    cache = tmp_path / "cache"
+    records = ev.evaluate(["optimal", ev.SMOOTH], tracks="paper", cache_dir=cache)
+    by = {(r["policy"], r["scenario"]): r for r in records}
+    smooth, relaxed = by[(ev.SMOOTH, "paper-1")], by[("optimal", "paper-1")]
+    assert smooth["status"] == relaxed["status"] == "ok"
+    assert smooth["optimal_cost"] == relaxed["optimal_cost"]  # scored against the same J*
+    assert 0.9 < smooth["normalized_score"] < relaxed["normalized_score"]
+    assert len(list(cache.glob("smooth-*.npz"))) == 3
+    # solved once: a second evaluation reads the cache (same cost, no new files)
+    again = ev.solve_smooth_optima(["paper-1"], cache)
+    assert again == {"paper-1": None} and len(list(cache.glob("smooth-*.npz"))) == 3
+    with pytest.raises(UserError, match="optimal-smooth"):
+        ev.evaluate(["optimal-smoth"], tracks="paper")
