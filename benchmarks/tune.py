@@ -78,6 +78,9 @@ def sample_sac(trial) -> dict:
         batch_size=trial.suggest_categorical("batch_size", (256, 512)),
         tau=trial.suggest_categorical("tau", (0.005, 0.01, 0.02, 0.05)),
         target_entropy=trial.suggest_float("target_entropy", -6.0, -0.5),
+        # the entropy coefficient's start ("auto_<x>"): SB3's 1.0 outweighs a normalized
+        # reward of ~0.06 per decision ~20x until it has decayed (docs/baselines.md)
+        initial_ent_coef=trial.suggest_float("initial_ent_coef", 1e-3, 1.0, log=True),
         learning_starts=trial.suggest_categorical("learning_starts", (2000, 5000)),
     )
     return values
@@ -116,6 +119,7 @@ def to_params(algo: str, values: dict, max_rollout: int = 10**9) -> dict:
         params["gradient_steps"] = max(1, round(v["replay_ratio"] * params["n_envs"]))
         params.update(batch_size=int(v["batch_size"]), tau=float(v["tau"]),
                       target_entropy=float(v["target_entropy"]),
+                      ent_coef=f"auto_{float(v.get('initial_ent_coef', 1.0)):g}",
                       learning_starts=int(v["learning_starts"]))
         params["policy_kwargs"] = f"dict(net_arch={net}, log_std_init={v['log_std_init']!r})"
     return params
@@ -131,13 +135,15 @@ SEEDS = {
          "log_std_init": -1.0, "learning_rate": 3e-4, "gae_lambda": 0.95, "n_envs": 32,
          "n_steps": 256, "batch_size": 1024, "n_epochs": 10, "ent_coef": 1e-6},
     ],
-    "sac": [
+    "sac": [  # the shipped defaults, then the same with the entropy coefficient starting at 0.01
         {"decision_interval_s": 0.5, "one_minus_gamma": 2e-3, "net": "small", "norm_reward": True,
          "log_std_init": -1.0, "learning_rate": 7.3e-4, "n_envs": 16, "replay_ratio": 0.125,
-         "batch_size": 256, "tau": 0.02, "target_entropy": -2.0, "learning_starts": 5000},
-        {"decision_interval_s": 0.1, "one_minus_gamma": 1e-2, "net": "small", "norm_reward": True,
+         "batch_size": 256, "tau": 0.02, "target_entropy": -2.0, "learning_starts": 5000,
+         "initial_ent_coef": 1.0},
+        {"decision_interval_s": 0.5, "one_minus_gamma": 2e-3, "net": "small", "norm_reward": True,
          "log_std_init": -1.0, "learning_rate": 7.3e-4, "n_envs": 16, "replay_ratio": 0.125,
-         "batch_size": 256, "tau": 0.02, "target_entropy": -2.0, "learning_starts": 5000},
+         "batch_size": 256, "tau": 0.02, "target_entropy": -2.0, "learning_starts": 5000,
+         "initial_ent_coef": 0.01},
     ],
 }
 
