@@ -13,10 +13,14 @@
   weighted by a coefficient that decays linearly to 0 over a fraction of the run (the measure
   against PPO unlearning the clone; with a small initial log_std, a low learning rate and the
   observation statistics frozen at the demonstrations').
+- Off-policy fine-tuning (SAC, TQC, CrossQ): :func:`seed_replay_buffer` puts the optimal
+  flights into the replay buffer (they stay there: the buffer is larger than the run), and
+  :func:`pretrain_q` fits the critics on them with the cloned actor frozen, before the first
+  environment step; learning then starts at once from the clone (no random warm-up).
 
 Aids (``tfbench train --aid``): ``bc-optimal`` and ``dagger`` (imitation only, no RL steps),
-``bc-optimal+ft`` and ``dagger+ft`` (PPO fine-tuning from the clone). Their hyperparameter keys
-are :data:`IMITATION_KEYS`.
+``bc-optimal+ft`` and ``dagger+ft`` (fine-tuning from the clone: PPO, SAC, TQC or CrossQ). Their
+hyperparameter keys are :data:`IMITATION_KEYS`.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from stable_baselines3 import PPO
 
 __all__ = ["fit_actions", "action_error", "dagger", "pretrain_critic", "value_loss",
            "RegularizedPPO", "IMITATION_KEYS", "IMITATION_AIDS", "FINETUNE_AIDS",
-           "set_obs_stats", "discounted_returns", "imitate"]
+           "set_obs_stats", "discounted_returns", "imitate", "seed_replay_buffer", "pretrain_q"]
 
 #: Aids that only imitate (the run is the cloned policy) and aids that fine-tune it with PPO.
 IMITATION_AIDS = ("bc-optimal", "dagger")
@@ -42,7 +46,7 @@ IMITATION_KEYS = {
     "dagger_iterations": 6,     # DAgger iterations after the BC on the demonstrations [-]
     "dagger_episodes": 8,       # learner episodes per iteration [-]
     "dagger_epochs": 30,        # epochs of refitting per iteration, on the aggregate [-]
-    "critic_epochs": 30,        # epochs of value regression before PPO (fine-tuning) [-]
+    "critic_epochs": 30,        # epochs of critic fitting on the demos before RL (fine-tuning) [-]
     "bc_reg_coef": 1.0,         # initial weight of the BC regularizer in PPO [-]
     "bc_reg_fraction": 0.5,     # fraction of the run over which it decays to 0 [-]
     "ft_log_std": -2.5,         # log_std of the policy when PPO starts from the clone [-]
@@ -267,6 +271,92 @@ def pretrain_critic(model, venv, demos: dict, gamma: float, epochs: int, seed: i
     return {"value_loss_before": before, "value_loss_after": value_loss(model, venv, demos["obs"], targets)}
 
 
+# ---------------------------------------------------------------- off-policy fine-tuning
+def seed_replay_buffer(model, demos: dict) -> int:
+    """Add the demonstrations' transitions to an off-policy model's replay buffer.
+
+    Raw observations and rewards, as SB3 stores them beside a VecNormalize (it normalizes at
+    sampling); ``n_envs`` transitions per slot, the remainder dropped. Returns the number added.
+
+    Raises
+    ------
+    ValueError
+        The buffer cannot hold the demonstrations.
+    """
+    buffer = model.replay_buffer
+    n_envs = buffer.n_envs
+    usable = len(demos["obs"]) // n_envs * n_envs
+    if usable // n_envs > buffer.buffer_size:
+        raise ValueError(f"the replay buffer ({buffer.buffer_size} x {n_envs}) cannot hold "
+                         f"{len(demos['obs'])} demonstration transitions")
+    actions = np.clip(np.asarray(demos["actions"], dtype=np.float32), -1.0, 1.0)
+    infos = [{} for _ in range(n_envs)]
+    for start in range(0, usable, n_envs):
+        rows = slice(start, start + n_envs)
+        buffer.add(np.asarray(demos["obs"][rows]), np.asarray(demos["next_obs"][rows]),
+                   actions[rows], np.asarray(demos["rewards"][rows], dtype=np.float32),
+                   np.asarray(demos["terminations"][rows], dtype=np.float32), infos)
+    return int(usable)
+
+
+def _actor_state(model) -> dict:
+    import copy
+
+    state = {"actor": copy.deepcopy(model.actor.state_dict()),
+             "actor_optimizer": copy.deepcopy(model.actor.optimizer.state_dict())}
+    if getattr(model, "log_ent_coef", None) is not None:
+        state["log_ent_coef"] = model.log_ent_coef.detach().clone()
+        state["ent_optimizer"] = copy.deepcopy(model.ent_coef_optimizer.state_dict())
+    return state
+
+
+def _restore_actor(model, state: dict) -> None:
+    import torch
+
+    model.actor.load_state_dict(state["actor"])
+    model.actor.optimizer.load_state_dict(state["actor_optimizer"])
+    if "log_ent_coef" in state:
+        with torch.no_grad():
+            model.log_ent_coef.copy_(state["log_ent_coef"])
+        model.ent_coef_optimizer.load_state_dict(state["ent_optimizer"])
+
+
+def pretrain_q(model, gradient_steps: int) -> dict:
+    """Fit an off-policy model's critics on its replay buffer, the actor (and alpha) frozen.
+
+    The algorithm's own update runs ``gradient_steps`` times (its targets use the cloned actor);
+    the actor, its optimizer and the entropy coefficient are restored afterwards, so only the
+    critics (and their target networks) have learned. Returns the steps and the critic loss.
+    """
+    if gradient_steps <= 0:
+        return {"q_gradient_steps": 0}
+    from stable_baselines3.common.logger import configure
+
+    state = _actor_state(model)
+    custom = getattr(model, "_custom_logger", False)
+    if not custom:  # before learn(): a silent logger for these updates, learn() makes its own
+        model.set_logger(configure(None, []))
+    model.train(gradient_steps=int(gradient_steps), batch_size=int(model.batch_size))
+    loss = model.logger.name_to_value.get("train/critic_loss")
+    model._custom_logger = custom
+    _restore_actor(model, state)
+    return {"q_gradient_steps": int(gradient_steps),
+            "critic_loss": None if loss is None else float(loss)}
+
+
+def _finetune_off_policy(model, venv, demos: dict, imitation: dict) -> dict:
+    """Seed the buffer with the demonstrations, fit the critics, start learning at once."""
+    if hasattr(venv, "obs_rms"):
+        venv.obs_rms.count = 1e9  # frozen at the demonstrations' statistics
+    if hasattr(venv, "ret_rms") and getattr(venv, "norm_reward", False):
+        _normalized_rewards(venv, demos["rewards"], demos["episode"], float(model.gamma))
+    added = seed_replay_buffer(model, demos)
+    steps = imitation["critic_epochs"] * max(1, added // int(model.batch_size))
+    log = {"replay_demos": added, **pretrain_q(model, steps)}
+    model.learning_starts = 0  # the clone explores from the first step, no random warm-up
+    return log
+
+
 # ---------------------------------------------------------------- PPO with a BC regularizer
 class RegularizedPPO(PPO):
     """PPO plus a decaying behaviour-cloning term toward the demonstrations.
@@ -368,7 +458,9 @@ def imitate(model, venv, aid: str, params: dict, seed: int, out, progress: bool 
         log = _load_clone(model, venv, imitation["init_run"], aid)
     else:
         log = _clone(model, venv, aid, params, demos, imitation, seed, out, progress)
-    if finetune:
+    if finetune and not isinstance(model, PPO):
+        log["off_policy"] = _finetune_off_policy(model, venv, demos, imitation)
+    elif finetune:
         if hasattr(venv, "obs_rms"):
             venv.obs_rms.count = 1e9  # frozen at the demonstrations' statistics
         import torch

@@ -977,9 +977,9 @@ def train(settings: TrainSettings, params: dict | None = None, on_eval=None) -> 
         params = load_hyperparams(settings.algo, settings.env_id, settings.aid, settings.hyperparams)
     from baselines.imitation import FINETUNE_AIDS, check_init_run
 
-    if settings.aid in FINETUNE_AIDS and settings.algo != "ppo":
-        raise UserError(f"--aid {settings.aid} fine-tunes with PPO: use --algo ppo "
-                        f"(--aid {settings.aid.split('+')[0]} clones any algorithm's actor)")
+    if settings.aid in FINETUNE_AIDS and settings.algo != "ppo" and params.get("init_run"):
+        raise UserError(f"init_run starts PPO fine-tuning from a finished clone; --algo "
+                        f"{settings.algo} --aid {settings.aid} clones its own actor (drop init_run)")
     check_init_run(params, settings.aid)
     total = int(settings.timesteps if settings.timesteps is not None else params["n_timesteps"])
     if total <= 0:
@@ -1012,8 +1012,8 @@ def _resume_model(settings: TrainSettings, params: dict, state: dict):
                                            tensorboard_log=str(run_dir / "tb"))
     from baselines.imitation import FINETUNE_AIDS
 
-    if settings.aid in FINETUNE_AIDS:
-        _reattach_demonstrations(model, venv, params, settings)
+    if settings.aid in FINETUNE_AIDS and settings.algo == "ppo":
+        _reattach_demonstrations(model, venv, params, settings)  # off-policy: in the buffer
     if (ckpt / "replay_buffer.pkl").exists():
         model.load_replay_buffer(ckpt / "replay_buffer.pkl")
     return model, venv
@@ -1023,7 +1023,7 @@ def _run_algo_class(settings: TrainSettings):
     """The SB3 class of a run: the algorithm's, or PPO with the BC regularizer for fine-tuning."""
     from baselines.imitation import FINETUNE_AIDS, RegularizedPPO
 
-    if settings.aid in FINETUNE_AIDS:
+    if settings.aid in FINETUNE_AIDS and settings.algo == "ppo":
         return RegularizedPPO
     return _algo_class(settings.algo)
 

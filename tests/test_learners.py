@@ -252,9 +252,51 @@ def test_fine_tuning_starts_from_a_finished_clone_run(dataset_dir, tmp_path, cap
     assert not (tmp_path / "ppo-dagger+ft-seed0").exists()  # refused before anything is written
 
 
-def test_fine_tuning_is_ppo_only(tmp_path, capsys):
-    assert main(["train", "--algo", "sac", "--aid", "dagger+ft", "--out", str(tmp_path)]) == 2
-    assert "use --algo ppo" in capsys.readouterr().err
+@pytest.mark.parametrize("algo", ["sac", "crossq"])
+def test_off_policy_fine_tuning_seeds_the_buffer_and_fits_the_critic_only(algo, dataset_dir,
+                                                                           tmp_path, capsys):
+    if algo == "crossq":
+        pytest.importorskip("sb3_contrib", reason="the contrib extra (sb3-contrib) is not installed")
+    extra = {**SMALL_OFF_POLICY, **SMALL_IMITATION, "demos": str(dataset_dir),
+             "policy_kwargs": "dict(net_arch=[16])", "buffer_size": 5000}
+    path = _small_file(tmp_path, algo, extra)
+    base = ["train", "--algo", algo, "--aid", "bc-optimal+ft", "--timesteps", "64", "--out",
+            str(tmp_path), "--hyperparams", str(path), "--eval-freq", "0", "--eval-terrains", "0"]
+    assert main(base) == 0
+    log = json.loads((tmp_path / f"{algo}-bc-optimal+ft-seed0" / "imitation.json").read_text())
+    demos = log["demo_transitions"]
+    assert log["off_policy"]["replay_demos"] == demos // 2 * 2  # 2 envs per buffer slot
+    assert log["off_policy"]["q_gradient_steps"] == 3 * max(1, log["off_policy"]["replay_demos"] // 32)
+    assert log["action_error_bc"] < log["action_error_initial"]
+    # init_run is PPO's: an off-policy run clones its own actor
+    init = _small_file(tmp_path, algo, {**extra, "init_run": str(tmp_path)})
+    assert main([*base[:9], "--name", "refused", "--hyperparams", str(init)]) == 2
+    assert "clones its own actor" in capsys.readouterr().err
+
+
+def test_pretrain_q_moves_the_critic_and_not_the_actor(dataset_dir):
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    venv = VecNormalize(DummyVecEnv([lambda: gym.make("TerrainFollow-v0")]), gamma=0.99)
+    model = SAC("MlpPolicy", venv, batch_size=32, buffer_size=5000, seed=0, device="cpu",
+                policy_kwargs={"net_arch": [16]}, ent_coef="auto_0.01")
+    arrays = demos_mod.demo_arrays(demos_mod.load_demos(dataset_dir))
+    imitation.set_obs_stats(venv, arrays["obs"])
+    assert imitation.seed_replay_buffer(model, arrays) == len(arrays["obs"])
+    assert model.replay_buffer.size() == len(arrays["obs"])
+    np.testing.assert_array_equal(model.replay_buffer.observations[:3, 0], arrays["obs"][:3])
+    actor = {k: v.clone() for k, v in model.actor.state_dict().items()}
+    critic = {k: v.clone() for k, v in model.critic.state_dict().items()}
+    alpha = model.log_ent_coef.detach().clone()
+    log = imitation.pretrain_q(model, 20)
+    assert log["q_gradient_steps"] == 20 and log["critic_loss"] > 0
+    for k, v in model.actor.state_dict().items():
+        assert torch.equal(v, actor[k]), k
+    assert torch.equal(model.log_ent_coef.detach(), alpha)
+    assert any(not torch.equal(v, critic[k]) for k, v in model.critic.state_dict().items())
 
 
 @pytest.mark.parametrize("algo", ["tqc", "crossq"])

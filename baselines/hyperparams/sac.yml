@@ -65,3 +65,29 @@ TerrainFollowRandom-v0/bc:
 
 # The paper terrain's id takes the same settings (its aid variants: the keys above).
 TerrainFollow-v0: *sac_defaults
+
+# Off-policy fine-tuning from the optimum (baselines.imitation): the actor cloned from the optimal
+# flights of demo_terrains train terrains (dagger+ft: then DAgger with each terrain's optimum as
+# the expert), the flights put into the replay buffer (kept: the buffer outlasts the run), the
+# critics fitted on them for critic_epochs passes with the actor frozen, then SAC from the first
+# step (no random warm-up). 0.1 s decisions as the demonstrations; gamma 0.998 (a 50 s horizon);
+# the entropy coefficient starts at 0.001 so that exploration does not swamp the clone.
+TerrainFollowRandom-v0/bc-optimal+ft: &sac_finetune
+  <<: *sac_defaults
+  n_timesteps: !!float 2e5
+  env_kwargs: *per_step
+  gamma: 0.998
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.998}"
+  learning_rate: !!float 3e-4
+  learning_starts: 0
+  ent_coef: 'auto_0.001'
+  demo_terrains: 16
+  bc_optimal_epochs: 50
+  critic_epochs: 30
+  policy_kwargs: "dict(net_arch=[256, 256])"
+
+TerrainFollowRandom-v0/dagger+ft:
+  <<: *sac_finetune
+  dagger_iterations: 6
+  dagger_episodes: 8
+  dagger_epochs: 30
