@@ -7,12 +7,20 @@ the 300 ft corridor) with a uniformly random policy and with the classical contr
 prints per decision interval: the per-decision reward of flying (median |r| before the last
 step), the last step's reward of crashes and of arrivals (median, max |r|), the ratio of the
 two, the discounted return's spread, and what reward normalization (VecNormalize: r divided by
-the running std of the discounted return) leaves of an ordinary decision's reward. Not a test.
+the running std of the discounted return) leaves of an ordinary decision's reward.
+
+    python benchmarks/sac_diagnosis.py --from-run runs/check/sac-none-seed0
+
+reads a finished run's training episodes instead (its ``monitor/`` files) and prints, per tenth
+of the episodes in time order, the median return and length and the fraction of episodes whose
+return is below -1000 (a crash, an envelope or corridor exit, or an arrival far outside the
+terminal tolerances). Not a test.
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -47,12 +55,40 @@ def discounted(returns, gamma: float) -> np.ndarray:
     return np.array(out)
 
 
+def training_episodes(run_dir) -> np.ndarray:
+    """(time, return, length) of every training episode of a run, in time order."""
+    rows = []
+    for path in Path(run_dir, "monitor").rglob("*.csv"):
+        for line in path.read_text().splitlines()[2:]:
+            r, length, t = line.split(",")[:3]
+            rows.append((float(t), float(r), int(length)))
+    if not rows:
+        raise SystemExit(f"{run_dir} has no training episodes under monitor/")
+    return np.array(sorted(rows))
+
+
+def print_training_episodes(run_dir) -> None:
+    episodes = training_episodes(run_dir)
+    n = len(episodes)
+    print(f"{run_dir}: {n} training episodes, per tenth in time order")
+    print(f"{'tenth':>5s} {'median return':>14s} {'return < -1000':>15s} {'median length':>14s}")
+    for q in range(10):
+        part = episodes[q * n // 10:(q + 1) * n // 10]
+        if len(part):
+            print(f"{q + 1:5d} {np.median(part[:, 1]):14.0f} {np.mean(part[:, 1] < -1000):15.2f} "
+                  f"{np.median(part[:, 2]):14.0f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--decision-interval", type=float, nargs="+", default=[0.1, 0.5])
     parser.add_argument("--gamma", type=float, nargs="+", default=[0.99, 0.999])
+    parser.add_argument("--from-run", default=None, help="a run directory: its training episodes")
     args = parser.parse_args()
+    if args.from_run:
+        print_training_episodes(args.from_run)
+        return
     params = load_hyperparams("sac", DEFAULT_ENV_ID)
     for interval in args.decision_interval:
         params["env_kwargs"] = {**params["env_kwargs"], "decision_interval_s": interval}
