@@ -6,29 +6,31 @@
 # steps cost it all; docs/baselines.md). A 1M buffer keeps the early crashes.
 # Training-only aids as in ppo.yml; "TerrainFollowRandom-v0/<aid>" keys hold `--aid` variants.
 TerrainFollowRandom-v0: &sac_defaults
-  # The search point of benchmarks/tune.py that trained (docs/baselines.md): decisions every
-  # 0.5 s and gamma 0.998 (the issue's probe); not shown better than 0.1 s within the 2-core
-  # budget: SAC is held back by the penalty scale (docs/baselines.md, "Why SAC fails").
-  n_timesteps: !!float 1e6
+  # The winner of benchmarks/tune.py's SAC search (trial 6 of 14, 60k steps per trial, on the
+  # held-out validation terrains; docs/baselines.md): decisions every 0.2 s, gamma 0.9973 (a
+  # ~73 s horizon), the entropy coefficient starting at 0.0086 instead of SB3's 1.0 (which
+  # outweighs a normalized reward of ~0.06 per decision: the search's first two trials differ
+  # only there, 0.021 vs 0.108), 4 envs with one gradient step per 4 transitions.
+  n_timesteps: !!float 1e5
   policy: 'MlpPolicy'
-  n_envs: 16
-  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.998}"
+  n_envs: 4
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.9973}"
   env_kwargs:
     max_deviation_ft: 300.0
-    decision_interval_s: 0.5
+    decision_interval_s: 0.2
   env_wrapper:
     - baselines.aids.RandomStarts
-  learning_rate: !!float 7.3e-4
+  learning_rate: !!float 6e-5
   buffer_size: 1000000
   batch_size: 256
   learning_starts: 5000
-  gamma: 0.998
+  gamma: 0.9973
   tau: 0.02
   train_freq: 1
-  gradient_steps: 2
-  ent_coef: 'auto'
-  target_entropy: -2.0
-  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+  gradient_steps: 1
+  ent_coef: 'auto_0.0086'
+  target_entropy: -1.96
+  policy_kwargs: "dict(net_arch=[128, 128])"
 
 TerrainFollowRandom-v0/residual:
   <<: *sac_defaults
