@@ -32,6 +32,7 @@ import hashlib
 import io
 import json
 import math
+import os
 import re
 import sys
 import time
@@ -368,10 +369,34 @@ def run_env_kwargs(run_dir) -> dict:
     return kwargs
 
 
-def run_id(run_dir) -> str:
-    """A run's identity in file names: its directory name and a hash of its full path."""
+def run_id(run_dir, root=None) -> str:
+    """A run's identity in file names: its directory name and a hash of its path below ``root``.
+
+    ``root`` is the folder that holds the runs evaluated together (:func:`runs_root`); the hash
+    keeps two runs of one name in different subfolders apart. Relative to that folder, the id
+    (and the trajectory files named after it) does not depend on where the folder lies, so the
+    same benchmark run into two output directories, or by two backends, writes the same metrics
+    and the same files. A run outside ``root``, or no ``root``: a hash of its full path.
+    """
     path = Path(run_dir).resolve()
-    return f"{path.name}-{hashlib.sha256(str(path).encode()).hexdigest()[:8]}"
+    key = str(path)
+    if root is not None:
+        try:
+            key = path.relative_to(Path(root).resolve()).as_posix()
+        except ValueError:  # not below root
+            pass
+    return f"{path.name}-{hashlib.sha256(key.encode()).hexdigest()[:8]}"
+
+
+def runs_root(runs) -> Path | None:
+    """The folder that holds every run directory (their parents' common path); None if none."""
+    parents = [str(Path(r).resolve().parent) for r in runs]
+    if not parents:
+        return None
+    try:
+        return Path(os.path.commonpath(parents))
+    except ValueError:  # on different drives
+        return None
 
 
 def _family(run_dir) -> str:
@@ -388,6 +413,8 @@ class _Entry:
     source: str | Path
     env_kwargs: dict = dataclasses.field(default_factory=dict)
     error: str | None = None
+    run_id: str | None = None
+    """A run's :func:`run_id` among the runs evaluated with it; None for a built-in."""
 
 
 def _interval_s(env_kwargs: dict) -> float:
@@ -404,14 +431,16 @@ def policy_entries(policies, runs) -> list[_Entry]:
     policies: their label gets the directory family, ``ppo [ppo-none-dt0.5]``.
     """
     entries = [_Entry(name, 0, name) for name in policies]
+    runs = [Path(r) for r in runs]
+    root = runs_root(runs)
     found = []
     for run_dir in runs:
-        run_dir = Path(run_dir)
         try:
             label, seed = run_label(run_dir)
             kwargs = run_env_kwargs(run_dir)
         except Exception as exc:
-            entries.append(_Entry(run_dir.name, -1, run_dir, error=f"unreadable settings.json ({exc})"))
+            entries.append(_Entry(run_dir.name, -1, run_dir, error=f"unreadable settings.json ({exc})",
+                                  run_id=run_id(run_dir, root)))
             continue
         found.append((label, seed, run_dir, kwargs))
     families: dict[str, set] = {}
@@ -419,7 +448,7 @@ def policy_entries(policies, runs) -> list[_Entry]:
         families.setdefault(label, set()).add((_family(run_dir), _interval_s(kwargs)))
     for label, seed, run_dir, kwargs in found:
         name = label if len(families[label]) == 1 else f"{label} [{_family(run_dir)}]"
-        entries.append(_Entry(name, seed, run_dir, kwargs))
+        entries.append(_Entry(name, seed, run_dir, kwargs, run_id=run_id(run_dir, root)))
     return entries
 
 
@@ -543,7 +572,8 @@ def _fly_entry(entry: _Entry, cases, scenarios, optima, difficulty, flight, traj
     """The records of one policy on every case (one batched flight)."""
     is_run = isinstance(entry.source, Path)
     base = {"policy": entry.label, "run": str(entry.source) if is_run else None,
-            "run_id": run_id(entry.source) if is_run else f"{entry.label}-seed{entry.seed}",
+            "run_id": (entry.run_id or run_id(entry.source)) if is_run
+            else f"{entry.label}-seed{entry.seed}",
             "seed": entry.seed, "decision_interval_s": _interval_s(entry.env_kwargs)}
     records = [dict(base, track=c.track, scenario=c.scenario, difficulty=difficulty[c.scenario],
                     **_optimum_fields(optima[c.scenario])) for c in cases]

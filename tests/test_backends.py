@@ -13,6 +13,7 @@ import shutil
 import socket
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -83,9 +84,14 @@ def tiny_budget(tmp_path, monkeypatch):
 
 
 def _files(out):
-    """The run files' paths; TensorBoard's event files are named by time and process id."""
-    paths = (p for p in (out / "runs").rglob("*") if p.is_file())
+    """The run and trajectory files' paths; TensorBoard's event files are named by time and pid."""
+    paths = (p for sub in ("runs", "trajectories") for p in (out / sub).rglob("*") if p.is_file())
     return sorted(str(p.relative_to(out)).split(".tfevents.")[0] for p in paths)
+
+
+def _trajectories(out):
+    """Every saved trajectory's arrays, by file name."""
+    return {p.name: dict(np.load(p)) for p in sorted((out / "trajectories").glob("*.npz"))}
 
 
 def _metrics(out):
@@ -108,11 +114,12 @@ def local_ray():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=(
-    "open defect (issue 11): since training moved to the train split on the batched env, a PPO "
-    "run trained in a Ray worker flies differently from the same run trained locally (the "
-    "metrics differ from the first learned episode on); the files and the resume are the same"))
 def test_ray_backend_equals_local(tiny_budget, tmp_path, local_ray):
+    """Same run files, same metrics (run ids and trajectory names included), same trajectories.
+
+    The two output directories lie apart, as a cluster's shared folder and a local one would:
+    nothing in the records may depend on where the output directory is.
+    """
     local, remote = tmp_path / "local", tmp_path / "ray"
     lines = []
     run_mod.run_benchmark(tiny_budget, local, log=lines.append, jobs=1)
@@ -131,6 +138,12 @@ def test_ray_backend_equals_local(tiny_budget, tmp_path, local_ray):
     assert sum(line.startswith("trained") for line in lines) == 3
     assert _files(remote) == _files(local)
     assert _metrics(remote) == _metrics(local)
+    ours, theirs = _trajectories(remote), _trajectories(local)
+    assert ours.keys() == theirs.keys() and any(name.startswith("ppo-none-seed1-") for name in ours)
+    for name, arrays in ours.items():
+        assert arrays.keys() == theirs[name].keys()
+        for key, value in arrays.items():
+            assert np.array_equal(value, theirs[name][key], equal_nan=True), (name, key)
     for run in ("sac-residual-seed1", "ppo-none-seed1"):  # the evaluations during training
         curves = [json.loads((out / "runs" / run / "learning_curve.json").read_text())
                   for out in (remote, local)]

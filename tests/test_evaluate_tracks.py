@@ -161,6 +161,29 @@ def test_a_run_is_identified_by_its_directory(tmp_path, monkeypatch):
     assert len(list((tmp_path / "traj").glob("*.npz"))) == 9
 
 
+def test_run_ids_do_not_depend_on_where_the_runs_lie(tmp_path, monkeypatch):
+    """The same runs in two output directories (two backends, a moved folder) get the same ids,
+    so the same records and trajectory file names; two runs of one name stay apart."""
+    from baselines import train
+    from baselines.classical import ClassicalController
+
+    monkeypatch.setattr(train, "load_run_policy", lambda run_dir, env=None: ClassicalController())
+    seen = []
+    for out in (tmp_path / "local", tmp_path / "elsewhere" / "ray"):
+        runs = [_fake_run(out / "runs" / sub, "ppo-none-seed0") for sub in ("a", "b")]
+        records = ev.evaluate([], runs, tracks="paper", trajectories_dir=out / "trajectories")
+        assert all(r["status"] == "ok" for r in records), records
+        seen.append(([(r["run_id"], r["trajectory"]) for r in records],
+                     sorted(p.name for p in (out / "trajectories").iterdir())))
+    assert seen[0] == seen[1]
+    ids = {r["run"]: r["run_id"] for r in records}
+    assert [ids[str(r)] for r in runs] == [ev.run_id(r, out / "runs") for r in runs]
+    assert len({i for i, _ in seen[0][0]}) == 2  # runs/a/ppo-none-seed0 and runs/b/ppo-none-seed0
+    assert len(seen[0][1]) == 6
+    # a run outside the given root: a hash of its full path, as with no root
+    assert ev.run_id(tmp_path / "x", tmp_path / "y") == ev.run_id(tmp_path / "x")
+
+
 def test_a_run_flies_and_shows_its_own_decision_interval(tmp_path, monkeypatch):
     from baselines import train
     from baselines.classical import ClassicalController
