@@ -12,7 +12,11 @@ x = progress * Xf, y = F(x) + 50 sinh(obs[deviation]) ft, v = Mach * a0, gamma; 
       \\dot\\gamma_{cmd} = v\\cos^3\\gamma_{ref}\\, z'' - 2\\zeta\\omega(\\gamma - \\gamma_{ref})
                           - \\omega^2 (y - z(x)) / v,
 
-  with the path quantities taken half a step ahead (the action is held for dt);
+  with the path quantities and the state's altitude and flight-path angle all taken half a step
+  ahead (the action is held for dt; gamma is predicted with the feed-forward rate, so that the
+  error compares one instant: comparing gamma at the step's start with gamma_ref half a step on
+  biases the loop by half a step of the path's turn rate, which flew the smooth optima 0.1-0.3 %
+  and, at 0.5 s holds, up to ~17 % above their J; ``benchmarks/reflight.py --smooth``);
 - solves Eq. (4) for the alpha that gives this rate at the actual state (Eq. (37) with the
   correction terms), by the same safeguarded Newton as the optimizer
   (:func:`optimal.inverse_dynamics.solve_alpha`);
@@ -29,8 +33,13 @@ x = progress * Xf, y = F(x) + 50 sinh(obs[deviation]) ft, v = Mach * a0, gamma; 
 - aims the arrival a fraction ``arrival_margin`` inside the environment's tolerance box: over
   the last ``arrival_window_s`` the path and v_ref are bent (cubic Hermite blend) so that the
   target flight-path angle and altitude at Xf are the solution's, clipped to
-  ``(1 - arrival_margin)`` of each tolerance of :class:`tfenv.cost.CostModel`, and the target
-  Mach is the box's centre.
+  ``(1 - arrival_margin)`` of each tolerance of :class:`tfenv.cost.CostModel`. The target Mach
+  of a relaxed solution (one that brakes) is the box's centre; that of a smooth solution
+  (``chattering=False``: no brake arc, so the centre's offset of v_ref would lower the speed
+  over the whole flight, ~1 % of J) is its own arrival clipped to ``(1 - arrival_margin)`` of
+  the Mach tolerance, like the other two. The default margin is 0.5 for a relaxed solution and
+  0 for a smooth one, which arrives where its optimum does (on the box's faces, where the
+  penalty is C1, so the small tracking errors cost second order).
 
 Because the environment's reward is -dJ with J of Eq. (16), the episode return of this policy is
 directly comparable with -J* of the solution, provided the solution was computed with the
@@ -64,6 +73,9 @@ BRAKE_SHORTFALL = 0.02
 MAX_CHATTER_STEP_S = 0.1 + 1e-9
 #: The last this many seconds before arrival fly the smooth alpha (gamma arrives on its path) [s].
 FINAL_SMOOTH_S = 0.3
+#: The default ``arrival_margin`` of a relaxed solution (with a brake arc) and of a smooth one [-].
+ARRIVAL_MARGIN_RELAXED = 0.5
+ARRIVAL_MARGIN_SMOOTH = 0.0
 
 
 class OptimalPolicy:
@@ -82,9 +94,10 @@ class OptimalPolicy:
         omega and zeta of the altitude-error dynamics (defaults 3 rad/s and 0.9).
     speed_time_constant_s : float
         tau of the speed feedback on the brake fraction and the coasting throttle (default 2 s).
-    arrival_margin : float
+    arrival_margin : float, optional
         Fraction of each terminal tolerance the arrival is aimed inside the box, in [0, 1)
-        (default 0.5; 0 aims at the solution's own arrival).
+        (0 aims at the solution's own arrival). Default: :data:`ARRIVAL_MARGIN_RELAXED` (0.5)
+        for a solution with a brake arc, :data:`ARRIVAL_MARGIN_SMOOTH` (0) for one without.
     arrival_window_s : float
         Time before arrival over which the path and speed references bend to the aimed
         arrival [s] (default 3 s).
@@ -94,9 +107,9 @@ class OptimalPolicy:
 
     def __init__(self, solution, scenario: Scenario | None = None, dt_s: float = 0.1,
                  bandwidth_rad_s: float = 3.0, damping: float = 0.9,
-                 speed_time_constant_s: float = 2.0, arrival_margin: float = 0.5,
+                 speed_time_constant_s: float = 2.0, arrival_margin: float | None = None,
                  arrival_window_s: float = 3.0, cost_model: CostModel | None = None):
-        if not 0.0 <= arrival_margin < 1.0:
+        if arrival_margin is not None and not 0.0 <= arrival_margin < 1.0:
             raise ValueError(f"arrival_margin must be in [0, 1), got {arrival_margin}")
         if not speed_time_constant_s > 0.0 or not arrival_window_s > 0.0:
             raise ValueError("speed_time_constant_s and arrival_window_s must be > 0, got "
@@ -137,8 +150,13 @@ class OptimalPolicy:
         self._i_progress = names.index("progress")
         self._alpha = 0.0
         self.tau = float(speed_time_constant_s)
-        self._reference_speed(solution)
-        self._aim_arrival(cost_model or CostModel(), float(arrival_margin), float(arrival_window_s))
+        cost_model = cost_model or CostModel()
+        self._load_speed(solution)
+        if arrival_margin is None:
+            arrival_margin = ARRIVAL_MARGIN_RELAXED if self.relaxed else ARRIVAL_MARGIN_SMOOTH
+        self.arrival_margin = float(arrival_margin)
+        self._reference_speed(cost_model, self.arrival_margin)
+        self._aim_arrival(cost_model, self.arrival_margin, float(arrival_window_s))
         if self.dt > MAX_CHATTER_STEP_S:  # a long hold flies the solution as it is
             self._bend_dz = self._bend_dslope = self._bend_dv = 0.0
         self.reset()
@@ -149,23 +167,33 @@ class OptimalPolicy:
         self._acc_high = 0.0
         self._last_x = -math.inf
 
-    def _reference_speed(self, solution):
+    def _load_speed(self, solution):
         """v(x) and the brake share b(x) of the solution (b = 0 for results without it)."""
         arrays = getattr(solution, "arrays", {}) or {}
         self._sx = np.asarray(arrays["x_ft"], dtype=float)
         self._sv = np.asarray(arrays["speed_fps"], dtype=float)
         brake = arrays.get("brake")
         self._sb = np.zeros_like(self._sx) if brake is None else np.asarray(brake, dtype=float)
+        #: the solution brakes somewhere (the relaxed, chattering optimum)
+        self.relaxed = bool(np.any(self._sb > 0.0))
+
+    def _reference_speed(self, cost: CostModel, margin: float):
+        """v_ref(x): the solution's speed less the offset that aims the arrival's Mach."""
+        braking = np.flatnonzero(self._sb > 0.0)
+        if not braking.size:  # smooth: the solution's own arrival, clipped inside the box
+            tol = (1.0 - margin) * cost.terminal_tolerance_mach * self.a0
+            vf = self.scenario.final_mach * self.a0
+            v_end = float(self._sv[-1])
+            self._sv = self._sv - (v_end - min(max(v_end, vf - tol), vf + tol))
+            return
         # The 0.1 s modulation brakes a little less than the relaxed control (BRAKE_SHORTFALL):
         # enter each braking arc that much slower, ramped in over the window before it.
         drop = np.maximum(-np.diff(self._sv), 0.0) * (self._sb[1:] > 0.0)
         remaining = np.concatenate([np.cumsum(drop[::-1])[::-1], [0.0]])
         offset = BRAKE_SHORTFALL * remaining + (self._sv[-1] - self.scenario.final_mach * self.a0)
-        braking = np.flatnonzero(self._sb > 0.0)
-        if braking.size:
-            ramp = 3.0 * self._sv[braking[0]]  # 3 s before the first braking point
-            x0 = self._sx[braking[0]]
-            offset *= np.clip((self._sx - (x0 - ramp)) / ramp, 0.0, 1.0)
+        ramp = 3.0 * self._sv[braking[0]]  # 3 s before the first braking point
+        x0 = self._sx[braking[0]]
+        offset *= np.clip((self._sx - (x0 - ramp)) / ramp, 0.0, 1.0)
         self._sv = self._sv - offset
 
     def _aim_arrival(self, cost: CostModel, margin: float, window_s: float):
@@ -174,8 +202,9 @@ class OptimalPolicy:
         z_end, zp_end, _ = self.path(self.xf, bent=False)
         v_end = float(self._sv[-1])
         keep = 1.0 - margin
-        # the speed is aimed at the box's centre (by v_ref's offset, :meth:`_reference_speed`):
-        # the brake saturates on the last arc, so an excess there cannot be corrected later
+        # the speed is aimed by v_ref's offset (:meth:`_reference_speed`): a relaxed solution's at
+        # the box's centre (the brake saturates on the last arc, so an excess there cannot be
+        # corrected later), a smooth one's at its own arrival clipped inside the margin
         mach = v_end / self.a0
         gamma_end = math.degrees(math.atan(zp_end))
         gamma = float(np.clip(gamma_end, sc.final_flight_path_deg - keep * cost.terminal_tolerance_gamma_deg,
@@ -254,7 +283,9 @@ class OptimalPolicy:
         z, zp, zpp = self.path(xm)
         gamma_ref = math.atan(zp)
         cg = math.cos(gamma_ref)
-        rate = (v * cg ** 3 * zpp - 2.0 * self.zeta * self.omega * (gamma - gamma_ref)
+        feed = v * cg ** 3 * zpp
+        gm = gamma + 0.5 * self.dt * feed  # gamma half a step ahead, as ym and the path
+        rate = (feed - 2.0 * self.zeta * self.omega * (gm - gamma_ref)
                 - self.omega ** 2 * (ym - z) * cg / v)
         alpha, _ = solve_alpha(self.ac, y, v, gamma, eta, rate, self._alpha)
         lo, hi = alpha_limits(self.ac, y, v)

@@ -182,13 +182,13 @@ def test_optimal_policy_return_matches_optimum(env_default_solutions):
     assert out["info"]["terminal_penalty"] == 0.0
 
 
-def test_env_yardstick_is_the_relaxed_optimum(env_default_solutions):
+def test_env_yardstick_is_the_relaxed_optimum(env_default_solutions, smooth_solutions):
     # issue 14: the env lets alpha switch between its g-limited bounds every step (a chattering
     # speed brake), so J* over terminal="env" is the relaxed optimum: it brakes on the coasting
     # arc and is below the smooth-alpha optimum (31.48 s on paper-1; relaxed 30.50 s)
     relaxed = env_default_solutions["paper-1"]
     assert relaxed.brake.max() > 0.5
-    smooth = optimal.solve("paper-1", "tf", length_scale_ft=ENV_ELL_FT, chattering=False)
+    smooth = smooth_solutions["paper-1"]
     assert smooth.success, smooth.message
     assert np.all(smooth.brake == 0.0)
     assert relaxed.priced_cost < smooth.priced_cost - 0.5
@@ -363,6 +363,44 @@ ENV_ELL_FT = 30.0  # TerrainFollow-v0's default length scale (phi 0.5 is the sol
 @pytest.fixture(scope="module")
 def env_default_solutions():
     return {case: optimal.solve(case, "tf", length_scale_ft=ENV_ELL_FT) for case in PAPER_CASES}
+
+
+#: The smooth optima (chattering=False, the imitation learners' expert) re-flown below.
+SMOOTH_CASES = ("paper-1", "test-0000")
+
+
+@pytest.fixture(scope="module")
+def smooth_solutions():
+    from optimal.optima import scenario_for
+
+    return {case: optimal.solve(scenario_for(case), "tf", length_scale_ft=ENV_ELL_FT,
+                                chattering=False) for case in SMOOTH_CASES}
+
+
+# Issue (reflight2): the smooth optimum re-flew ~1.1 % above its priced cost at 0.1 s (v_ref
+# lowered by its whole arrival speed excess, since it has no brake arc to ramp that in before,
+# and the flight-path error compared gamma at the step's start with gamma_ref half a step on)
+# and 1.5-17 % at 0.5 s. Measured after the fix (benchmarks/reflight.py --smooth, paper cases
+# and test-0000..0019): <= REFLIGHT_SMOOTH_MEASURED at 0.1 s and at 0.5 s; the bounds leave room.
+@pytest.mark.parametrize("case", SMOOTH_CASES)
+@pytest.mark.parametrize("interval_s, bound", [(0.1, 5e-4), (0.5, 2e-3)])
+def test_smooth_optimum_reflies_at_its_priced_cost(case, interval_s, bound, smooth_solutions):
+    from baselines.demos import decision_env_kwargs, expert
+    from optimal.optima import scenario_for
+
+    r = smooth_solutions[case]
+    assert r.success, r.message
+    assert np.all(r.brake == 0.0)
+    sc = scenario_for(case)
+    env = gym.make("TerrainFollow-v0", scenario=sc.name, terrain=sc.terrain,
+                   **decision_env_kwargs(interval_s))
+    policy = expert(r, env, interval_s)  # at 0.1 s: OptimalPolicy(r) with its defaults
+    assert policy.arrival_margin == optimal.policy.ARRIVAL_MARGIN_SMOOTH
+    out = fly_in_env(policy, env)
+    env.close()
+    assert out["info"]["event"] == "arrived"
+    flown = -out["return"]  # J + P_f of the flight
+    assert abs(flown / r.priced_cost - 1.0) < bound, (flown, r.priced_cost)
 
 
 def test_departure_zone_nodes():
