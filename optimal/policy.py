@@ -12,11 +12,14 @@ x = progress * Xf, y = F(x) + 50 sinh(obs[deviation]) ft, v = Mach * a0, gamma; 
       \\dot\\gamma_{cmd} = v\\cos^3\\gamma_{ref}\\, z'' - 2\\zeta\\omega(\\gamma - \\gamma_{ref})
                           - \\omega^2 (y - z(x)) / v,
 
-  with the path quantities and the state's altitude and flight-path angle all taken half a step
-  ahead (the action is held for dt; gamma is predicted with the feed-forward rate, so that the
-  error compares one instant: comparing gamma at the step's start with gamma_ref half a step on
-  biases the loop by half a step of the path's turn rate, which flew the smooth optima 0.1-0.3 %
-  and, at 0.5 s holds, up to ~17 % above their J; ``benchmarks/reflight.py --smooth``);
+  with the path quantities and the altitude taken half a step ahead (the action is held for
+  dt). For a smooth solution the flight-path angle is too (``predict_gamma``, predicted with the
+  feed-forward rate), so that the error compares one instant: comparing gamma at the step's
+  start with gamma_ref half a step on biases the loop by half a step of the path's turn rate,
+  which flew the smooth optima 0.1-0.3 % and, at 0.5 s holds, 1.5-17 % above their J
+  (``benchmarks/reflight.py --smooth``). A relaxed solution keeps gamma at the step's start, as
+  its re-flight was tuned (predicting it too raises most of its scores, paper-3 0.9909 ->
+  0.9938, but lowers test-0007's by 1.2e-4);
 - solves Eq. (4) for the alpha that gives this rate at the actual state (Eq. (37) with the
   correction terms), by the same safeguarded Newton as the optimizer
   (:func:`optimal.inverse_dynamics.solve_alpha`);
@@ -98,6 +101,10 @@ class OptimalPolicy:
         Fraction of each terminal tolerance the arrival is aimed inside the box, in [0, 1)
         (0 aims at the solution's own arrival). Default: :data:`ARRIVAL_MARGIN_RELAXED` (0.5)
         for a solution with a brake arc, :data:`ARRIVAL_MARGIN_SMOOTH` (0) for one without.
+    predict_gamma : bool, optional
+        Compare gamma half a step ahead (predicted with the feed-forward rate) with the path's,
+        rather than gamma at the step's start. Default: True for a smooth solution, False for
+        a relaxed one.
     arrival_window_s : float
         Time before arrival over which the path and speed references bend to the aimed
         arrival [s] (default 3 s).
@@ -108,7 +115,8 @@ class OptimalPolicy:
     def __init__(self, solution, scenario: Scenario | None = None, dt_s: float = 0.1,
                  bandwidth_rad_s: float = 3.0, damping: float = 0.9,
                  speed_time_constant_s: float = 2.0, arrival_margin: float | None = None,
-                 arrival_window_s: float = 3.0, cost_model: CostModel | None = None):
+                 arrival_window_s: float = 3.0, cost_model: CostModel | None = None,
+                 predict_gamma: bool | None = None):
         if arrival_margin is not None and not 0.0 <= arrival_margin < 1.0:
             raise ValueError(f"arrival_margin must be in [0, 1), got {arrival_margin}")
         if not speed_time_constant_s > 0.0 or not arrival_window_s > 0.0:
@@ -155,6 +163,7 @@ class OptimalPolicy:
         if arrival_margin is None:
             arrival_margin = ARRIVAL_MARGIN_RELAXED if self.relaxed else ARRIVAL_MARGIN_SMOOTH
         self.arrival_margin = float(arrival_margin)
+        self.predict_gamma = (not self.relaxed) if predict_gamma is None else bool(predict_gamma)
         self._reference_speed(cost_model, self.arrival_margin)
         self._aim_arrival(cost_model, self.arrival_margin, float(arrival_window_s))
         if self.dt > MAX_CHATTER_STEP_S:  # a long hold flies the solution as it is
@@ -284,7 +293,7 @@ class OptimalPolicy:
         gamma_ref = math.atan(zp)
         cg = math.cos(gamma_ref)
         feed = v * cg ** 3 * zpp
-        gm = gamma + 0.5 * self.dt * feed  # gamma half a step ahead, as ym and the path
+        gm = gamma + 0.5 * self.dt * feed if self.predict_gamma else gamma  # half a step on
         rate = (feed - 2.0 * self.zeta * self.omega * (gm - gamma_ref)
                 - self.omega ** 2 * (ym - z) * cg / v)
         alpha, _ = solve_alpha(self.ac, y, v, gamma, eta, rate, self._alpha)

@@ -204,6 +204,8 @@ def test_policy_chatters_between_the_alpha_bounds_on_a_braking_arc(env_default_s
 
     r = env_default_solutions["paper-1"]
     policy = OptimalPolicy(r)
+    # a relaxed solution keeps the re-flight it was tuned with (the smooth defaults differ)
+    assert policy.relaxed and policy.arrival_margin == 0.5 and not policy.predict_gamma
     i = int(np.flatnonzero(r.brake > 0.99)[len(np.flatnonzero(r.brake > 0.99)) // 2])
     x, y, v = r.x_ft[i], r.altitude_ft[i], r.speed_fps[i]
     gamma = np.radians(r.flight_path_deg[i])
@@ -395,7 +397,7 @@ def test_smooth_optimum_reflies_at_its_priced_cost(case, interval_s, bound, smoo
     env = gym.make("TerrainFollow-v0", scenario=sc.name, terrain=sc.terrain,
                    **decision_env_kwargs(interval_s))
     policy = expert(r, env, interval_s)  # at 0.1 s: OptimalPolicy(r) with its defaults
-    assert policy.arrival_margin == optimal.policy.ARRIVAL_MARGIN_SMOOTH
+    assert policy.arrival_margin == optimal.policy.ARRIVAL_MARGIN_SMOOTH and policy.predict_gamma
     out = fly_in_env(policy, env)
     env.close()
     assert out["info"]["event"] == "arrived"
