@@ -53,14 +53,16 @@ BUDGETS = {
     "quick": Budget(seeds=(0, 1), runs=(("ppo", "none", 1_000_000), ("sac", "none", 30_000),
                                         ("ppo", "residual", 300_000), ("ppo", "dagger", 100_000)),
                     eval_freq=250_000, checkpoint_freq=250_000),
-    # The benchmark of the README's leaderboard: 5 seeds of plain PPO, the residual PPO and PPO
-    # by DAgger on the optimum, on the 100 shipped test terrains; what 2 cores could train in the
-    # time the last session had (~20 min with --jobs 2). An imitation aid's steps are those of
-    # its demonstrations and DAgger flights, whatever is set. SAC, TQC, CrossQ and the
-    # fine-tuning aids train with `tfbench train` (docs/baselines.md).
+    # The benchmark of the README's leaderboard: 5 seeds of plain PPO (3M steps: the issue's
+    # check of the shipped defaults), SAC, TQC and CrossQ (100k each), the residual PPO and PPO
+    # by DAgger on the optimum, on the 100 shipped test terrains; ~40 min with --jobs 2 on a
+    # free 2-core machine. An imitation aid's steps are those of its demonstrations and DAgger
+    # flights, whatever is set. The fine-tuning aids train with `tfbench train`
+    # (docs/learning_from_the_optimum.md).
     "full": Budget(seeds=(0, 1, 2, 3, 4),
-                   runs=(("ppo", "none", 2_000_000), ("ppo", "residual", 300_000),
-                         ("ppo", "dagger", 100_000)),
+                   runs=(("ppo", "none", 3_000_000), ("sac", "none", 100_000),
+                         ("tqc", "none", 100_000), ("crossq", "none", 100_000),
+                         ("ppo", "residual", 300_000), ("ppo", "dagger", 100_000)),
                    eval_freq=500_000, checkpoint_freq=500_000),
 }
 
@@ -227,8 +229,10 @@ def _run_locked(budget_name: str, budget: Budget, out: Path, progress, jobs: int
     # 2. training, resumable run by run, `jobs` runs at a time, on the train split
     t0 = time.perf_counter()
     runs_dir = out / "runs"
+    # at least four points on every learning curve (the time to quality of benchmarks/learning.py)
     jobs_list = [TrainSettings(algo=algo, aid=aid, seed=seed, timesteps=steps, out=str(runs_dir),
-                               eval_freq=budget.eval_freq, checkpoint_freq=budget.checkpoint_freq,
+                               eval_freq=min(budget.eval_freq, max(1, steps // 4)),
+                               checkpoint_freq=budget.checkpoint_freq,
                                resume=True, vec_env=vec_env_for(aid), eval_split="test",
                                eval_terrains=budget.eval_terrains, optima_cache=str(cache))
                  for algo, aid, steps in budget.runs for seed in budget.seeds]

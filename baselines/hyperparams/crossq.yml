@@ -8,25 +8,29 @@
 # gamma 0.99). The paper's 2048-wide critics are out of reach of a CPU core: 256x256 critics,
 # 64x64 actor. Needs the `contrib` extra.
 TerrainFollowRandom-v0: &crossq_defaults
-  n_timesteps: !!float 1e6
+  # SAC's searched protocol settings (sac.yml: 0.2 s decisions, gamma 0.9973, the entropy
+  # coefficient from 0.0086, 4 envs, one gradient step per 4 transitions); the algorithm's own
+  # keys below are sb3-contrib's defaults. Not searched on their own (docs/baselines.md).
+  n_timesteps: !!float 1e5
   policy: 'MlpPolicy'
-  n_envs: 16
-  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
+  n_envs: 4
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.9973}"
   env_kwargs:
     max_deviation_ft: 300.0
-    decision_interval_s: null  # None: every 0.1 s physics step
+    decision_interval_s: 0.2
   env_wrapper:
     - baselines.aids.RandomStarts
   learning_rate: !!float 1e-3
   buffer_size: 1000000
   batch_size: 256
-  learning_starts: 10000
-  gamma: 0.99
+  learning_starts: 5000
+  gamma: 0.9973
   train_freq: 1
-  gradient_steps: 2
+  gradient_steps: 1
   policy_delay: 3
-  ent_coef: 'auto'
-  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], qf=[256, 256]), log_std_init=-1.0)"
+  ent_coef: 'auto_0.0086'
+  target_entropy: -1.96
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], qf=[256, 256]))"
 
 # The paper terrain's id takes the same settings.
 TerrainFollow-v0: *crossq_defaults
