@@ -190,6 +190,11 @@ def solve_collocation(scenario="paper-1", intervals=100, maxiter=300, initial=No
         lo[-1, :3] = hi[-1, :3] = (ref[-1], sc.final_speed_fps, math.radians(sc.final_flight_path_deg))
     if isinstance(initial, str) and initial == "reference":
         z0 = _reference_start(sc, x)
+    elif isinstance(initial, dict) and "alpha_rad" in initial:
+        # a coarser collocation of the same problem (mesh refinement): its nodes interpolated
+        z0 = np.stack([np.interp(x, initial["x_ft"], initial[k]) for k in
+                       ("altitude_ft", "speed_fps", "flight_path_rad", "alpha_rad", "throttle")],
+                      axis=1)
     else:
         if initial is None:
             import optimal
@@ -202,11 +207,16 @@ def solve_collocation(scenario="paper-1", intervals=100, maxiter=300, initial=No
                        np.radians(np.interp(x, a["x_ft"], a["alpha_deg"])),
                        np.interp(x, a["x_ft"], a["throttle"])], axis=1)
     p0 = (np.clip(z0, lo, hi) / _VAR_SCALE).ravel()
-    res = minimize(lambda p: get(p, 0), p0, jac=lambda p: get(p, 1), method="SLSQP",
-                   bounds=list(zip((lo / _VAR_SCALE).ravel(), (hi / _VAR_SCALE).ravel())),
-                   constraints=[{"type": "eq", "fun": lambda p: get(p, 2), "jac": lambda p: get(p, 3)},
-                                {"type": "ineq", "fun": lambda p: get(p, 4), "jac": lambda p: get(p, 5)}],
-                   options={"maxiter": maxiter, "ftol": 1e-9})
+    from optimal.blas import single_blas_thread
+
+    with single_blas_thread():  # 1.2 s -> 5.5 ms per iteration on a busy machine (optimal.blas)
+        res = minimize(lambda p: get(p, 0), p0, jac=lambda p: get(p, 1), method="SLSQP",
+                       bounds=list(zip((lo / _VAR_SCALE).ravel(), (hi / _VAR_SCALE).ravel())),
+                       constraints=[{"type": "eq", "fun": lambda p: get(p, 2),
+                                     "jac": lambda p: get(p, 3)},
+                                    {"type": "ineq", "fun": lambda p: get(p, 4),
+                                     "jac": lambda p: get(p, 5)}],
+                       options={"maxiter": maxiter, "ftol": 1e-9})
     z = res.x.reshape(npts, 5) * _VAR_SCALE
     out = evaluate(res.x)
     return {"success": bool(res.success), "message": str(res.message), "nit": int(res.nit),

@@ -623,6 +623,7 @@ def solve(
     cost_model: CostModel | None = None,
     shape_tolerance_ft: float = SHAPE_TOLERANCE_FT,
     tolerances: Tolerances | None = None,
+    initial=None,
 ) -> OptimalResult:
     """The optimal trajectory of a scenario by inverse dynamics and SQP (SPEC section 7).
 
@@ -684,6 +685,14 @@ def solve(
         The environment's cost model whose terminal tolerances and weight price the arrival
         (``terminal="env"``); default ``CostModel()`` (TerrainFollow-v0's). Its phi and ell are
         replaced by the objective's.
+    initial : OptimalResult or dict, optional
+        An initial guess in place of the default one (z = F joined from y0 by a taper, one
+        full-to-zero switch that meets vf): anything with ``x_ft``, ``altitude_ft`` and
+        ``throttle`` arrays (an ``OptimalResult``'s ``arrays``, a collocation's dict). The
+        altitude spline starts at the least-squares fit of its deviation from F, the throttle
+        at its values (piecewise-linear stage) or its switching structure (``bang-bang``).
+        Used by the multi-start of :func:`optimal.optima.solve_optimum` and by the cross-check
+        (``python -m optimal.collocation --polish``).
 
     Returns
     -------
@@ -695,9 +704,47 @@ def solve(
         Bad arguments (unknown objective or throttle mode, phi out of range, bad node counts).
         An infeasible scenario does not raise: it returns ``success=False`` with the cause.
     """
+    from optimal.blas import single_blas_thread
+
+    with single_blas_thread():
+        return _solve(scenario, objective, phi, length_scale_ft, throttle, node_subdivisions,
+                      departure_nodes, throttle_nodes, switch_levels, step_ft, output_step_ft,
+                      maxiter, ftol, verify, chattering, terminal, cost_model, shape_tolerance_ft,
+                      tolerances, initial)
+
+
+def _initial_arrays(initial) -> dict:
+    """The x_ft, altitude_ft and throttle arrays of an initial guess (see :func:`solve`)."""
+    arrays = getattr(initial, "arrays", initial)
+    try:
+        out = {k: np.asarray(arrays[k], dtype=float) for k in ("x_ft", "altitude_ft", "throttle")}
+    except (KeyError, TypeError, IndexError) as exc:
+        raise ValueError("initial must be an OptimalResult or a mapping with x_ft, altitude_ft "
+                         f"and throttle arrays ({exc})") from None
+    n = out["x_ft"].size
+    if n < 2 or any(v.shape != (n,) for v in out.values()) or not np.all(np.diff(out["x_ft"]) > 0):
+        raise ValueError("initial: x_ft must be increasing and altitude_ft, throttle of its length")
+    return out
+
+
+def _fit_deviation(problem: _Problem, guess: dict) -> np.ndarray:
+    """Free spline parameters [ft] whose path fits an initial guess's altitude (least squares)."""
+    x = np.linspace(0.0, problem.xf, 8 * problem.spline.nodes_ft.size)
+    dev = (np.interp(x, guess["x_ft"], guess["altitude_ft"])
+           - problem.scenario.terrain.reference(x))
+    a, b = problem.spline.values_matrix(x)
+    free = np.linalg.lstsq(a, dev - b, rcond=None)[0]
+    lo, hi = np.array(problem.bounds(), dtype=float)[: problem.n_dev].T * problem.dev_scale
+    return np.clip(free, lo, hi)
+
+
+def _solve(scenario, objective, phi, length_scale_ft, throttle, node_subdivisions,
+           departure_nodes, throttle_nodes, switch_levels, step_ft, output_step_ft, maxiter, ftol,
+           verify, chattering, terminal, cost_model, shape_tolerance_ft, tolerances, initial):
     started = time.perf_counter()
     sc = _resolve_scenario(scenario)
     phi_eff, ell = _objective_weights(objective, phi, length_scale_ft)
+    guess = None if initial is None else _initial_arrays(initial)
     if throttle not in THROTTLE_MODES:
         raise ValueError(f"unknown throttle mode {throttle!r}; choose one of {', '.join(THROTTLE_MODES)}")
     if int(departure_nodes) != departure_nodes or departure_nodes < 0:
@@ -734,7 +781,7 @@ def solve(
     taper = min(_TAPER_MAX_FT, _TAPER_SHARE * probe.xf)
     if terminal == "env" and zone > 0.0:
         taper = zone  # join F within the departure zone, as the optimum does
-    dev0 = _initial_deviation(probe.spline, taper)
+    dev0 = _initial_deviation(probe.spline, taper) if guess is None else _fit_deviation(probe, guess)
     s0 = _switch_for_final_speed(probe, dev0)
     full = probe.fly(probe.pack(dev0, [probe.xf]))[2]
     if full < probe.vf - 0.05 * probe.vf:
@@ -747,6 +794,8 @@ def solve(
         pl = _Problem(mode="piecewise-linear", throttle_nodes_ft=tnodes, **common)
         spacing = tnodes[1] - tnodes[0]
         eta0 = np.clip((s0 - tnodes) / spacing + 0.5, 0.0, 1.0)
+        if guess is not None:
+            eta0 = np.clip(np.interp(tnodes, guess["x_ft"], guess["throttle"]), 0.0, 1.0)
         pl_settings = dict(settings)
         if throttle == "auto":
             pl_settings["ftol"] = max(ftol, _STRUCTURE_FTOL)
@@ -767,7 +816,14 @@ def solve(
         if any(v not in (0.0, 1.0) for v in levels) or len(levels) < 2:
             raise ValueError(f"switch_levels must be two or more 0/1 values, got {switch_levels!r}")
         dev_start = dev0
-        if levels == [1.0, 0.0]:
+        guessed = None
+        if guess is not None and switch_levels is None:
+            guessed = detect_switching(guess["x_ft"], guess["throttle"], min_length_ft=0.01 * probe.xf)
+            if len(guessed[1]) < 2:
+                guessed = None
+        if guessed is not None:
+            points, levels = guessed
+        elif levels == [1.0, 0.0]:
             points = [s0]
         else:
             points = list(np.linspace(0.0, probe.xf, len(levels) + 1)[1:-1])

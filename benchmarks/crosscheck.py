@@ -1,0 +1,111 @@
+"""Cross-check of the shipped optima against the independent collocation (issue 9 item 2, issue 14).
+
+    nice -n 15 python benchmarks/crosscheck.py --n 100 --out runs/crosscheck.json
+
+For each test terrain (the shipped problem: paper-1 start, phi 0.5, ell 30 ft, the env's terminal
+set), :func:`optimal.collocation.solve_collocation` solves the same problem by trapezoidal
+collocation from its own start (z = F, a speed ramp, full throttle over 60 % of Xf: never the
+SQP's answer) on ``--coarse`` intervals, then refines the mesh to ``--fine`` intervals started
+from the coarse solution. The trapezoidal J is not mesh-converged at these sizes (test-0002:
+1.8 % above the SQP at 60 intervals, 0.57 % at 120), so the collocation's basin is then
+polished on the SQP's own discretization: ``optimal.solve(initial=collocation)`` (the altitude
+profile and throttle of the collocation as the start; nothing of the shipped optimum). A
+polished J below the shipped J* by more than the goal (0.05 %) means the shipped optimum is a
+local one. Records ``(J_shipped - J_x) / J_x`` for x = coarse, fine, Richardson extrapolation
+(order 2) and polish; the JSON is rewritten atomically after every terrain (resumable).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+GOAL = 5e-4
+
+
+def shipped_priced_cost(tid: str) -> float:
+    """J* of the shipped bundle (optimal/data/optima.json), read without the staleness check:
+    the cross-check compares the bundle as shipped, whatever the checkout's solver sources."""
+    from optimal.optima import DATA_DIR, MANIFEST_NAME
+
+    return float(json.loads((DATA_DIR / MANIFEST_NAME).read_text())["summaries"][tid]["priced_cost"])
+
+
+def check(tid: str, coarse: int, fine: int, maxiter: int) -> dict:
+    import optimal
+    from optimal.collocation import solve_collocation
+    from optimal.optima import scenario_for
+
+    sc = scenario_for(tid)
+    j_ship = shipped_priced_cost(tid)
+    out = {"terrain": tid, "shipped_priced_cost": j_ship, "load_start": os.getloadavg()[0]}
+    kw = dict(objective="tf", phi=0.5, length_scale_ft=30.0, terminal="env")
+    t = time.perf_counter()
+    c1 = solve_collocation(sc, coarse, maxiter, initial="reference", **kw)
+    out["coarse"] = {"intervals": coarse, "cost": c1["cost"], "success": c1["success"],
+                     "nit": c1["nit"], "time_s": time.perf_counter() - t}
+    t = time.perf_counter()
+    c2 = solve_collocation(sc, fine, maxiter, initial=c1, **kw)
+    out["fine"] = {"intervals": fine, "cost": c2["cost"], "success": c2["success"],
+                   "nit": c2["nit"], "time_s": time.perf_counter() - t}
+    on = c2["throttle"] > 0.5
+    out["fine"]["switches_ft"] = c2["x_ft"][1:][np.diff(on.astype(int)) != 0].tolist()
+    out["richardson_cost"] = (4.0 * c2["cost"] - c1["cost"]) / 3.0
+    t = time.perf_counter()
+    pol = optimal.solve(sc, "tf", phi=0.5, length_scale_ft=30.0, terminal="env", initial=c2)
+    out["polish"] = {"cost": float(pol.priced_cost), "success": bool(pol.success),
+                     "switch_points_ft": [float(v) for v in pol.switch_points_ft],
+                     "switch_levels": [float(v) for v in pol.switch_levels],
+                     "time_s": time.perf_counter() - t, "message": pol.message}
+    for k, j in (("coarse", c1["cost"]), ("fine", c2["cost"]), ("richardson", out["richardson_cost"]),
+                 ("polish", pol.priced_cost if pol.success else None)):
+        out[f"rel_{k}"] = None if j is None else (j_ship - j) / j
+    out["local_optimum"] = out["rel_polish"] is not None and out["rel_polish"] > GOAL
+    return out
+
+
+import numpy as np  # noqa: E402
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=100)
+    ap.add_argument("--start", type=int, default=0)
+    ap.add_argument("--coarse", type=int, default=60)
+    ap.add_argument("--fine", type=int, default=120)
+    ap.add_argument("--maxiter", type=int, default=1000)
+    ap.add_argument("--out", default="runs/crosscheck.json")
+    args = ap.parse_args()
+    path = Path(args.out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rows = {}
+    if path.exists():
+        rows = {r["terrain"]: r for r in json.loads(path.read_text())["records"]}
+    command = (f"nice -n 15 python benchmarks/crosscheck.py --n {args.n} --start {args.start} "
+               f"--coarse {args.coarse} --fine {args.fine} --out {args.out}")
+    for i in range(args.start, args.start + args.n):
+        tid = f"test-{i:04d}"
+        if tid in rows:
+            continue
+        try:
+            rows[tid] = check(tid, args.coarse, args.fine, args.maxiter)
+        except Exception as exc:  # recorded, never dropped
+            rows[tid] = {"terrain": tid, "error": f"{type(exc).__name__}: {exc}"}
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps({"command": command, "goal": GOAL,
+                                   "records": [rows[k] for k in sorted(rows)]}, indent=1))
+        os.replace(tmp, path)
+        r = rows[tid]
+        print(tid, {k: (None if r.get(k) is None else f"{r[k]:+.2e}")
+                    for k in ("rel_coarse", "rel_fine", "rel_richardson", "rel_polish")},
+              r.get("error", ""), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
