@@ -49,20 +49,26 @@ def check(tid: str, coarse: int, fine: int, maxiter: int) -> dict:
     c1 = solve_collocation(sc, coarse, maxiter, initial="reference", **kw)
     out["coarse"] = {"intervals": coarse, "cost": c1["cost"], "success": c1["success"],
                      "nit": c1["nit"], "time_s": time.perf_counter() - t}
-    t = time.perf_counter()
-    c2 = solve_collocation(sc, fine, maxiter, initial=c1, **kw)
-    out["fine"] = {"intervals": fine, "cost": c2["cost"], "success": c2["success"],
-                   "nit": c2["nit"], "time_s": time.perf_counter() - t}
-    on = c2["throttle"] > 0.5
-    out["fine"]["switches_ft"] = c2["x_ft"][1:][np.diff(on.astype(int)) != 0].tolist()
-    out["richardson_cost"] = (4.0 * c2["cost"] - c1["cost"]) / 3.0
+    on = c1["throttle"] > 0.5
+    out["coarse"]["switches_ft"] = c1["x_ft"][1:][np.diff(on.astype(int)) != 0].tolist()
+    c2 = c1
+    out["fine"], out["richardson_cost"] = None, None
+    if fine:  # --fine 0: polish the coarse solution (the basin is what the polish needs)
+        t = time.perf_counter()
+        c2 = solve_collocation(sc, fine, maxiter, initial=c1, **kw)
+        out["fine"] = {"intervals": fine, "cost": c2["cost"], "success": c2["success"],
+                       "nit": c2["nit"], "time_s": time.perf_counter() - t}
+        on = c2["throttle"] > 0.5
+        out["fine"]["switches_ft"] = c2["x_ft"][1:][np.diff(on.astype(int)) != 0].tolist()
+        out["richardson_cost"] = (4.0 * c2["cost"] - c1["cost"]) / 3.0
     t = time.perf_counter()
     pol = optimal.solve(sc, "tf", phi=0.5, length_scale_ft=30.0, terminal="env", initial=c2)
     out["polish"] = {"cost": float(pol.priced_cost), "success": bool(pol.success),
                      "switch_points_ft": [float(v) for v in pol.switch_points_ft],
                      "switch_levels": [float(v) for v in pol.switch_levels],
                      "time_s": time.perf_counter() - t, "message": pol.message}
-    for k, j in (("coarse", c1["cost"]), ("fine", c2["cost"]), ("richardson", out["richardson_cost"]),
+    for k, j in (("coarse", c1["cost"]), ("fine", out["fine"] and c2["cost"]),
+                 ("richardson", out["richardson_cost"]),
                  ("polish", pol.priced_cost if pol.success else None)):
         out[f"rel_{k}"] = None if j is None else (j_ship - j) / j
     out["local_optimum"] = out["rel_polish"] is not None and out["rel_polish"] > GOAL
@@ -77,7 +83,7 @@ def main() -> int:
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--start", type=int, default=0)
     ap.add_argument("--coarse", type=int, default=60)
-    ap.add_argument("--fine", type=int, default=120)
+    ap.add_argument("--fine", type=int, default=120, help="0: no refinement, polish the coarse mesh")
     ap.add_argument("--maxiter", type=int, default=1000)
     ap.add_argument("--out", default="runs/crosscheck.json")
     args = ap.parse_args()

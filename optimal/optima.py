@@ -56,7 +56,7 @@ REGENERATE_COMMAND = "tfbench optima --ship"
 #: The environment's defaults: the optima are solved with them (tfenv.cost.CostModel).
 DEFAULT_PHI = CostModel.phi
 DEFAULT_LENGTH_SCALE_FT = CostModel.length_scale_ft
-#: Throttle-node counts :func:`solve_optimum` retries a failed solve with, in order.
+#: Finer throttle-node counts among :data:`ESCALATION_STARTS` (test-0024 needs 24).
 RETRY_THROTTLE_NODES = (24, 32)
 #: The start flown on procedural terrains (TerrainFollowRandom-v0 and the evaluation's test set).
 TERRAIN_START = "paper-1"
@@ -134,25 +134,100 @@ def _terminal_kwargs() -> dict:
     return {"terminal": "env"} if "terminal" in inspect.signature(solve).parameters else {}
 
 
-def solve_optimum(scenario: Scenario, phi: float = DEFAULT_PHI,
-                  length_scale_ft: float = DEFAULT_LENGTH_SCALE_FT) -> OptimalResult:
-    """The TF optimum of ``scenario`` over the environment's terminal set, throttle ``auto``.
+#: The starts of :func:`solve_optimum`'s multi-start, as :func:`optimal.solve` keywords. The
+#: primary ones always run: ``auto`` (the piecewise-linear stage finds the switching structure)
+#: and ``bang-bang`` straight from the initial path with one full-to-zero switch (about half the
+#: cost of ``auto``: no structure stage). When one fails, or they disagree by more than
+#: :data:`BASIN_RTOL` of J* (two basins, not a stall), :data:`ESCALATION_STARTS` run too: finer
+#: piecewise-linear throttle grids (test-0024 once needed 24 nodes) and the smooth-alpha homotopy
+#: (the optimum without the chattering brake, then the brake switched on from it).
+PRIMARY_STARTS = ({}, {"throttle": "bang-bang"})
+ESCALATION_STARTS = tuple({"throttle_nodes": n} for n in RETRY_THROTTLE_NODES) + ({"homotopy": "smooth"},)
+#: Relative disagreement of the primary starts' J* that counts as two basins.
+BASIN_RTOL = 1e-3
+#: The cheap indicator of a local optimum: with time in J (phi > 0) the optimum arrives as fast
+#: as the terminal set lets it, on the box's upper Mach edge (102 of the 103 optima shipped
+#: before the multi-start arrived at Mach error +0.0100 .. +0.0101 of the 0.01 tolerance). An
+#: arrival below MACH_EDGE_SHARE of the tolerance escalates: test-0080 arrived at +0.0051 with
+#: J* = 30.3420 s; the escalation's starts arrive at +0.0100 with 30.3171 s (-0.082 %).
+MACH_EDGE_SHARE = 0.98
+#: The best start is then polished: SLSQP restarted (``bang-bang``, a fresh BFGS Hessian) from
+#: it, again while a restart lowers J* by more than POLISH_RTOL (relative), at most
+#: POLISH_ROUNDS times. The stagnation stop (:class:`optimal.solver._Stagnation`) can fire in a
+#: flat valley of the switch point: test-0024, ``auto`` stops at J* = 33.8824 s, a restart from
+#: there reaches 33.8783 s (-0.012 %) in 30 iterations, the next one moves it by 4e-8.
+POLISH_RTOL = 1e-5
+POLISH_ROUNDS = 3
+#: Version of the multi-start policy (part of :func:`problem_fingerprint`: it moves J*; bump it
+#: with any change of the starts, tolerances or rounds above).
+MULTISTART_VERSION = 2
 
-    Where that solve fails, it is retried with the finer throttle grids of
-    :data:`RETRY_THROTTLE_NODES` (with the chattering brake the 16-node start can stall on a
-    wrong throttle structure: test-0024); the first success is returned, else the first failure.
-    """
+
+def _solve_start(scenario: Scenario, start: dict, phi: float, ell: float,
+                 initial=None) -> OptimalResult:
+    """One start of the multi-start (see :data:`PRIMARY_STARTS`)."""
     from optimal.solver import solve
 
-    first = solve(scenario, "tf", phi=phi, length_scale_ft=length_scale_ft, throttle="auto",
-                  **_terminal_kwargs())
-    for nodes in () if first.success else RETRY_THROTTLE_NODES:
-        retry = solve(scenario, "tf", phi=phi, length_scale_ft=length_scale_ft, throttle="auto",
-                      throttle_nodes=nodes, **_terminal_kwargs())
-        if retry.success:
-            retry.solve_time_s += first.solve_time_s
-            return retry
-    return first
+    kwargs = dict(phi=phi, length_scale_ft=ell, **_terminal_kwargs())
+    options = dict(start)
+    if options.pop("homotopy", None) == "smooth":
+        smooth = solve(scenario, "tf", chattering=False, verify=False, **kwargs)
+        result = solve(scenario, "tf", initial=smooth, **kwargs, **options)
+        result.solve_time_s += smooth.solve_time_s
+        return result
+    return solve(scenario, "tf", initial=initial, **kwargs, **options)
+
+
+def _below_mach_edge(result, phi: float) -> bool:
+    """The indicator of :data:`MACH_EDGE_SHARE`: an env-terminal arrival inside the box's Mach edge."""
+    if result is None or phi <= 0.0 or getattr(result, "terminal", "exact") != "env":
+        return False
+    edge = MACH_EDGE_SHARE * CostModel().terminal_tolerance_mach
+    return float(result.terminal_mach_error) < edge
+
+
+def solve_optimum(scenario: Scenario, phi: float = DEFAULT_PHI,
+                  length_scale_ft: float = DEFAULT_LENGTH_SCALE_FT) -> OptimalResult:
+    """The TF optimum of ``scenario`` over the environment's terminal set, by multi-start.
+
+    Runs :data:`PRIMARY_STARTS`; where one fails, they disagree by more than
+    :data:`BASIN_RTOL` or the best arrives inside the Mach edge (:data:`MACH_EDGE_SHARE`),
+    :data:`ESCALATION_STARTS` as well; then polishes the best successful
+    start (:data:`POLISH_RTOL`). Returns the successful run with the lowest priced J*
+    (``solve_time_s`` summed over every run; ``starts`` lists each run's options, success and
+    priced J*), else the first failure.
+    """
+    runs = []
+
+    def run(start, initial=None):
+        result = _solve_start(scenario, start, phi, length_scale_ft, initial)
+        runs.append((dict(start, **({"polish": True} if initial is not None else {})), result))
+        return result
+
+    def best():
+        ok = [r for _, r in runs if r.success]
+        return min(ok, key=priced_cost) if ok else None
+
+    primary = [run(start) for start in PRIMARY_STARTS]
+    costs = [priced_cost(r) for r in primary if r.success]
+    if (len(costs) < len(primary) or max(costs) - min(costs) > BASIN_RTOL * abs(min(costs))
+            or _below_mach_edge(best(), phi)):
+        for start in ESCALATION_STARTS:
+            run(start)
+
+    for _ in range(POLISH_ROUNDS):
+        current = best()
+        if current is None:
+            break
+        polished = run({"throttle": "bang-bang"}, initial=current)
+        if not (polished.success and priced_cost(polished)
+                < priced_cost(current) - POLISH_RTOL * abs(priced_cost(current))):
+            break
+    chosen = best() or runs[0][1]
+    chosen.solve_time_s = float(sum(r.solve_time_s for _, r in runs))
+    chosen.starts = [{"options": s, "success": bool(r.success), "priced_cost": priced_cost(r)}
+                     for s, r in runs]
+    return chosen
 
 
 def terminal_penalty(result: OptimalResult) -> float:
@@ -239,6 +314,7 @@ def problem_fingerprint() -> str:
         else:
             digest.update(source_fingerprint(path).encode())
     digest.update(json.dumps(_terminal_kwargs(), sort_keys=True).encode())
+    digest.update(f"multistart-{MULTISTART_VERSION}".encode())
     return digest.hexdigest()
 
 
