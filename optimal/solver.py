@@ -692,7 +692,7 @@ def solve(
         altitude spline starts at the least-squares fit of its deviation from F, the throttle
         at its values (piecewise-linear stage) or its switching structure (``bang-bang``).
         Used by the multi-start of :func:`optimal.optima.solve_optimum` and by the cross-check
-        (``python -m optimal.collocation --polish``).
+        (``benchmarks/crosscheck.py``).
 
     Returns
     -------
