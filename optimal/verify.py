@@ -27,7 +27,7 @@ import math
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from tfenv.dynamics import rk4_step
+from tfenv.dynamics import arrival_newton, arrival_step_guess, rk4_step
 
 __all__ = ["resimulate", "RESIM_STEP_S"]
 
@@ -167,13 +167,12 @@ def resimulate(scenario, phi, ell, arrays, switch_points_ft, switch_levels, mode
         h = times[i + 1] - times[i]
         y1, x1, v1, g1, d1 = step(y, xx, v, gamma, dev, i, h)
         if x1 >= xf:
-            dt_end = h * (xf - xx) / (x1 - xx)
+            dt_end = arrival_step_guess(h, xx, x1, xf)
             for _ in range(_ARRIVAL_ITERATIONS):
                 y1, x1, v1, g1, d1 = step(y, xx, v, gamma, dev, i, dt_end)
-                miss = xf - x1
-                if abs(miss) < 1e-9:
+                dt_end, landed = arrival_newton(dt_end, x1, v1, g1, xf)
+                if landed:
                     break
-                dt_end += miss / (v1 * math.cos(g1))
             time_s += dt_end
             y, xx, v, gamma, dev = y1, x1, v1, g1, d1
             xs.append(xx)

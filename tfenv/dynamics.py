@@ -24,6 +24,9 @@ __all__ = [
     "rk4_step",
     "advance",
     "advance_with_ground",
+    "arrival_step_guess",
+    "arrival_newton",
+    "ARRIVAL_TOLERANCE_FT",
     "EVENT_NAMES",
     "EVENT_NONE",
     "EVENT_ARRIVED",
@@ -49,9 +52,31 @@ EVENT_NON_FINITE = 6
 #: ``info["event"]`` strings, indexed by event code.
 EVENT_NAMES = ("", "arrived", "ground_strike", "stall", "envelope", "corridor", "non_finite")
 
-# Tolerance on x(tf) = Xf for the shortened final step [ft].
-_ARRIVAL_TOLERANCE_FT = 1e-9
+#: Tolerance on x(tf) = Xf for the shortened final step [ft].
+ARRIVAL_TOLERANCE_FT = 1e-9
 _ARRIVAL_ITERATIONS = 12
+
+
+@njit(nrt=False, inline="always")
+def arrival_step_guess(h, x0, x1, x_final):
+    """First guess [s] of the length of the step from x0 that ends at x = Xf: the step h [s]
+    that went from x0 to x1 >= Xf [ft], shortened in proportion (the secant)."""
+    return h * (x_final - x0) / (x1 - x0)
+
+
+@njit(nrt=False, inline="always")
+def arrival_newton(step, x, v, gamma, x_final):
+    """One Newton iteration on the length of the last step [s] so that it ends at x = Xf.
+
+    ``x``, ``v``, ``gamma`` are the end of the step of length ``step``. Returns (the new length,
+    True when |Xf - x| <= :data:`ARRIVAL_TOLERANCE_FT`, the length then unchanged); the
+    correction divides the miss by dx/dt = v cos(gamma), Eq. (2). Shared by the environment's
+    integrator (:func:`advance_with_ground`) and the optimizer's re-simulation.
+    """
+    miss = x_final - x
+    if abs(miss) <= ARRIVAL_TOLERANCE_FT:
+        return step, True
+    return step + miss / (v * math.cos(gamma)), False
 
 
 @njit(nrt=False)
@@ -202,14 +227,13 @@ def advance_with_ground(ac, ta, phi, ell, s, alpha, eta, dt, substeps, x_final, 
                                          sin_alpha, eta, h, piece)
         step = h
         if x >= x_final and x > x0:
-            step = h * (x_final - x0) / (x - x0)
+            step = arrival_step_guess(h, x0, x, x_final)
             for _ in range(_ARRIVAL_ITERATIONS):
                 y, x, v, gamma, dev, last = _rk4(ac, ta, phi, ell, y0, x0, v0, g0, d0, alpha,
                                                  cos_alpha, sin_alpha, eta, step, piece)
-                miss = x_final - x
-                if abs(miss) <= _ARRIVAL_TOLERANCE_FT:
+                step, arrived = arrival_newton(step, x, v, gamma, x_final)
+                if arrived:
                     break
-                step += miss / (v * math.cos(gamma))
             x = x_final
         if not (math.isfinite(y) and math.isfinite(x) and math.isfinite(v) and math.isfinite(gamma)
                 and math.isfinite(dev) and math.isfinite(step)):
