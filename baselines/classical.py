@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from tfenv.aircraft import Aircraft, aero_forces, lift_slope, max_thrust
+from tfenv.aircraft import Aircraft, aero_forces, lift_per_rad, max_thrust, normal_force
 from tfenv.observation import (
     ALTITUDE_SCALE_FT,
     ANGLE_SCALE_RAD,
@@ -94,8 +94,7 @@ class ClassicalController:
         y_final = y - final_altitude_error
         v_mean = 0.5 * (v + vf)
         y_mean = 0.5 * (y + y_final)
-        qs_cla = 0.5 * a.sea_level_density_slug_ft3 * math.exp(-y_mean / a.density_scale_height_ft) \
-            * v_mean * v_mean * a.wing_area_ft2 * lift_slope(self._ac, v_mean / a.speed_of_sound_fps)
+        qs_cla = lift_per_rad(self._ac, y_mean, v_mean, v_mean / a.speed_of_sound_fps)
         alpha_level = a.weight_lb / qs_cla
         drag = aero_forces(self._ac, y_mean, v_mean, alpha_level)[1]
         energy_left = 0.5 * v * v + g * y - self.coast_drag_factor * drag / a.mass_slug * to_go
@@ -110,11 +109,11 @@ class ClassicalController:
         cg = math.cos(gamma)
         n_required = cg + v * v / g * cg ** 3 * z2
         thrust = eta * max_thrust(self._ac, v / a.speed_of_sound_fps, y)
-        lift_per_rad = aero_forces(self._ac, y, v, 1.0)[0]  # L is linear in alpha, Eq. (40)
-        alpha = a.weight_lb * n_required / (thrust + lift_per_rad)
+        lift_rad = lift_per_rad(self._ac, y, v, v / a.speed_of_sound_fps)  # Eq. (40)
+        alpha = a.weight_lb * n_required / (thrust + lift_rad)
         for _ in range(3):  # Newton on T sin(alpha) + L(alpha) - W n = 0
-            residual = thrust * math.sin(alpha) + lift_per_rad * alpha - a.weight_lb * n_required
-            alpha -= residual / (thrust * math.cos(alpha) + lift_per_rad)
+            force, slope = normal_force(thrust, lift_rad, alpha)
+            alpha -= (force - a.weight_lb * n_required) / slope
         alpha = min(max(alpha, self._alpha_lo), self._alpha_hi)
         return alpha, eta
 

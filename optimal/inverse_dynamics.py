@@ -37,7 +37,7 @@ from numba import prange
 
 from tfenv._jit import njit
 from tfenv._search import find_interval
-from tfenv.aircraft import P_A0, P_GRAVITY, P_MASS, P_WING_AREA, alpha_limits, density, lift_slope, max_thrust
+from tfenv.aircraft import P_A0, P_GRAVITY, P_MASS, alpha_limits, lift_per_rad, max_thrust, normal_force
 from tfenv.cost import running_cost_rate
 from tfenv.dynamics import derivatives
 from tfenv.terrain import terrain_eval
@@ -98,7 +98,7 @@ def solve_alpha(ac, y, v, gamma, eta, gamma_rate, alpha_guess):
     p = ac[0]
     mach = v / p[P_A0]
     thrust = eta * max_thrust(ac, mach, y)
-    qs_cla = 0.5 * density(ac, y) * v * v * p[P_WING_AREA] * lift_slope(ac, mach)
+    qs_cla = lift_per_rad(ac, y, v, mach)
     mv = p[P_MASS] * v
     # Eq. (4) with the weight term moved over: T sin(alpha) + L(alpha) = m v rate + m g cos(gamma)
     target = mv * gamma_rate + p[P_MASS] * p[P_GRAVITY] * math.cos(gamma)
@@ -106,8 +106,8 @@ def solve_alpha(ac, y, v, gamma, eta, gamma_rate, alpha_guess):
     hi = ALPHA_SEARCH_RAD
     alpha = min(max(alpha_guess, lo), hi)
     for _ in range(_NEWTON_MAX_ITER):
-        r = thrust * math.sin(alpha) + qs_cla * alpha - target
-        slope = thrust * math.cos(alpha) + qs_cla
+        force, slope = normal_force(thrust, qs_cla, alpha)
+        r = force - target
         step = -r / slope
         if abs(step) < _NEWTON_TOL_RAD:
             break
@@ -152,10 +152,10 @@ def chattering_mix(ac, y, v, gamma, eta, alpha):
     p = ac[0]
     lo, hi = alpha_limits(ac, y, v)
     thrust = eta * max_thrust(ac, v / p[P_A0], y)
-    qs_cla = 0.5 * density(ac, y) * v * v * p[P_WING_AREA] * lift_slope(ac, v / p[P_A0])
-    f_lo = thrust * math.sin(lo) + qs_cla * lo
-    f_hi = thrust * math.sin(hi) + qs_cla * hi
-    f_a = thrust * math.sin(alpha) + qs_cla * alpha
+    qs_cla = lift_per_rad(ac, y, v, v / p[P_A0])
+    f_lo = normal_force(thrust, qs_cla, lo)[0]
+    f_hi = normal_force(thrust, qs_cla, hi)[0]
+    f_a = normal_force(thrust, qs_cla, alpha)[0]
     w = (f_a - f_lo) / (f_hi - f_lo)
     vdot_lo = derivatives(ac, y, v, gamma, lo, eta)[2]
     vdot_hi = derivatives(ac, y, v, gamma, hi, eta)[2]

@@ -37,6 +37,8 @@ __all__ = [
     "max_thrust",
     "aero_forces",
     "aero_forces_at_mach",
+    "lift_per_rad",
+    "normal_force",
     "alpha_limits",
 ]
 
@@ -283,6 +285,24 @@ def aero_forces_at_mach(ac, y, v, mach, alpha):
     return lift, drag
 
 
+@njit(nrt=False, inline="always")
+def lift_per_rad(ac, y, v, mach):
+    """q S CLa(M) [lbf/rad]: the lift of Eq. (40) per radian of alpha (L is linear in alpha).
+
+    The lift of :func:`aero_forces_at_mach` at alpha = 1 rad, so that the one law serves the
+    dynamics, the g-limits, the optimizer's inverse dynamics and the classical controller.
+    """
+    return aero_forces_at_mach(ac, y, v, mach, 1.0)[0]
+
+
+@njit(nrt=False, inline="always")
+def normal_force(thrust, lift_rad, alpha):
+    """f(alpha) = T sin(alpha) + L(alpha) [lbf], the force normal to the path in Eq. (4), and
+    df/dalpha = T cos(alpha) + q S CLa [lbf/rad], for thrust T [lbf] and
+    ``lift_rad`` = :func:`lift_per_rad` [lbf/rad]."""
+    return thrust * math.sin(alpha) + lift_rad * alpha, thrust * math.cos(alpha) + lift_rad
+
+
 @njit(nrt=False)
 def alpha_limits(ac, y, v):
     """Admissible angle of attack [rad] at (y, v): the alpha bounds narrowed by the g-limits.
@@ -294,7 +314,7 @@ def alpha_limits(ac, y, v):
     p = ac[0]
     lo = p[P_ALPHA_MIN]
     hi = p[P_ALPHA_MAX]
-    qs_cla = 0.5 * density(ac, y) * v * v * p[P_WING_AREA] * lift_slope(ac, v / p[P_A0])
+    qs_cla = lift_per_rad(ac, y, v, v / p[P_A0])
     if qs_cla > 0.0:
         hi = min(hi, p[P_N_MAX] * p[P_WEIGHT] / qs_cla)
         lo = max(lo, p[P_N_MIN] * p[P_WEIGHT] / qs_cla)

@@ -481,21 +481,21 @@ def flyability_bounds(
     -------
     (max_slope, max_curvature_per_ft)
     """
-    from tfenv.aircraft import Aircraft  # local: terrain does not depend on the aircraft module
+    # local: the kernels of the aircraft module do not depend on the terrain
+    from tfenv.aircraft import Aircraft, lift_per_rad
 
     ac = aircraft if aircraft is not None else Aircraft()
     if not (0 < mach_range[0] <= mach_range[1]):
         raise ValueError(f"mach_range must satisfy 0 < low <= high, got {mach_range}")
+    packed = ac.arrays()
     cos_gamma = math.cos(math.atan(max_slope))
     kappa = math.inf
     for mach in np.linspace(mach_range[0], mach_range[1], 41):
-        v = mach * ac.speed_of_sound_fps
-        cla = float(np.polyval(ac.lift_slope_coeffs[::-1], mach))
+        v = float(mach * ac.speed_of_sound_fps)
         for y in (0.0, max_altitude_ft):
-            rho = ac.sea_level_density_slug_ft3 * math.exp(-y / ac.density_scale_height_ft)
-            lift_per_rad = 0.5 * rho * v * v * ac.wing_area_ft2 * cla / ac.weight_lb
-            n_hi = min(ac.load_factor_max_g, lift_per_rad * math.radians(ac.alpha_max_deg))
-            n_lo = max(ac.load_factor_min_g, lift_per_rad * math.radians(ac.alpha_min_deg))
+            n_per_rad = lift_per_rad(packed, float(y), v, float(mach)) / ac.weight_lb
+            n_hi = min(ac.load_factor_max_g, n_per_rad * math.radians(ac.alpha_max_deg))
+            n_lo = max(ac.load_factor_min_g, n_per_rad * math.radians(ac.alpha_min_deg))
             v2_over_g = v * v / ac.gravity_fps2
             kappa = min(kappa, (n_hi - margin_g - 1.0) / v2_over_g,
                         (cos_gamma - n_lo - margin_g) / v2_over_g)
