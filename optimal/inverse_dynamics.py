@@ -36,11 +36,10 @@ from numba import njit as _numba_njit
 from numba import prange
 
 from tfenv._jit import njit
-from tfenv._search import find_interval
 from tfenv.aircraft import P_A0, P_GRAVITY, P_MASS, alpha_limits, lift_per_rad, max_thrust, normal_force
 from tfenv.cost import running_cost_rate
 from tfenv.dynamics import derivatives
-from tfenv.terrain import terrain_eval
+from tfenv.terrain import cubic_piece, spline_piece, terrain_eval
 
 __all__ = ["spline_eval", "solve_alpha", "chattering_mix", "fly_path", "fly_batch", "ALPHA_SEARCH_RAD"]
 
@@ -70,21 +69,10 @@ N_RECORD = 12
 
 @njit
 def spline_eval(knots, coeffs, x):
-    """d(x), d'(x), d''(x) of a piecewise cubic (ascending powers of x - x_i), clamped to ends."""
-    n = knots.shape[0]
-    if x <= knots[0]:
-        i = 0
-    elif x >= knots[n - 1]:
-        i = n - 2
-    else:
-        i = find_interval(knots, x, 0, n - 1)
-    s = x - knots[i]
-    c0 = coeffs[i, 0]
-    c1 = coeffs[i, 1]
-    c2 = coeffs[i, 2]
-    c3 = coeffs[i, 3]
-    return (c0 + s * (c1 + s * (c2 + s * c3)), c1 + s * (2.0 * c2 + 3.0 * s * c3),
-            2.0 * c2 + 6.0 * s * c3)
+    """d(x), d'(x), d''(x) of a piecewise cubic (ascending powers of x - x_i); beyond the knots
+    the end pieces' cubics continue (:func:`tfenv.terrain.cubic_piece`)."""
+    i = spline_piece(knots, x)
+    return cubic_piece(coeffs, i, x - knots[i])
 
 
 @njit

@@ -37,6 +37,8 @@ __all__ = [
     "terrain_eval",
     "terrain_eval_from",
     "terrain_piece",
+    "spline_piece",
+    "cubic_piece",
     "flyability_bounds",
     "SPLITS",
     "GROUND_RANGE_FT",
@@ -99,13 +101,35 @@ def terrain_eval_from(ta, x, hint):
 def terrain_piece(ta, x):
     """The spline piece i in [0, n - 2] that holds x (0 before the first knot, n - 2 after the
     last), by binary search: a ``hint`` for :func:`terrain_eval_from`."""
-    knots = ta[0]
+    return spline_piece(ta[0], x)
+
+
+@njit(nrt=False, inline="always")
+def spline_piece(knots, x):
+    """The piece i in [0, n - 2] of a piecewise polynomial on ``knots`` that holds x (0 before
+    the first knot, n - 2 after the last), by binary search."""
     n = knots.shape[0]
     if x < knots[0]:
         return 0
     if x > knots[n - 1]:
         return n - 2
     return find_interval(knots, x, 0, n - 1)
+
+
+@njit(nrt=False, inline="always")
+def cubic_piece(coeffs, i, s):
+    """(p, p', p'') of piece i of a piecewise cubic at s = x - x_i, the coefficients
+    ``coeffs[i]`` in ascending powers of s (Horner): the one evaluation of the clamped cubic
+    splines, the terrain's G and the optimizer's deviation d (:mod:`optimal.spline`)."""
+    c0 = coeffs[i, 0]
+    c1 = coeffs[i, 1]
+    c2 = coeffs[i, 2]
+    c3 = coeffs[i, 3]
+    return (
+        c0 + s * (c1 + s * (c2 + s * c3)),
+        c1 + s * (2.0 * c2 + 3.0 * s * c3),
+        2.0 * c2 + 6.0 * s * c3,
+    )
 
 
 @njit(nrt=False)
@@ -124,20 +148,9 @@ def _eval_piece(ta, x, lo):
         return c[0, 0] + c[0, 1] * s, c[0, 1], 0.0
     if x > knots[n - 1]:
         i = n - 2
-        h = knots[n - 1] - knots[i]
-        g_end = c[i, 0] + h * (c[i, 1] + h * (c[i, 2] + h * c[i, 3]))
-        slope_end = c[i, 1] + h * (2.0 * c[i, 2] + 3.0 * h * c[i, 3])
+        g_end, slope_end, _ = cubic_piece(c, i, knots[n - 1] - knots[i])
         return g_end + slope_end * (x - knots[n - 1]), slope_end, 0.0
-    s = x - knots[lo]
-    c0 = c[lo, 0]
-    c1 = c[lo, 1]
-    c2 = c[lo, 2]
-    c3 = c[lo, 3]
-    return (
-        c0 + s * (c1 + s * (c2 + s * c3)),
-        c1 + s * (2.0 * c2 + 3.0 * s * c3),
-        2.0 * c2 + 6.0 * s * c3,
-    )
+    return cubic_piece(c, lo, x - knots[lo])
 
 
 #: The ground elevations a terrain may have [ft]: from below the Dead Sea shore (-1,412 ft) with
