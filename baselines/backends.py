@@ -18,7 +18,7 @@ from __future__ import annotations
 import socket
 from collections.abc import Callable, Iterable, Iterator
 
-from baselines.cli import UserError
+from baselines.errors import UserError
 
 __all__ = ["BACKENDS", "LocalBackend", "RayBackend", "add_backend_arguments", "backend_from_args"]
 

@@ -12,6 +12,10 @@ import argparse
 import importlib
 import sys
 
+from baselines.errors import UserError  # re-exported: ``from baselines.cli import UserError``
+
+__all__ = ["UserError", "build_parser", "main"]
+
 # Modules that contribute sub-commands, in the order of ``tfbench --help``.
 COMMAND_MODULES = (
     "baselines.fly",
@@ -24,10 +28,6 @@ COMMAND_MODULES = (
     "baselines.terrain",
     "baselines.demos",
 )
-
-
-class UserError(Exception):
-    """An error in what the user asked for; printed as one line, exit code 2."""
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -33,7 +33,7 @@ import gymnasium as gym
 import numpy as np
 
 import tfenv
-from baselines.cli import UserError
+from baselines.errors import UserError
 
 __all__ = ["write_demos", "load_demos", "demo_arrays", "fly_optimum", "expert", "DemoMismatchError",
            "dataset_id", "decision_env_kwargs", "PHYSICS_DT_S", "terrain_solution"]

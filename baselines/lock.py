@@ -20,7 +20,7 @@ import os
 import socket
 from pathlib import Path
 
-from baselines.cli import UserError
+from baselines.errors import UserError
 
 try:
     import fcntl

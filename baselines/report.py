@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.cli import UserError
+from baselines.errors import UserError
 from baselines.io import atomic_path, write_text
 from baselines.plots import _figure
 

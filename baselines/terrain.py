@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 
-from baselines.cli import UserError
+from baselines.errors import UserError
 from baselines.io import atomic_path
 
 

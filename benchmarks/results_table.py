@@ -16,7 +16,7 @@ import json
 import sys
 from pathlib import Path
 
-from baselines.cli import UserError
+from baselines.errors import UserError
 from baselines.report import leaderboard, leaderboard_markdown, load_records, scores
 
 
