@@ -9,24 +9,49 @@ import pytest
 import tfenv._jit as jit
 
 
-def test_cached_kernels_are_dropped_when_a_kernel_source_changes(tmp_path, monkeypatch):
+def test_cached_kernels_are_dropped_when_a_kernel_source_changes(tmp_path):
     root = tmp_path
     for pkg in ("tfenv", "optimal"):
         (root / pkg / "__pycache__").mkdir(parents=True)
         (root / pkg / "kernels.py").write_text("x = 1\n")
         (root / pkg / "__pycache__" / "kernels.f-1.py311.nbi").write_text("index")
         (root / pkg / "__pycache__" / "kernels.f-1.py311.1.nbc").write_text("code")
-    monkeypatch.setattr(jit, "_ROOT", root)
-    jit._drop_stale_cache()  # no stamp yet: everything cached is dropped, the stamp written
+    tfenv, optimal = root / "tfenv", root / "optimal"
+
+    def check():  # as on import of tfenv and on the first kernel of the package downstream
+        jit._drop_stale_cache(tfenv, tfenv=tfenv)
+        jit._drop_stale_cache(optimal, tfenv=tfenv)
+
+    check()  # no stamp yet: everything cached is dropped, the stamps written
     assert not list(root.glob("*/__pycache__/*.nb[ic]"))
-    stamp = root / "tfenv" / "__pycache__" / jit._STAMP
-    assert stamp.exists()
-    (root / "optimal" / "__pycache__" / "kernels.f-1.py311.nbi").write_text("index")
-    jit._drop_stale_cache()  # unchanged sources: the cache stays
-    assert (root / "optimal" / "__pycache__" / "kernels.f-1.py311.nbi").exists()
-    (root / "tfenv" / "kernels.py").write_text("x = 2\n")
-    jit._drop_stale_cache()  # a changed callee in another package: dropped
-    assert not (root / "optimal" / "__pycache__" / "kernels.f-1.py311.nbi").exists()
+    assert (tfenv / "__pycache__" / jit._STAMP).exists()
+    assert (optimal / "__pycache__" / jit._STAMP).exists()
+    (optimal / "__pycache__" / "kernels.f-1.py311.nbi").write_text("index")
+    (tfenv / "__pycache__" / "kernels.f-1.py311.nbi").write_text("index")
+    check()  # unchanged sources: the cache stays
+    assert (optimal / "__pycache__" / "kernels.f-1.py311.nbi").exists()
+    (optimal / "kernels.py").write_text("x = 3\n")
+    check()  # a changed kernel downstream: its package's cache is dropped, tfenv's stays
+    assert not (optimal / "__pycache__" / "kernels.f-1.py311.nbi").exists()
+    assert (tfenv / "__pycache__" / "kernels.f-1.py311.nbi").exists()
+    (optimal / "__pycache__" / "kernels.f-1.py311.nbi").write_text("index")
+    (tfenv / "kernels.py").write_text("x = 2\n")
+    check()  # a changed callee in tfenv: dropped in both packages
+    assert not list(root.glob("*/__pycache__/*.nb[ic]"))
+
+
+def test_the_package_of_a_kernel_is_checked_on_its_first_decoration(monkeypatch):
+    seen = []
+    monkeypatch.setattr(jit, "_checked", set())
+    monkeypatch.setattr(jit, "_drop_stale_cache", seen.append)
+
+    def kernel(x):
+        return x + 1.0
+
+    jit.njit(cache=False)(kernel)
+    jit.njit(kernel, cache=False)
+    assert seen == [Path(__file__).resolve().parent]
+    assert '"optimal"' not in Path(jit.__file__).read_text()  # tfenv names no package downstream
 
 
 def test_kernels_run_as_plain_python_with_the_jit_disabled():

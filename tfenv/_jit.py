@@ -1,19 +1,22 @@
 """Just-in-time compilation of the physics kernels.
 
 The kernels of :mod:`tfenv.aircraft`, :mod:`tfenv.terrain`, :mod:`tfenv.dynamics`,
-:mod:`tfenv.cost`, :mod:`tfenv.observation`, :mod:`tfenv.stepper`, :mod:`tfenv.vector` and the
-optimizer's :mod:`optimal.inverse_dynamics` are plain Python on floats and small numpy arrays,
-written so that Numba can compile them. Compiled, one environment step costs a few microseconds
-instead of a few hundred; the same source serves the single environment, the batched vector
-environment and the optimizer.
+:mod:`tfenv.cost`, :mod:`tfenv.observation`, :mod:`tfenv.stepper`, :mod:`tfenv.vector` (and
+those of any package that compiles with :func:`njit`, such as the optimizer) are plain Python on
+floats and small numpy arrays, written so that Numba can compile them. Compiled, one
+environment step costs a few microseconds instead of a few hundred; the same source serves the
+single environment, the batched vector environment and the optimizer.
 
 Set ``NUMBA_DISABLE_JIT=1`` to run the very same source as plain Python (slow, but steppable in
 a debugger).
 
 Numba's on-disk cache keys a compiled function on its own file only: a kernel that calls a
 kernel of another module keeps the stale machine code when only the callee's file changes.
-:func:`_drop_stale_cache` therefore fingerprints the source of every module that holds kernels
-and clears the cached machine code of all of them when any one changed.
+:func:`_drop_stale_cache` therefore fingerprints the source of every module of a package that
+holds kernels (with tfenv's own, which every kernel may call) and clears the cached machine code
+of the package when any one changed. tfenv checks itself on import; a package downstream (the
+optimizer's) is checked when :func:`njit` first decorates one of its functions, so tfenv need
+not know it.
 """
 
 from __future__ import annotations
@@ -26,33 +29,39 @@ from numba import njit as _numba_njit
 
 __all__ = ["njit"]
 
-_ROOT = Path(__file__).resolve().parent.parent
-_KERNEL_PACKAGES = ("tfenv", "optimal")
+_TFENV = Path(__file__).resolve().parent
 _STAMP = "numba_sources.sha256"
+_checked: set[Path] = set()
 
 
-def _drop_stale_cache() -> None:
-    """Delete the cached kernels (``*.nbi``, ``*.nbc``) if any kernel source file changed."""
-    sources = sorted(p for pkg in _KERNEL_PACKAGES if (_ROOT / pkg).is_dir()
-                     for p in (_ROOT / pkg).glob("*.py"))
+def _fingerprint(directories) -> str:
     digest = hashlib.sha256()
-    for path in sources:
-        digest.update(path.name.encode())
-        digest.update(path.read_bytes())
-    fingerprint = digest.hexdigest()
-    stamp = _ROOT / "tfenv" / "__pycache__" / _STAMP
+    for directory in directories:
+        for path in sorted(directory.glob("*.py")):
+            digest.update(path.name.encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _drop_stale_cache(package: Path = _TFENV, tfenv: Path = _TFENV) -> None:
+    """Delete the cached kernels (``*.nbi``, ``*.nbc``) of ``package`` if one of its source
+    files or one of tfenv's changed since the stamp in its ``__pycache__`` was written."""
+    package = Path(package)
+    tfenv = Path(tfenv)
+    sources = [tfenv] if package == tfenv else [tfenv, package]
+    fingerprint = _fingerprint(sources)
+    stamp = package / "__pycache__" / _STAMP
     try:
         if stamp.read_text() == fingerprint:
             return
     except OSError:
         pass
     try:
-        for pkg in _KERNEL_PACKAGES:
-            for cached in (_ROOT / pkg / "__pycache__").glob("*.nb[ic]"):
-                try:
-                    cached.unlink()
-                except FileNotFoundError:  # another process got there first
-                    pass
+        for cached in (package / "__pycache__").glob("*.nb[ic]"):
+            try:
+                cached.unlink()
+            except FileNotFoundError:  # another process got there first
+                pass
         stamp.parent.mkdir(exist_ok=True)
         tmp = stamp.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(fingerprint)
@@ -61,6 +70,15 @@ def _drop_stale_cache() -> None:
         pass
 
 
+def _check_package_of(function) -> None:
+    """:func:`_drop_stale_cache` for the package of ``function``, once per process."""
+    package = Path(function.__code__.co_filename).resolve().parent
+    if package not in _checked:
+        _checked.add(package)
+        _drop_stale_cache(package)
+
+
+_checked.add(_TFENV)
 _drop_stale_cache()
 
 
@@ -87,5 +105,12 @@ def njit(*args, nrt: bool = True, **kwargs):
     kwargs.setdefault("error_model", "numpy")
     kwargs.setdefault("_nrt", bool(nrt))
     if args and callable(args[0]) and len(args) == 1:
+        _check_package_of(args[0])
         return _numba_njit(**kwargs)(args[0])
-    return _numba_njit(*args, **kwargs)
+    decorate = _numba_njit(*args, **kwargs)
+
+    def checked(function):
+        _check_package_of(function)
+        return decorate(function)
+
+    return checked
