@@ -14,7 +14,7 @@ from gymnasium import spaces
 from tfenv import stepper
 from tfenv.aircraft import Aircraft, AircraftArrays, alpha_limits
 from tfenv.cost import CostModel
-from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, S_DEV, S_GAMMA, S_T, S_V, S_X, S_Y
+from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, S_V, S_X, S_Y
 from tfenv.observation import observation_bounds, observation_names
 from tfenv.scenarios import PAPER_CASES, Scenario, get_scenario, paper_aircraft
 from tfenv.terrain import Terrain, TerrainArrays, TerrainGenerator, terrain_eval
@@ -560,14 +560,10 @@ class TerrainFollowEnv(gym.Env):
         if scenario is not self.scenario:
             self._set_scenario(scenario)
         x0, y0, mach0, gamma0_deg, ground0 = start
-        stepper.reset_state(self._s, self._prev, x0, y0, mach0 * self.aircraft.speed_of_sound_fps,
-                            math.radians(gamma0_deg))
-        stepper.write_observation(self._ac, self._ta, self._ep, self._s, self._prev, self._low,
-                                  self._high, self._obs)
-        alpha0, eta0 = stepper.action_to_controls(self._ac, 0.0, 0.0)
-        self._out[stepper.O_ALPHA] = alpha0
-        self._out[stepper.O_ETA] = eta0
-        self._out[stepper.O_GROUND] = ground0
+        stepper.reset_episode(self._ac, self._ta, self._ep, self._s, self._prev, self._low,
+                              self._high, self._obs, self._out, x0, y0,
+                              mach0 * self.aircraft.speed_of_sound_fps, math.radians(gamma0_deg),
+                              ground0)
         self._done = False
         self._started = True
         self._elapsed = 0
@@ -614,31 +610,11 @@ class TerrainFollowEnv(gym.Env):
         return self._obs.copy(), float(self._out[stepper.O_REWARD]), terminated, truncated, info
 
     def _info(self) -> dict[str, float]:
-        s = self._s
-        out = self._out
-        phi = float(self._cp[0])
-        y = float(s[S_Y])
-        v = float(s[S_V])
-        ground = float(out[stepper.O_GROUND])
-        reference = ground + self.terrain.clearance_ft
-        cost_time = phi * float(s[S_T])
-        cost_deviation = float(s[S_DEV])
-        return {
-            "x_ft": float(s[S_X]),
-            "altitude_ft": y,
-            "speed_fps": v,
-            "mach": v / self.aircraft.speed_of_sound_fps,
-            "flight_path_deg": float(s[S_GAMMA]) * _DEG,
-            "alpha_deg": float(out[stepper.O_ALPHA]) * _DEG,
-            "throttle": float(out[stepper.O_ETA]),
-            "time_s": float(s[S_T]),
-            "reference_altitude_ft": reference,
-            "ground_ft": ground,
-            "deviation_ft": y - reference,
-            "cost": cost_time + cost_deviation,
-            "cost_time": cost_time,
-            "cost_deviation": cost_deviation,
-        }
+        """The per-step info (:data:`tfenv.stepper.INFO_KEYS`), by :func:`tfenv.stepper.write_info`."""
+        table = np.empty((stepper.N_INFO, 1))
+        stepper.write_info(self._ac, self.terrain.clearance_ft, self._cp, self._s, self._out,
+                           table, 0)
+        return dict(zip(stepper.INFO_KEYS, table.ravel().tolist()))
 
     # ------------------------------------------------------------------ helpers
     def alpha_limits_deg(self) -> tuple[float, float]:

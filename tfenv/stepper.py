@@ -99,6 +99,56 @@ def write_observation(ac, ta, ep, s, previous_action, low, high, obs):
 
 
 @njit(nrt=False)
+def reset_episode(ac, ta, ep, s, previous_action, low, high, obs, out, x0, y0, v0, gamma0,
+                  ground0):
+    """Start an episode at (x0 [ft], y0 [ft], v0 [ft/s], gamma0 [rad]) over the ground G(x0) =
+    ``ground0`` [ft]: the state, the first observation and ``out`` (reward and penalty 0, the
+    controls of the neutral action). The one reset of the single and the vector environment."""
+    reset_state(s, previous_action, x0, y0, v0, gamma0)
+    write_observation(ac, ta, ep, s, previous_action, low, high, obs)
+    alpha0, eta0 = action_to_controls(ac, 0.0, 0.0)
+    out[O_REWARD] = 0.0
+    out[O_PENALTY] = 0.0
+    out[O_ALPHA] = alpha0
+    out[O_ETA] = eta0
+    out[O_GROUND] = ground0
+
+
+#: The per-step ``info`` keys of both environments, in the order of :func:`write_info`'s rows.
+INFO_KEYS = ("x_ft", "altitude_ft", "speed_fps", "mach", "flight_path_deg", "alpha_deg",
+             "throttle", "time_s", "reference_altitude_ft", "ground_ft", "deviation_ft", "cost",
+             "cost_time", "cost_deviation")
+N_INFO = len(INFO_KEYS)
+_DEG = 180.0 / math.pi
+
+
+@njit(nrt=False)
+def write_info(ac, clearance, cp, s, out, table, j):
+    """Column j of ``table`` (N_INFO, ...) := the info values of :data:`INFO_KEYS` of a flight
+    in state ``s`` after a step (or reset) that wrote ``out``, over a terrain of clearance
+    ``clearance`` [ft]: the one info builder of the single and the vector environment."""
+    y = s[S_Y]
+    ground = out[O_GROUND]
+    reference = ground + clearance
+    cost_time = cp[C_PHI] * s[S_T]
+    cost_deviation = s[S_DEV]
+    table[0, j] = s[S_X]
+    table[1, j] = y
+    table[2, j] = s[S_V]
+    table[3, j] = s[S_V] / ac[0][P_A0]
+    table[4, j] = s[S_GAMMA] * _DEG
+    table[5, j] = out[O_ALPHA] * _DEG
+    table[6, j] = out[O_ETA]
+    table[7, j] = s[S_T]
+    table[8, j] = reference
+    table[9, j] = ground
+    table[10, j] = y - reference
+    table[11, j] = cost_time + cost_deviation
+    table[12, j] = cost_time
+    table[13, j] = cost_deviation
+
+
+@njit(nrt=False)
 def env_step(ac, ta, cp, ep, s, previous_action, action, low, high, obs, out):
     """Advance one agent decision: ``ep[E_REPEAT]`` physics steps with the action held.
 

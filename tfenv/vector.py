@@ -66,8 +66,7 @@ from numba import prange
 
 from tfenv import stepper
 from tfenv._jit import njit
-from tfenv.cost import C_PHI
-from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, N_STATE, S_DEV, S_GAMMA, S_T, S_V, S_X, S_Y
+from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, N_STATE
 from tfenv.env import STEP_LIMIT_MARGIN, TerrainFollowEnv
 from tfenv.scenarios import Scenario, get_scenario, initial_height_above_reference_ft
 from tfenv.terrain import Terrain, TerrainGenerator
@@ -75,14 +74,10 @@ from tfenv.terrain_bank import TerrainBank
 
 __all__ = ["TerrainFollowVectorEnv", "batch_step", "batch_step_parallel", "RESET"]
 
-_DEG = 180.0 / math.pi  # as tfenv.env, so that the info values agree bit for bit
-
 #: Event code that :func:`batch_step` writes for a sub-environment it reset instead of stepping.
 RESET = -2
 #: The per-step ``info`` keys of :class:`tfenv.env.TerrainFollowEnv`, in its order.
-INFO_KEYS = ("x_ft", "altitude_ft", "speed_fps", "mach", "flight_path_deg", "alpha_deg",
-             "throttle", "time_s", "reference_altitude_ft", "ground_ft", "deviation_ft", "cost",
-             "cost_time", "cost_deviation")
+INFO_KEYS = stepper.INFO_KEYS
 #: What :func:`batch_step` does with a row.
 MODE_STEP = 0
 MODE_RESET = 1
@@ -107,18 +102,19 @@ def _batch_step(ac, cp, knots, coeffs, n_knots, clearance, ep, s, previous_actio
         m = n_knots[i]
         ta = (knots[i, :m], coeffs[i, :m - 1], clearance[i])
         if mode[i] == MODE_RESET:
-            stepper.reset_state(s[i], previous_action[i], x0[i], y0[i], v0[i], gamma0[i])
-            stepper.write_observation(ac, ta, ep[i], s[i], previous_action[i], low, high, obs[i])
-            alpha0, eta0 = stepper.action_to_controls(ac, 0.0, 0.0)
-            out[i, stepper.O_REWARD] = 0.0
-            out[i, stepper.O_PENALTY] = 0.0
-            out[i, stepper.O_ALPHA] = alpha0
-            out[i, stepper.O_ETA] = eta0
-            out[i, stepper.O_GROUND] = ground0[i]
+            stepper.reset_episode(ac, ta, ep[i], s[i], previous_action[i], low, high, obs[i],
+                                  out[i], x0[i], y0[i], v0[i], gamma0[i], ground0[i])
             events[i] = RESET
         else:
             events[i] = stepper.env_step(ac, ta, cp, ep[i], s[i], previous_action[i], actions[i],
                                          low, high, obs[i], out[i])
+
+
+@njit(nrt=False)
+def write_infos(ac, cp, clearance, s, out, table):
+    """Column i of ``table`` (N_INFO, N) := the info of row i (:func:`tfenv.stepper.write_info`)."""
+    for i in range(s.shape[0]):
+        stepper.write_info(ac, clearance[i], cp, s[i], out[i], table, i)
 
 
 #: The batch kernel, a plain loop over the rows (the default).
@@ -211,7 +207,6 @@ class TerrainFollowVectorEnv(VectorEnv):
         setup = t.episode_setup()
         self._ac = setup.ac
         self._cp = setup.cp
-        self._phi = float(setup.cp[C_PHI])
         self._a0 = setup.scenario.aircraft.speed_of_sound_fps
         self._low, self._high = setup.low, setup.high
         obs_dim = t.observation_space.shape[0]
@@ -563,28 +558,11 @@ class TerrainFollowVectorEnv(VectorEnv):
     def _infos(self, mask: np.ndarray | None) -> dict[str, np.ndarray]:
         """The per-step info keys of the single environment, batched (rows of ``mask``, or all).
 
-        The same float64 operations as :meth:`TerrainFollowEnv._info`, so the values agree bit
-        for bit; each key is a row of one fresh (14, N) table.
+        The single environment's builder, :func:`tfenv.stepper.write_info`, row by row; each key
+        is a row of one fresh (14, N) table.
         """
-        s = self._s
-        out = self._out
-        table = np.empty((len(INFO_KEYS), self.num_envs))
-        (x_ft, altitude, speed, mach, flight_path, alpha, throttle, time_s, reference, ground,
-         deviation, cost, cost_time, cost_deviation) = table
-        x_ft[:] = s[:, S_X]
-        altitude[:] = s[:, S_Y]
-        speed[:] = s[:, S_V]
-        np.divide(speed, self._a0, out=mach)
-        np.multiply(s[:, S_GAMMA], _DEG, out=flight_path)
-        np.multiply(out[:, stepper.O_ALPHA], _DEG, out=alpha)
-        throttle[:] = out[:, stepper.O_ETA]
-        time_s[:] = s[:, S_T]
-        ground[:] = out[:, stepper.O_GROUND]
-        np.add(ground, self._clearance, out=reference)
-        np.subtract(altitude, reference, out=deviation)
-        np.multiply(time_s, self._phi, out=cost_time)
-        cost_deviation[:] = s[:, S_DEV]
-        np.add(cost_time, cost_deviation, out=cost)
+        table = np.empty((stepper.N_INFO, self.num_envs))
+        write_infos(self._ac, self._cp, self._clearance, self._s, self._out, table)
         if mask is None:
             masks = np.ones(table.shape, bool)
         else:
