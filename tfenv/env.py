@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 import os
@@ -19,7 +20,7 @@ from tfenv.observation import observation_bounds, observation_names
 from tfenv.scenarios import PAPER_CASES, Scenario, get_scenario, paper_aircraft
 from tfenv.terrain import Terrain, TerrainArrays, TerrainGenerator, terrain_eval
 
-__all__ = ["TerrainFollowEnv", "EpisodeSetup", "as_action", "default_max_episode_steps",
+__all__ = ["TerrainFollowEnv", "EpisodeSettings", "EpisodeSetup", "RESET_OPTIONS", "as_action", "default_max_episode_steps",
            "decision_repeat", "DT_RANGE_S", "SUBSTEPS_MAX", "DECISION_INTERVAL_MAX_S",
            "STEP_LIMIT_MARGIN"]
 
@@ -125,6 +126,193 @@ class EpisodeSetup(NamedTuple):
     ep: np.ndarray  # (N_EPISODE,) episode vector, slots tfenv.stepper.E_*
     low: np.ndarray  # float32 lower bounds of the observation
     high: np.ndarray  # float32 upper bounds of the observation
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeSettings:
+    """The terrain-independent settings of an episode, checked on construction.
+
+    The keyword arguments of :class:`TerrainFollowEnv` of the same names (see its table), the
+    same for every sub-environment of :class:`tfenv.vector.TerrainFollowVectorEnv`.
+    :meth:`arrays` packs them into the episode vector of :func:`tfenv.stepper.env_step` (as
+    :meth:`Aircraft.arrays` and :meth:`CostModel.arrays` pack theirs); :meth:`episode_arrays`
+    adds a scenario's slots. The checks of an episode's start and ceiling, which both
+    environments run, are methods here.
+    """
+
+    dt: float = 0.1  # physics step [s]
+    substeps: int = 1  # RK4 sub-steps per physics step [-]
+    decision_interval_s: float | None = None  # the agent's decision interval [s]; None: dt
+    step_limit: int | None | str = "auto"  # truncation [agent steps]; None: none; "auto"
+    preview_points: int = 8  # preview samples of F [-]
+    preview_spacing_ft: float = 500.0  # their spacing [ft]
+    max_deviation_ft: float | None = None  # corridor half-width [ft]; None: no corridor
+    ceiling_ft: float | None = None  # altitude ceiling [ft]; None: highest ground + 5000 ft
+    clearance_ft: float | None = None  # F - G [ft]; None: the terrain's
+    stall_mach: float = 0.2  # stall limit [-]
+    max_flight_path_deg: float = 60.0  # |gamma| limit [deg]
+    #: k = decision_interval_s / dt, the physics steps per agent decision (derived).
+    decision_repeat: int = dataclasses.field(init=False, default=1)
+
+    def __post_init__(self):
+        dt, substeps, step_limit = self.dt, self.substeps, self.step_limit
+        if not (isinstance(dt, (int, float, np.floating, np.integer)) and not isinstance(dt, bool)
+                and DT_RANGE_S[0] <= dt <= DT_RANGE_S[1]):
+            raise ValueError(f"dt must be in [{DT_RANGE_S[0]:g}, {DT_RANGE_S[1]:g}] s, got {dt!r}")
+        if not (isinstance(substeps, (int, float, np.integer, np.floating))
+                and not isinstance(substeps, bool) and 1 <= substeps <= SUBSTEPS_MAX
+                and int(substeps) == substeps):
+            raise ValueError(f"substeps must be an integer in [1, {SUBSTEPS_MAX}], got {substeps!r}")
+        repeat = decision_repeat(self.decision_interval_s, float(dt))
+        if not ((isinstance(step_limit, str) and step_limit == "auto") or step_limit is None
+                or (isinstance(step_limit, (int, np.integer)) and not isinstance(step_limit, bool)
+                    and step_limit >= 1)):
+            raise ValueError(f"step_limit must be a positive integer, None or 'auto', got {step_limit!r}")
+        preview_points, preview_spacing_ft = self.preview_points, self.preview_spacing_ft
+        if int(preview_points) != preview_points or preview_points < 0:
+            raise ValueError(f"preview_points must be an integer >= 0, got {preview_points!r}")
+        if not (math.isfinite(preview_spacing_ft) and preview_spacing_ft > 0):
+            raise ValueError(f"preview_spacing_ft must be > 0, got {preview_spacing_ft!r}")
+        max_deviation_ft = self.max_deviation_ft
+        if max_deviation_ft is not None and not (max_deviation_ft > 0 and math.isfinite(max_deviation_ft)):
+            raise ValueError(f"max_deviation_ft must be > 0 or None, got {max_deviation_ft!r}")
+        if not (0 < self.stall_mach < 1):
+            raise ValueError(f"stall_mach must be in (0, 1), got {self.stall_mach!r}")
+        if not (0 < self.max_flight_path_deg < 90):
+            raise ValueError(f"max_flight_path_deg must be in (0, 90), got {self.max_flight_path_deg!r}")
+        for name, value in (("dt", float(dt)), ("substeps", int(substeps)),
+                            ("decision_repeat", repeat), ("preview_points", int(preview_points)),
+                            ("preview_spacing_ft", float(preview_spacing_ft)),
+                            ("stall_mach", float(self.stall_mach)),
+                            ("max_flight_path_deg", float(self.max_flight_path_deg))):
+            object.__setattr__(self, name, value)
+
+    def check_clearance_and_ceiling(self) -> None:
+        """Reject a clearance or a ceiling that leaves no room to fly between F and the ceiling."""
+        clearance_ft, ceiling_ft = self.clearance_ft, self.ceiling_ft
+        if clearance_ft is None:
+            pass
+        elif not (isinstance(clearance_ft, numbers.Real) and math.isfinite(clearance_ft)
+                  and clearance_ft >= 0):
+            raise ValueError(f"clearance_ft must be a finite number >= 0 [ft] or None, got {clearance_ft!r}")
+        elif ceiling_ft is None and clearance_ft >= DEFAULT_CEILING_MARGIN_FT:
+            raise ValueError(
+                f"clearance_ft must be in [0, {DEFAULT_CEILING_MARGIN_FT:g}) ft (the default ceiling "
+                f"lies {DEFAULT_CEILING_MARGIN_FT:g} ft above the highest ground; set ceiling_ft for "
+                f"more), got {clearance_ft!r}")
+        if ceiling_ft is not None and not (isinstance(ceiling_ft, numbers.Real)
+                                           and math.isfinite(ceiling_ft)):
+            raise ValueError(f"ceiling_ft must be a finite altitude [ft] or None, got {ceiling_ft!r}")
+
+    @property
+    def decision_step_s(self) -> float:
+        """The agent's decision interval [s]: ``decision_repeat`` physics steps of ``dt``."""
+        return self.decision_repeat * self.dt
+
+    def arrays(self) -> np.ndarray:
+        """The episode vector (slots :data:`tfenv.stepper.E_*`) with these settings' slots; the
+        scenario's (Xf, terminal conditions, ceiling) are 0 (:meth:`episode_arrays`)."""
+        ep = np.zeros(stepper.N_EPISODE)
+        ep[stepper.E_DT] = self.dt
+        ep[stepper.E_SUBSTEPS] = self.substeps
+        ep[stepper.E_REPEAT] = self.decision_repeat
+        ep[stepper.E_STALL_MACH] = self.stall_mach
+        ep[stepper.E_GAMMA_MAX] = math.radians(self.max_flight_path_deg)
+        ep[stepper.E_MAX_DEVIATION] = self.max_deviation_ft or 0.0
+        ep[stepper.E_PREVIEW_SPACING] = self.preview_spacing_ft
+        return ep
+
+    def episode_arrays(self, scenario: Scenario) -> np.ndarray:
+        """:meth:`arrays` with the scenario's slots: Xf, the terminal conditions, the ceiling."""
+        ep = self.arrays()
+        ep[stepper.E_XF] = scenario.final_downrange_ft
+        ep[stepper.E_VF] = scenario.final_speed_fps
+        ep[stepper.E_GAMMA_F] = math.radians(scenario.final_flight_path_deg)
+        ep[stepper.E_YF] = scenario.final_altitude_ft
+        ep[stepper.E_CEILING] = self.ceiling_of(scenario)
+        return ep
+
+    def ceiling_of(self, scenario: Scenario) -> float:
+        """The altitude ceiling [ft] over the scenario's terrain: ``ceiling_ft``, or the highest
+        ground plus 5000 ft."""
+        if self.ceiling_ft is None:
+            return scenario.terrain.highest_ground_ft + DEFAULT_CEILING_MARGIN_FT
+        return float(self.ceiling_ft)
+
+    def episode_step_limit(self, final_downrange_ft: float, speed_of_sound_fps: float) -> int | None:
+        """The truncation limit [agent steps] of an episode over ``final_downrange_ft``: the
+        ``step_limit`` setting, or for "auto" :func:`default_max_episode_steps`. None: no limit."""
+        setting = self.step_limit
+        if not isinstance(setting, str):
+            return None if setting is None else int(setting)
+        return default_max_episode_steps(final_downrange_ft, self.stall_mach * speed_of_sound_fps,
+                                         self.decision_step_s)
+
+    def check_reference_below_ceiling(self, scenario: Scenario) -> None:
+        """The reference F and the scenario's start must lie below the ceiling."""
+        terrain = scenario.terrain
+        top = terrain.highest_ground_ft + terrain.clearance_ft
+        ceiling = self.ceiling_of(scenario)
+        start = scenario.initial_altitude_ft
+        if top < ceiling and start < ceiling:
+            return
+        if self.ceiling_ft is not None:
+            raise ValueError(
+                f"ceiling_ft must lie above the highest reference altitude F = ground + clearance "
+                f"({top:g} ft) and the start ({start:g} ft) of {terrain.name}, got {ceiling:g}")
+        raise ValueError(
+            f"clearance_ft {terrain.clearance_ft:g} ft puts the reference F ({top:g} ft) or the "
+            f"start ({start:g} ft) of {terrain.name} above the default ceiling ({ceiling:g} ft = "
+            f"highest ground + {DEFAULT_CEILING_MARGIN_FT:g} ft); lower it or set ceiling_ft")
+
+    def check_start(self, sc: Scenario, terrain: Terrain, options: dict, ceiling_ft: float,
+                    mach_max: float):
+        """(x0 [ft], y0 [ft], Mach, gamma0 [deg], ground(x0) [ft]) of a reset, checked.
+
+        ``options`` maps :data:`RESET_OPTIONS` to numbers; missing ones take the scenario's
+        start, with the altitude at the scenario's height above F carried to x0. ``ceiling_ft``
+        is the terrain's altitude ceiling, ``mach_max`` the aircraft's fastest Mach number.
+        """
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; known: "
+                             + ", ".join(RESET_OPTIONS))
+        x_final = terrain.length_ft
+        x0 = float(options.get("initial_x_ft", 0.0))
+        if not (math.isfinite(x0) and 0.0 <= x0 < x_final):
+            raise ValueError(f"initial_x_ft must be in [0, {x_final:g}) ft, got {x0!r}")
+        if "initial_altitude_ft" in options:
+            y0 = float(options["initial_altitude_ft"])
+        elif x0 == 0.0:
+            y0 = float(sc.initial_altitude_ft)
+        else:  # the scenario's height above F, carried to x0
+            y0 = float(terrain.reference(x0)) + sc.initial_altitude_ft - float(terrain.reference(0.0))
+        mach0 = float(options.get("initial_mach", sc.initial_mach))
+        gamma0 = float(options.get("initial_flight_path_deg", sc.initial_flight_path_deg))
+        ground0 = float(terrain.ground(x0))
+        if not (math.isfinite(y0) and ground0 <= y0 < ceiling_ft):
+            if "initial_altitude_ft" not in options:
+                raise ValueError(
+                    f"the start altitude {y0:g} ft (scenario {sc.name}, clearance_ft "
+                    f"{terrain.clearance_ft:g}) must lie between the ground ({ground0:g} ft) and "
+                    f"the ceiling ({ceiling_ft:g} ft); set ceiling_ft, clearance_ft or "
+                    "reset(options={'initial_altitude_ft': ...})")
+            raise ValueError(
+                f"initial_altitude_ft must be between the ground ({ground0:g} ft) and the ceiling "
+                f"({ceiling_ft:g} ft), got {y0!r}"
+            )
+        if not (math.isfinite(mach0) and self.stall_mach < mach0 < mach_max):
+            raise ValueError(
+                f"initial_mach must be in ({self.stall_mach:g}, {mach_max:g}), got {mach0!r}"
+            )
+        if not (math.isfinite(gamma0) and abs(gamma0) < self.max_flight_path_deg):
+            raise ValueError(f"initial_flight_path_deg must be within +-{self.max_flight_path_deg:g} "
+                             f"deg, got {gamma0!r}")
+        return x0, y0, mach0, gamma0, ground0
+
+
+#: The options of :meth:`TerrainFollowEnv.reset` (the vector env's also takes ``reset_mask``).
+RESET_OPTIONS = ("initial_x_ft", "initial_altitude_ft", "initial_mach", "initial_flight_path_deg")
 
 
 class TerrainFollowEnv(gym.Env):
@@ -314,33 +502,17 @@ class TerrainFollowEnv(gym.Env):
         if split is not None and not random_terrain:
             raise ValueError(f"split={split!r} applies only to random_terrain=True; a fixed terrain "
                              "has no split")
-        if not (isinstance(dt, (int, float, np.floating, np.integer)) and not isinstance(dt, bool)
-                and DT_RANGE_S[0] <= dt <= DT_RANGE_S[1]):
-            raise ValueError(f"dt must be in [{DT_RANGE_S[0]:g}, {DT_RANGE_S[1]:g}] s, got {dt!r}")
-        if not (isinstance(substeps, (int, float, np.integer, np.floating))
-                and not isinstance(substeps, bool) and 1 <= substeps <= SUBSTEPS_MAX
-                and int(substeps) == substeps):
-            raise ValueError(f"substeps must be an integer in [1, {SUBSTEPS_MAX}], got {substeps!r}")
-        repeat = decision_repeat(decision_interval_s, float(dt))
-        if not ((isinstance(step_limit, str) and step_limit == "auto") or step_limit is None
-                or (isinstance(step_limit, (int, np.integer)) and not isinstance(step_limit, bool)
-                    and step_limit >= 1)):
-            raise ValueError(f"step_limit must be a positive integer, None or 'auto', got {step_limit!r}")
-        if int(preview_points) != preview_points or preview_points < 0:
-            raise ValueError(f"preview_points must be an integer >= 0, got {preview_points!r}")
-        if not (math.isfinite(preview_spacing_ft) and preview_spacing_ft > 0):
-            raise ValueError(f"preview_spacing_ft must be > 0, got {preview_spacing_ft!r}")
-        if max_deviation_ft is not None and not (max_deviation_ft > 0 and math.isfinite(max_deviation_ft)):
-            raise ValueError(f"max_deviation_ft must be > 0 or None, got {max_deviation_ft!r}")
-        if not (0 < stall_mach < 1):
-            raise ValueError(f"stall_mach must be in (0, 1), got {stall_mach!r}")
-        if not (0 < max_flight_path_deg < 90):
-            raise ValueError(f"max_flight_path_deg must be in (0, 90), got {max_flight_path_deg!r}")
+        settings = EpisodeSettings(
+            dt=dt, substeps=substeps, decision_interval_s=decision_interval_s,
+            step_limit=step_limit, preview_points=preview_points,
+            preview_spacing_ft=preview_spacing_ft, max_deviation_ft=max_deviation_ft,
+            ceiling_ft=ceiling_ft, clearance_ft=clearance_ft, stall_mach=stall_mach,
+            max_flight_path_deg=max_flight_path_deg)
         speed_of_sound = (aircraft or paper_aircraft()).speed_of_sound_fps
         self.cost_model = CostModel(
             phi=phi, length_scale_ft=length_scale_ft, terminal_weight=terminal_weight,
             crash_penalty=crash_penalty, crash_penalty_per_distance=crash_penalty_per_distance,
-            crash_reference_speed_fps=stall_mach * speed_of_sound,  # the slowest admissible flight
+            crash_reference_speed_fps=settings.stall_mach * speed_of_sound,  # the slowest flight
         )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
@@ -351,20 +523,22 @@ class TerrainFollowEnv(gym.Env):
         self.split = "train" if split is None else split
         if self.random_terrain:
             self.terrain_generator.split_size(self.split)  # validates the split name
+        #: The checked settings (:class:`EpisodeSettings`); the attributes below are theirs.
+        self.settings = settings
         self.clearance_ft = clearance_ft
-        self.dt = float(dt)
-        self.substeps = int(substeps)
-        self.decision_repeat = repeat
+        self.dt = settings.dt
+        self.substeps = settings.substeps
+        self.decision_repeat = settings.decision_repeat
         #: The agent's decision interval [s]: k = ``decision_repeat`` physics steps of ``dt``.
-        self.decision_interval_s = repeat * self.dt
+        self.decision_interval_s = settings.decision_step_s
         self._step_limit_setting = step_limit
         self._elapsed = 0
-        self.preview_points = int(preview_points)
-        self.preview_spacing_ft = float(preview_spacing_ft)
+        self.preview_points = settings.preview_points
+        self.preview_spacing_ft = settings.preview_spacing_ft
         self.max_deviation_ft = max_deviation_ft
         self._ceiling_ft = ceiling_ft
-        self.stall_mach = float(stall_mach)
-        self.max_flight_path_deg = float(max_flight_path_deg)
+        self.stall_mach = settings.stall_mach
+        self.max_flight_path_deg = settings.max_flight_path_deg
         self.render_mode = render_mode
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -374,20 +548,13 @@ class TerrainFollowEnv(gym.Env):
         self._low, self._high = low, high
 
         self._cp = self.cost_model.arrays()
-        self._ep = np.zeros(stepper.N_EPISODE)
-        self._ep[stepper.E_DT] = self.dt
-        self._ep[stepper.E_SUBSTEPS] = self.substeps
-        self._ep[stepper.E_REPEAT] = repeat
-        self._ep[stepper.E_STALL_MACH] = self.stall_mach
-        self._ep[stepper.E_GAMMA_MAX] = math.radians(self.max_flight_path_deg)
-        self._ep[stepper.E_MAX_DEVIATION] = max_deviation_ft or 0.0
-        self._ep[stepper.E_PREVIEW_SPACING] = self.preview_spacing_ft
+        self._ep = settings.arrays()
         self._s, self._prev, self._obs, self._out = stepper.empty_buffers(self.preview_points)
         self._aircraft_override = aircraft
-        self._check_clearance_and_ceiling(clearance_ft, ceiling_ft)
+        settings.check_clearance_and_ceiling()
         self._set_scenario(get_scenario(scenario, terrain=terrain, clearance_ft=clearance_ft))
         if not self.random_terrain:
-            self._check_reference_below_ceiling(self.scenario)
+            settings.check_reference_below_ceiling(self.scenario)
         self._done = True
         self._started = False  # reset() has not been called yet
         self._history: list[tuple[float, float]] = []
@@ -415,54 +582,9 @@ class TerrainFollowEnv(gym.Env):
                                 self._ep.copy(), self._low.copy(), self._high.copy())
         if self._aircraft_override is not None:
             scenario = scenario.replace(aircraft=self._aircraft_override)
-        ep = self._ep.copy()
-        ep[stepper.E_XF] = scenario.final_downrange_ft
-        ep[stepper.E_VF] = scenario.final_speed_fps
-        ep[stepper.E_GAMMA_F] = math.radians(scenario.final_flight_path_deg)
-        ep[stepper.E_YF] = scenario.final_altitude_ft
-        ep[stepper.E_CEILING] = self._ceiling_of(scenario)
+        ep = self.settings.episode_arrays(scenario)
         return EpisodeSetup(scenario, scenario.aircraft.arrays(), scenario.terrain.arrays(),
                             self._cp.copy(), ep, self._low.copy(), self._high.copy())
-
-    def _check_clearance_and_ceiling(self, clearance_ft, ceiling_ft) -> None:
-        """Reject a clearance or a ceiling that leaves no room to fly between F and the ceiling."""
-        if clearance_ft is None:
-            pass
-        elif not (isinstance(clearance_ft, numbers.Real) and math.isfinite(clearance_ft)
-                  and clearance_ft >= 0):
-            raise ValueError(f"clearance_ft must be a finite number >= 0 [ft] or None, got {clearance_ft!r}")
-        elif ceiling_ft is None and clearance_ft >= DEFAULT_CEILING_MARGIN_FT:
-            raise ValueError(
-                f"clearance_ft must be in [0, {DEFAULT_CEILING_MARGIN_FT:g}) ft (the default ceiling "
-                f"lies {DEFAULT_CEILING_MARGIN_FT:g} ft above the highest ground; set ceiling_ft for "
-                f"more), got {clearance_ft!r}")
-        if ceiling_ft is not None and not (isinstance(ceiling_ft, numbers.Real)
-                                           and math.isfinite(ceiling_ft)):
-            raise ValueError(f"ceiling_ft must be a finite altitude [ft] or None, got {ceiling_ft!r}")
-
-    def _check_reference_below_ceiling(self, scenario: Scenario) -> None:
-        """The reference F and the scenario's start must lie below the ceiling."""
-        terrain = scenario.terrain
-        top = terrain.highest_ground_ft + terrain.clearance_ft
-        ceiling = self._ceiling_of(scenario)
-        start = scenario.initial_altitude_ft
-        if top < ceiling and start < ceiling:
-            return
-        if self._ceiling_ft is not None:
-            raise ValueError(
-                f"ceiling_ft must lie above the highest reference altitude F = ground + clearance "
-                f"({top:g} ft) and the start ({start:g} ft) of {terrain.name}, got {ceiling:g}")
-        raise ValueError(
-            f"clearance_ft {terrain.clearance_ft:g} ft puts the reference F ({top:g} ft) or the "
-            f"start ({start:g} ft) of {terrain.name} above the default ceiling ({ceiling:g} ft = "
-            f"highest ground + {DEFAULT_CEILING_MARGIN_FT:g} ft); lower it or set ceiling_ft")
-
-    def _ceiling_of(self, scenario: Scenario) -> float:
-        """The altitude ceiling [ft] over the scenario's terrain: ``ceiling_ft``, or the highest
-        ground plus 5000 ft."""
-        if self._ceiling_ft is None:
-            return scenario.terrain.highest_ground_ft + DEFAULT_CEILING_MARGIN_FT
-        return float(self._ceiling_ft)
 
     def _set_scenario(self, scenario: Scenario) -> None:
         setup = self.episode_setup(scenario)
@@ -477,14 +599,9 @@ class TerrainFollowEnv(gym.Env):
         """The truncation limit [agent steps] of an episode over ``final_downrange_ft`` (None:
         the current terrain's Xf): the ``step_limit`` setting, or for "auto"
         :func:`default_max_episode_steps`. None: no limit."""
-        setting = self._step_limit_setting
-        if not isinstance(setting, str):
-            return None if setting is None else int(setting)
         if final_downrange_ft is None:
             final_downrange_ft = float(self._ep[stepper.E_XF])
-        return default_max_episode_steps(final_downrange_ft,
-                                         self.stall_mach * self.aircraft.speed_of_sound_fps,
-                                         self.decision_interval_s)
+        return self.settings.episode_step_limit(final_downrange_ft, self.aircraft.speed_of_sound_fps)
 
     @property
     def ceiling_ft(self) -> float:
@@ -492,52 +609,7 @@ class TerrainFollowEnv(gym.Env):
         return float(self._ep[stepper.E_CEILING])
 
     #: The options of :meth:`reset` (the vector env's also takes ``reset_mask``).
-    RESET_OPTIONS = ("initial_x_ft", "initial_altitude_ft", "initial_mach",
-                     "initial_flight_path_deg")
-
-    def _check_start(self, sc, terrain: Terrain, options: dict, ceiling_ft: float):
-        """(x0 [ft], y0 [ft], Mach, gamma0 [deg], ground(x0) [ft]) of a reset, checked.
-
-        ``options`` maps :data:`RESET_OPTIONS` to numbers; missing ones take the scenario's
-        start, with the altitude at the scenario's height above F carried to x0. ``ceiling_ft``
-        is the terrain's altitude ceiling.
-        """
-        unknown = sorted(set(options) - set(self.RESET_OPTIONS))
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; known: "
-                             + ", ".join(self.RESET_OPTIONS))
-        x_final = terrain.length_ft
-        x0 = float(options.get("initial_x_ft", 0.0))
-        if not (math.isfinite(x0) and 0.0 <= x0 < x_final):
-            raise ValueError(f"initial_x_ft must be in [0, {x_final:g}) ft, got {x0!r}")
-        if "initial_altitude_ft" in options:
-            y0 = float(options["initial_altitude_ft"])
-        elif x0 == 0.0:
-            y0 = float(sc.initial_altitude_ft)
-        else:  # the scenario's height above F, carried to x0
-            y0 = float(terrain.reference(x0)) + sc.initial_altitude_ft - float(terrain.reference(0.0))
-        mach0 = float(options.get("initial_mach", sc.initial_mach))
-        gamma0 = float(options.get("initial_flight_path_deg", sc.initial_flight_path_deg))
-        ground0 = float(terrain.ground(x0))
-        if not (math.isfinite(y0) and ground0 <= y0 < ceiling_ft):
-            if "initial_altitude_ft" not in options:
-                raise ValueError(
-                    f"the start altitude {y0:g} ft (scenario {sc.name}, clearance_ft "
-                    f"{terrain.clearance_ft:g}) must lie between the ground ({ground0:g} ft) and "
-                    f"the ceiling ({ceiling_ft:g} ft); set ceiling_ft, clearance_ft or "
-                    "reset(options={'initial_altitude_ft': ...})")
-            raise ValueError(
-                f"initial_altitude_ft must be between the ground ({ground0:g} ft) and the ceiling "
-                f"({ceiling_ft:g} ft), got {y0!r}"
-            )
-        if not (math.isfinite(mach0) and self.stall_mach < mach0 < self.aircraft.mach_max):
-            raise ValueError(
-                f"initial_mach must be in ({self.stall_mach:g}, {self.aircraft.mach_max:g}), got {mach0!r}"
-            )
-        if not (math.isfinite(gamma0) and abs(gamma0) < self.max_flight_path_deg):
-            raise ValueError(f"initial_flight_path_deg must be within +-{self.max_flight_path_deg:g} "
-                             f"deg, got {gamma0!r}")
-        return x0, y0, mach0, gamma0, ground0
+    RESET_OPTIONS = RESET_OPTIONS
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -551,9 +623,10 @@ class TerrainFollowEnv(gym.Env):
                 terrain = self.terrain_generator.sample(self.split, index)
                 scenario = get_scenario(self.scenario_name, terrain=terrain,
                                         clearance_ft=self.clearance_ft)
-                ceiling = self._ceiling_of(scenario)
-                self._check_reference_below_ceiling(scenario)
-            start = self._check_start(scenario, scenario.terrain, options, ceiling)
+                ceiling = self.settings.ceiling_of(scenario)
+                self.settings.check_reference_below_ceiling(scenario)
+            start = self.settings.check_start(scenario, scenario.terrain, options, ceiling,
+                                              self.aircraft.mach_max)
         except BaseException:
             self._rng_restore(rng_before)
             raise

@@ -67,7 +67,7 @@ from numba import prange
 from tfenv import stepper
 from tfenv._jit import njit
 from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, N_STATE
-from tfenv.env import STEP_LIMIT_MARGIN, TerrainFollowEnv
+from tfenv.env import RESET_OPTIONS, STEP_LIMIT_MARGIN, TerrainFollowEnv
 from tfenv.scenarios import Scenario, get_scenario, initial_height_above_reference_ft
 from tfenv.terrain import Terrain, TerrainGenerator
 from tfenv.terrain_bank import TerrainBank
@@ -190,7 +190,8 @@ class TerrainFollowVectorEnv(VectorEnv):
         t = self._template
         self.num_envs = n = int(num_envs)
         #: The setting: an int, None (no limit) or "auto" (per episode).
-        self.max_episode_steps = t._step_limit_setting
+        self.max_episode_steps = t.settings.step_limit
+        self._settings = t.settings
         self.decision_interval_s = t.decision_interval_s
         self.autoreset_mode = mode
         self.parallel = bool(parallel)
@@ -208,6 +209,7 @@ class TerrainFollowVectorEnv(VectorEnv):
         self._ac = setup.ac
         self._cp = setup.cp
         self._a0 = setup.scenario.aircraft.speed_of_sound_fps
+        self._mach_max = t.aircraft.mach_max  # the start's Mach bound, as TerrainFollowEnv.reset
         self._low, self._high = setup.low, setup.high
         obs_dim = t.observation_space.shape[0]
         self._s = np.zeros((n, N_STATE))
@@ -284,10 +286,10 @@ class TerrainFollowVectorEnv(VectorEnv):
         """The initial state of row i, with the reset options applied and checked.
 
         An option is a number for every row or an array of shape (N,) of one per row; the
-        checks are the single environment's (:meth:`TerrainFollowEnv._check_start`).
+        checks are the single environment's (:meth:`tfenv.env.EpisodeSettings.check_start`).
         """
-        row = dict(options or {})  # unknown keys are left for _check_start to name
-        for key in set(row) & set(TerrainFollowEnv.RESET_OPTIONS):
+        row = dict(options or {})  # unknown keys are left for check_start to name
+        for key in set(row) & set(RESET_OPTIONS):
             value = np.asarray(row[key], dtype=np.float64)
             if value.ndim > 0:
                 if value.shape != (self.num_envs,):
@@ -295,8 +297,9 @@ class TerrainFollowVectorEnv(VectorEnv):
                                      f"({self.num_envs},), got shape {value.shape}")
                 value = value[i]
             row[key] = float(value)
-        x0, y0, mach0, gamma0_deg, ground0 = self._template._check_start(
-            episode.scenario, episode.terrain, row, float(episode.ep[stepper.E_CEILING]))
+        x0, y0, mach0, gamma0_deg, ground0 = self._settings.check_start(
+            episode.scenario, episode.terrain, row, float(episode.ep[stepper.E_CEILING]),
+            self._mach_max)
         self._x0[i] = x0
         self._y0[i] = y0
         self._v0[i] = mach0 * self._a0  # as TerrainFollowEnv.reset
@@ -343,10 +346,10 @@ class TerrainFollowVectorEnv(VectorEnv):
         # the values of TerrainFollowEnv.episode_setup for these terrains, in the same float64 ops
         ep[:, stepper.E_XF] = xf
         ep[:, stepper.E_YF] = bank.ground_end_ft[indices] + self._bank_clearance
-        if t._ceiling_ft is None:
+        if self._settings.ceiling_ft is None:
             ep[:, stepper.E_CEILING] = bank.highest_ground_ft[indices] + 5000.0
         self._ep[rows] = ep
-        setting = t._step_limit_setting
+        setting = self._settings.step_limit
         if isinstance(setting, str):  # "auto": per terrain, as default_max_episode_steps
             stall = t.stall_mach * t.aircraft.speed_of_sound_fps
             self._limits[rows] = np.ceil(STEP_LIMIT_MARGIN * xf / stall / t.decision_interval_s)
@@ -387,8 +390,9 @@ class TerrainFollowVectorEnv(VectorEnv):
             return
         if self._fixed_start is None:
             episode = self._episodes[0]
-            x0, y0, mach0, gamma0_deg, ground0 = self._template._check_start(
-                episode.scenario, episode.terrain, {}, float(episode.ep[stepper.E_CEILING]))
+            x0, y0, mach0, gamma0_deg, ground0 = self._settings.check_start(
+                episode.scenario, episode.terrain, {}, float(episode.ep[stepper.E_CEILING]),
+                self._mach_max)
             self._fixed_start = (x0, y0, mach0 * self._a0, math.radians(gamma0_deg), ground0)
         x0, y0, v0, gamma0, ground0 = self._fixed_start
         self._x0[rows] = x0
@@ -425,14 +429,14 @@ class TerrainFollowVectorEnv(VectorEnv):
 
     def _check_bank_ceiling(self, rows: np.ndarray) -> None:
         """A ``ceiling_ft`` below the reference F of a drawn terrain: the single env's error."""
-        t = self._template
-        if t._ceiling_ft is None:
+        ceiling = self._settings.ceiling_ft
+        if ceiling is None:
             return
         top = self._bank.highest_ground_ft[self._terrain_index[rows]] + self._bank_clearance
-        if np.all(top < float(t._ceiling_ft)):
+        if np.all(top < float(ceiling)):
             return
-        i = int(rows[int(np.argmax(top >= float(t._ceiling_ft)))])
-        t._check_reference_below_ceiling(self._episode_of_row(i).scenario)  # raises
+        i = int(rows[int(np.argmax(top >= float(ceiling)))])
+        self._settings.check_reference_below_ceiling(self._episode_of_row(i).scenario)  # raises
 
     def _run(self, actions: np.ndarray, mode: np.ndarray) -> None:
         self._kernel(self._ac, self._cp, self._knots, self._coeffs, self._n_knots, self._clearance,
