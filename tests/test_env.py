@@ -14,6 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from baselines.classical import ClassicalController
+from tfenv import stepper
 from tfenv.env import TerrainFollowEnv
 from tfenv.scenarios import paper_terrain
 
@@ -283,11 +284,20 @@ def test_every_observation_is_finite_and_inside_the_space(actions, env_id, mach,
         options["initial_altitude_ft"] = float(env.unwrapped.terrain.ground(0.0)) + altitude
     obs, info = env.reset(seed=seed, options=options)
     space = env.observation_space
-    assert np.all(np.isfinite(obs)) and space.contains(obs)
+    u = env.unwrapped
+
+    def unclipped():  # the observation of the present state with no clip at the bounds: the
+        # clipped one is inside the space by construction, this one only if the bounds hold
+        raw = np.empty_like(u._obs)
+        stepper.write_observation(u._ac, u._ta, u._ep, u._s, u._prev, np.full_like(u._low, -np.inf),
+                                  np.full_like(u._high, np.inf), raw)
+        return raw
+
+    assert np.all(np.isfinite(obs)) and space.contains(obs) and space.contains(unclipped())
     for a in actions:
         obs, reward, terminated, truncated, info = env.step(np.array(a, np.float32))
-        assert np.all(np.isfinite(obs)) and space.contains(obs), dict(zip(
-            env.unwrapped.observation_names, obs))
+        raw = unclipped()
+        assert np.all(np.isfinite(raw)) and space.contains(raw), dict(zip(u.observation_names, raw))
         assert math.isfinite(reward)
         if terminated or truncated:
             assert info["event"] in {"arrived", "ground_strike", "stall", "envelope", "corridor"}

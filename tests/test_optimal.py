@@ -254,6 +254,28 @@ def test_node_grid_follows_the_shape_not_the_csv_resolution():
     assert resampled.priced_cost == pytest.approx(coarse.priced_cost, rel=1e-3)
 
 
+def test_resimulation_rejects_a_perturbed_solution(paper1_tf):
+    # the re-simulation can fail: the same solution with alpha off by 0.2 deg on the whole path
+    # flies elsewhere, and the judge says so; the solution as solved agrees
+    from optimal.solver import Tolerances, judge_resimulation
+    from optimal.verify import resimulate
+
+    r = paper1_tf
+    sc = get_scenario("paper-1")
+
+    def judged(arrays):
+        measured = resimulate(sc, r.phi, r.length_scale_ft, arrays, r.switch_points_ft,
+                              r.switch_levels, r.throttle_mode, r.cost)
+        return judge_resimulation(measured, Tolerances())
+
+    assert judged(r.arrays)["agrees"]
+    perturbed = dict(r.arrays, alpha_deg=r.arrays["alpha_deg"] + 0.2)
+    verdict = judged(perturbed)
+    assert not verdict["agrees"]
+    assert verdict["max_altitude_gap_ft"] > Tolerances().resim_altitude_gap_ft
+    assert "altitude gap" in verdict["disagreement"]
+
+
 def test_solve_takes_its_tolerances_and_judges_the_resimulation():
     # issue 13 item 2: the solver judges, verify.resimulate only measures
     import dataclasses

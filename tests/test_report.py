@@ -46,7 +46,13 @@ def test_report_with_a_missing_run(tmp_path):
     assert main(["report", "--eval", str(tmp_path), "--runs", str(runs)]) == 0
     md = (tmp_path / "report.md").read_text()
     assert md.index("## Leaderboard") < md.index("|") < md.index("## Protocol")  # the first table
-    assert "missing" in md and "ppo" in md and "Closing note" not in md
+    assert "Closing note" not in md
+    # the missing run is a row of the failures table: policy ppo, seed 0, status "missing"
+    # (the report always says "missing" elsewhere: "missing the terminal conditions")
+    failures = md[md.index("## Left out, missing or broken"):md.index("## Every episode")]
+    rows = [[c.strip() for c in line.strip().strip("|").split("|")]
+            for line in failures.splitlines() if line.startswith("|")]
+    assert any(row[0] == "ppo" and row[1] == "0" and row[3] == "missing" for row in rows), rows
     assert "## Yardstick defects" in md and "## Every episode" in md
     html = (tmp_path / "report.html").read_text()
     assert '<table id="leaderboard">' in html
