@@ -199,10 +199,6 @@ class CostModel:
         cp = self.arrays()
         return float(crash_penalty(cp, x_final_ft, x_final_ft)), float(crash_penalty(cp, 0.0, x_final_ft))
 
-    def total(self, time_s, deviation_cost):
-        """J = phi t + deviation part, for a time [s] and an integrated deviation cost."""
-        return self.phi * time_s + deviation_cost
-
 
 @njit
 def time_rate(phi):

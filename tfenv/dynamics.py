@@ -17,7 +17,7 @@ import math
 from tfenv._jit import njit
 from tfenv.aircraft import P_A0, P_GRAVITY, P_MACH_MAX, P_MASS, aero_forces_at_mach, max_thrust
 from tfenv.cost import deviation_rate
-from tfenv.terrain import terrain_eval, terrain_eval_from, terrain_piece
+from tfenv.terrain import terrain_eval_from, terrain_piece
 
 __all__ = [
     "derivatives",
@@ -161,18 +161,10 @@ def _rk4(ac, ta, phi, ell, y, x, v, gamma, dev, alpha, cos_alpha, sin_alpha, eta
 
 
 @njit(nrt=False)
-def flight_event(ac, ta, x, y, v, gamma, x_final, stall_mach, gamma_max, ceiling_ft,
-                 max_deviation_ft):
-    """The event code of a state: a crash first, then arrival, else EVENT_NONE."""
-    ground = terrain_eval(ta, x)[0]
-    return _event(ac, ta[2], ground, x, y, v, gamma, x_final, stall_mach, gamma_max, ceiling_ft,
-                  max_deviation_ft)
-
-
-@njit(nrt=False)
 def _event(ac, clearance, ground, x, y, v, gamma, x_final, stall_mach, gamma_max, ceiling_ft,
            max_deviation_ft):
-    """:func:`flight_event` with the ground G(x) given."""
+    """The event code of a state over the ground G(x) = ``ground``: a crash first, then arrival,
+    else EVENT_NONE."""
     mach = v / ac[0][P_A0]
     if y < ground:
         return EVENT_GROUND_STRIKE
