@@ -102,12 +102,11 @@ def record_vector(record: dict) -> None:
 
 
 def record_kernels(record: dict) -> None:
+    from optimal.inverse_dynamics import chattering_mix, solve_alpha, spline_eval
     from tfenv.aircraft import aero_forces, alpha_limits
     from tfenv.dynamics import derivatives
     from tfenv.scenarios import paper_aircraft, paper_terrain
     from tfenv.terrain import evaluate_spline, flyability_bounds, terrain_eval
-
-    from optimal.inverse_dynamics import chattering_mix, solve_alpha, spline_eval
 
     ac = paper_aircraft().arrays()
     rows = []
