@@ -36,11 +36,10 @@ from numba import njit as _numba_njit
 from numba import prange
 
 from tfenv._jit import njit
-from tfenv._search import find_interval
-from tfenv.aircraft import P_A0, P_GRAVITY, P_MASS, P_WING_AREA, alpha_limits, density, lift_slope, max_thrust
+from tfenv.aircraft import P_A0, P_GRAVITY, P_MASS, alpha_limits, lift_per_rad, max_thrust, normal_force
 from tfenv.cost import running_cost_rate
 from tfenv.dynamics import derivatives
-from tfenv.terrain import terrain_eval
+from tfenv.terrain import cubic_piece, spline_piece, terrain_eval
 
 __all__ = ["spline_eval", "solve_alpha", "chattering_mix", "fly_path", "fly_batch", "ALPHA_SEARCH_RAD"]
 
@@ -70,21 +69,10 @@ N_RECORD = 12
 
 @njit
 def spline_eval(knots, coeffs, x):
-    """d(x), d'(x), d''(x) of a piecewise cubic (ascending powers of x - x_i), clamped to ends."""
-    n = knots.shape[0]
-    if x <= knots[0]:
-        i = 0
-    elif x >= knots[n - 1]:
-        i = n - 2
-    else:
-        i = find_interval(knots, x, 0, n - 1)
-    s = x - knots[i]
-    c0 = coeffs[i, 0]
-    c1 = coeffs[i, 1]
-    c2 = coeffs[i, 2]
-    c3 = coeffs[i, 3]
-    return (c0 + s * (c1 + s * (c2 + s * c3)), c1 + s * (2.0 * c2 + 3.0 * s * c3),
-            2.0 * c2 + 6.0 * s * c3)
+    """d(x), d'(x), d''(x) of a piecewise cubic (ascending powers of x - x_i); beyond the knots
+    the end pieces' cubics continue (:func:`tfenv.terrain.cubic_piece`)."""
+    i = spline_piece(knots, x)
+    return cubic_piece(coeffs, i, x - knots[i])
 
 
 @njit
@@ -98,7 +86,7 @@ def solve_alpha(ac, y, v, gamma, eta, gamma_rate, alpha_guess):
     p = ac[0]
     mach = v / p[P_A0]
     thrust = eta * max_thrust(ac, mach, y)
-    qs_cla = 0.5 * density(ac, y) * v * v * p[P_WING_AREA] * lift_slope(ac, mach)
+    qs_cla = lift_per_rad(ac, y, v, mach)
     mv = p[P_MASS] * v
     # Eq. (4) with the weight term moved over: T sin(alpha) + L(alpha) = m v rate + m g cos(gamma)
     target = mv * gamma_rate + p[P_MASS] * p[P_GRAVITY] * math.cos(gamma)
@@ -106,8 +94,8 @@ def solve_alpha(ac, y, v, gamma, eta, gamma_rate, alpha_guess):
     hi = ALPHA_SEARCH_RAD
     alpha = min(max(alpha_guess, lo), hi)
     for _ in range(_NEWTON_MAX_ITER):
-        r = thrust * math.sin(alpha) + qs_cla * alpha - target
-        slope = thrust * math.cos(alpha) + qs_cla
+        force, slope = normal_force(thrust, qs_cla, alpha)
+        r = force - target
         step = -r / slope
         if abs(step) < _NEWTON_TOL_RAD:
             break
@@ -152,10 +140,10 @@ def chattering_mix(ac, y, v, gamma, eta, alpha):
     p = ac[0]
     lo, hi = alpha_limits(ac, y, v)
     thrust = eta * max_thrust(ac, v / p[P_A0], y)
-    qs_cla = 0.5 * density(ac, y) * v * v * p[P_WING_AREA] * lift_slope(ac, v / p[P_A0])
-    f_lo = thrust * math.sin(lo) + qs_cla * lo
-    f_hi = thrust * math.sin(hi) + qs_cla * hi
-    f_a = thrust * math.sin(alpha) + qs_cla * alpha
+    qs_cla = lift_per_rad(ac, y, v, v / p[P_A0])
+    f_lo = normal_force(thrust, qs_cla, lo)[0]
+    f_hi = normal_force(thrust, qs_cla, hi)[0]
+    f_a = normal_force(thrust, qs_cla, alpha)[0]
     w = (f_a - f_lo) / (f_hi - f_lo)
     vdot_lo = derivatives(ac, y, v, gamma, lo, eta)[2]
     vdot_hi = derivatives(ac, y, v, gamma, hi, eta)[2]

@@ -66,23 +66,18 @@ from numba import prange
 
 from tfenv import stepper
 from tfenv._jit import njit
-from tfenv.cost import C_PHI
-from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, N_STATE, S_DEV, S_GAMMA, S_T, S_V, S_X, S_Y
-from tfenv.env import STEP_LIMIT_MARGIN, TerrainFollowEnv
+from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, N_STATE
+from tfenv.env import RESET_OPTIONS, STEP_LIMIT_MARGIN, TerrainFollowEnv
 from tfenv.scenarios import Scenario, get_scenario, initial_height_above_reference_ft
 from tfenv.terrain import Terrain, TerrainGenerator
 from tfenv.terrain_bank import TerrainBank
 
 __all__ = ["TerrainFollowVectorEnv", "batch_step", "batch_step_parallel", "RESET"]
 
-_DEG = 180.0 / math.pi  # as tfenv.env, so that the info values agree bit for bit
-
 #: Event code that :func:`batch_step` writes for a sub-environment it reset instead of stepping.
 RESET = -2
 #: The per-step ``info`` keys of :class:`tfenv.env.TerrainFollowEnv`, in its order.
-INFO_KEYS = ("x_ft", "altitude_ft", "speed_fps", "mach", "flight_path_deg", "alpha_deg",
-             "throttle", "time_s", "reference_altitude_ft", "ground_ft", "deviation_ft", "cost",
-             "cost_time", "cost_deviation")
+INFO_KEYS = stepper.INFO_KEYS
 #: What :func:`batch_step` does with a row.
 MODE_STEP = 0
 MODE_RESET = 1
@@ -107,18 +102,19 @@ def _batch_step(ac, cp, knots, coeffs, n_knots, clearance, ep, s, previous_actio
         m = n_knots[i]
         ta = (knots[i, :m], coeffs[i, :m - 1], clearance[i])
         if mode[i] == MODE_RESET:
-            stepper.reset_state(s[i], previous_action[i], x0[i], y0[i], v0[i], gamma0[i])
-            stepper.write_observation(ac, ta, ep[i], s[i], previous_action[i], low, high, obs[i])
-            alpha0, eta0 = stepper.action_to_controls(ac, 0.0, 0.0)
-            out[i, stepper.O_REWARD] = 0.0
-            out[i, stepper.O_PENALTY] = 0.0
-            out[i, stepper.O_ALPHA] = alpha0
-            out[i, stepper.O_ETA] = eta0
-            out[i, stepper.O_GROUND] = ground0[i]
+            stepper.reset_episode(ac, ta, ep[i], s[i], previous_action[i], low, high, obs[i],
+                                  out[i], x0[i], y0[i], v0[i], gamma0[i], ground0[i])
             events[i] = RESET
         else:
             events[i] = stepper.env_step(ac, ta, cp, ep[i], s[i], previous_action[i], actions[i],
                                          low, high, obs[i], out[i])
+
+
+@njit(nrt=False)
+def write_infos(ac, cp, clearance, s, out, table):
+    """Column i of ``table`` (N_INFO, N) := the info of row i (:func:`tfenv.stepper.write_info`)."""
+    for i in range(s.shape[0]):
+        stepper.write_info(ac, clearance[i], cp, s[i], out[i], table, i)
 
 
 #: The batch kernel, a plain loop over the rows (the default).
@@ -194,7 +190,8 @@ class TerrainFollowVectorEnv(VectorEnv):
         t = self._template
         self.num_envs = n = int(num_envs)
         #: The setting: an int, None (no limit) or "auto" (per episode).
-        self.max_episode_steps = t._step_limit_setting
+        self.max_episode_steps = t.settings.step_limit
+        self._settings = t.settings
         self.decision_interval_s = t.decision_interval_s
         self.autoreset_mode = mode
         self.parallel = bool(parallel)
@@ -211,8 +208,8 @@ class TerrainFollowVectorEnv(VectorEnv):
         setup = t.episode_setup()
         self._ac = setup.ac
         self._cp = setup.cp
-        self._phi = float(setup.cp[C_PHI])
         self._a0 = setup.scenario.aircraft.speed_of_sound_fps
+        self._mach_max = t.aircraft.mach_max  # the start's Mach bound, as TerrainFollowEnv.reset
         self._low, self._high = setup.low, setup.high
         obs_dim = t.observation_space.shape[0]
         self._s = np.zeros((n, N_STATE))
@@ -289,10 +286,10 @@ class TerrainFollowVectorEnv(VectorEnv):
         """The initial state of row i, with the reset options applied and checked.
 
         An option is a number for every row or an array of shape (N,) of one per row; the
-        checks are the single environment's (:meth:`TerrainFollowEnv._check_start`).
+        checks are the single environment's (:meth:`tfenv.env.EpisodeSettings.check_start`).
         """
-        row = dict(options or {})  # unknown keys are left for _check_start to name
-        for key in set(row) & set(TerrainFollowEnv.RESET_OPTIONS):
+        row = dict(options or {})  # unknown keys are left for check_start to name
+        for key in set(row) & set(RESET_OPTIONS):
             value = np.asarray(row[key], dtype=np.float64)
             if value.ndim > 0:
                 if value.shape != (self.num_envs,):
@@ -300,8 +297,9 @@ class TerrainFollowVectorEnv(VectorEnv):
                                      f"({self.num_envs},), got shape {value.shape}")
                 value = value[i]
             row[key] = float(value)
-        x0, y0, mach0, gamma0_deg, ground0 = self._template._check_start(
-            episode.scenario, episode.terrain, row, float(episode.ep[stepper.E_CEILING]))
+        x0, y0, mach0, gamma0_deg, ground0 = self._settings.check_start(
+            episode.scenario, episode.terrain, row, float(episode.ep[stepper.E_CEILING]),
+            self._mach_max)
         self._x0[i] = x0
         self._y0[i] = y0
         self._v0[i] = mach0 * self._a0  # as TerrainFollowEnv.reset
@@ -348,10 +346,10 @@ class TerrainFollowVectorEnv(VectorEnv):
         # the values of TerrainFollowEnv.episode_setup for these terrains, in the same float64 ops
         ep[:, stepper.E_XF] = xf
         ep[:, stepper.E_YF] = bank.ground_end_ft[indices] + self._bank_clearance
-        if t._ceiling_ft is None:
+        if self._settings.ceiling_ft is None:
             ep[:, stepper.E_CEILING] = bank.highest_ground_ft[indices] + 5000.0
         self._ep[rows] = ep
-        setting = t._step_limit_setting
+        setting = self._settings.step_limit
         if isinstance(setting, str):  # "auto": per terrain, as default_max_episode_steps
             stall = t.stall_mach * t.aircraft.speed_of_sound_fps
             self._limits[rows] = np.ceil(STEP_LIMIT_MARGIN * xf / stall / t.decision_interval_s)
@@ -392,8 +390,9 @@ class TerrainFollowVectorEnv(VectorEnv):
             return
         if self._fixed_start is None:
             episode = self._episodes[0]
-            x0, y0, mach0, gamma0_deg, ground0 = self._template._check_start(
-                episode.scenario, episode.terrain, {}, float(episode.ep[stepper.E_CEILING]))
+            x0, y0, mach0, gamma0_deg, ground0 = self._settings.check_start(
+                episode.scenario, episode.terrain, {}, float(episode.ep[stepper.E_CEILING]),
+                self._mach_max)
             self._fixed_start = (x0, y0, mach0 * self._a0, math.radians(gamma0_deg), ground0)
         x0, y0, v0, gamma0, ground0 = self._fixed_start
         self._x0[rows] = x0
@@ -430,14 +429,14 @@ class TerrainFollowVectorEnv(VectorEnv):
 
     def _check_bank_ceiling(self, rows: np.ndarray) -> None:
         """A ``ceiling_ft`` below the reference F of a drawn terrain: the single env's error."""
-        t = self._template
-        if t._ceiling_ft is None:
+        ceiling = self._settings.ceiling_ft
+        if ceiling is None:
             return
         top = self._bank.highest_ground_ft[self._terrain_index[rows]] + self._bank_clearance
-        if np.all(top < float(t._ceiling_ft)):
+        if np.all(top < float(ceiling)):
             return
-        i = int(rows[int(np.argmax(top >= float(t._ceiling_ft)))])
-        t._check_reference_below_ceiling(self._episode_of_row(i).scenario)  # raises
+        i = int(rows[int(np.argmax(top >= float(ceiling)))])
+        self._settings.check_reference_below_ceiling(self._episode_of_row(i).scenario)  # raises
 
     def _run(self, actions: np.ndarray, mode: np.ndarray) -> None:
         self._kernel(self._ac, self._cp, self._knots, self._coeffs, self._n_knots, self._clearance,
@@ -563,28 +562,11 @@ class TerrainFollowVectorEnv(VectorEnv):
     def _infos(self, mask: np.ndarray | None) -> dict[str, np.ndarray]:
         """The per-step info keys of the single environment, batched (rows of ``mask``, or all).
 
-        The same float64 operations as :meth:`TerrainFollowEnv._info`, so the values agree bit
-        for bit; each key is a row of one fresh (14, N) table.
+        The single environment's builder, :func:`tfenv.stepper.write_info`, row by row; each key
+        is a row of one fresh (14, N) table.
         """
-        s = self._s
-        out = self._out
-        table = np.empty((len(INFO_KEYS), self.num_envs))
-        (x_ft, altitude, speed, mach, flight_path, alpha, throttle, time_s, reference, ground,
-         deviation, cost, cost_time, cost_deviation) = table
-        x_ft[:] = s[:, S_X]
-        altitude[:] = s[:, S_Y]
-        speed[:] = s[:, S_V]
-        np.divide(speed, self._a0, out=mach)
-        np.multiply(s[:, S_GAMMA], _DEG, out=flight_path)
-        np.multiply(out[:, stepper.O_ALPHA], _DEG, out=alpha)
-        throttle[:] = out[:, stepper.O_ETA]
-        time_s[:] = s[:, S_T]
-        ground[:] = out[:, stepper.O_GROUND]
-        np.add(ground, self._clearance, out=reference)
-        np.subtract(altitude, reference, out=deviation)
-        np.multiply(time_s, self._phi, out=cost_time)
-        cost_deviation[:] = s[:, S_DEV]
-        np.add(cost_time, cost_deviation, out=cost)
+        table = np.empty((stepper.N_INFO, self.num_envs))
+        write_infos(self._ac, self._cp, self._clearance, self._s, self._out, table)
         if mask is None:
             masks = np.ones(table.shape, bool)
         else:
