@@ -46,7 +46,7 @@ import numpy as np
 
 import tfenv
 from baselines.batch_rollout import fly_batch
-from baselines.cli import UserError
+from baselines.errors import UserError
 from baselines.io import atomic_path, write_json, write_text
 
 __all__ = ["episode_metrics", "scenario_set", "track_cases", "optimal_solution", "evaluate",
@@ -208,10 +208,8 @@ def episode_metrics(trajectory, env, actions=None, optimal_cost: float | None = 
 def _optimal_module():
     try:
         import optimal
-    except Exception as exc:  # not there yet, or broken
+    except Exception as exc:  # a broken install: say so instead of a traceback per policy
         raise UserError(f"package 'optimal' cannot be imported ({type(exc).__name__}: {exc})") from None
-    if not hasattr(optimal, "solve") or not hasattr(optimal, "load_result"):
-        raise UserError("package 'optimal' has no solve() or load_result() yet")
     return optimal
 
 

@@ -484,7 +484,7 @@ def check_init_run(params: dict, aid: str) -> dict | None:
     """
     import json
 
-    from baselines.cli import UserError
+    from baselines.errors import UserError
 
     if aid not in FINETUNE_AIDS or not params.get("init_run"):
         return None
@@ -504,7 +504,7 @@ def check_init_run(params: dict, aid: str) -> dict | None:
 
 def _load_clone(model, venv, run_dir, aid: str) -> dict:
     """Copy the policy and observation statistics of a finished imitation run into ``model``."""
-    from baselines.cli import UserError
+    from baselines.errors import UserError
     from baselines.train import _load_model
 
     log = check_init_run({"init_run": run_dir}, aid)

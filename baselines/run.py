@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from baselines.backends import add_backend_arguments, backend_from_args
-from baselines.cli import UserError
+from baselines.errors import UserError
 from baselines.io import write_json
 
 __all__ = ["BUDGETS", "Budget", "run_benchmark"]
@@ -193,8 +193,14 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1, backend=None,
 def _run_locked(budget_name: str, budget: Budget, out: Path, progress, jobs: int, backend,
                 n_test: int) -> Path:
     from baselines.backends import LocalBackend
-    from baselines.evaluate import (REFERENCE_POLICIES, evaluate, print_table, solve_smooth_optima,
-                                    track_cases, write_records)
+    from baselines.evaluate import (
+        REFERENCE_POLICIES,
+        evaluate,
+        print_table,
+        solve_smooth_optima,
+        track_cases,
+        write_records,
+    )
     from baselines.report import build_report
     from baselines.train import TrainSettings
 

@@ -55,7 +55,7 @@ import gymnasium as gym
 import numpy as np
 
 import tfenv  # noqa: F401  (registers the environments)
-from baselines.cli import UserError
+from baselines.errors import UserError
 from baselines.io import atomic_path, write_json, write_text
 
 __all__ = ["TrainSettings", "train", "load_hyperparams", "load_run_policy", "run_env_kwargs",

@@ -22,8 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from baselines.evaluate import (optimal_solution, optimum_for, priced_cost,  # noqa: E402
-                                solve_smooth_optima, track_cases)
+from baselines.evaluate import optimal_solution, optimum_for, priced_cost, solve_smooth_optima, track_cases  # noqa: E402
 
 
 def main(argv=None) -> int:

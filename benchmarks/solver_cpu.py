@@ -18,7 +18,6 @@ import time
 import numpy as np
 
 from optimal import optima
-from optimal.blas import single_blas_thread
 from optimal.solver import _solve, solve
 
 
