@@ -258,7 +258,9 @@ def test_off_policy_fine_tuning_seeds_the_buffer_and_fits_the_critic_only(algo, 
     if algo == "crossq":
         pytest.importorskip("sb3_contrib", reason="the contrib extra (sb3-contrib) is not installed")
     extra = {**SMALL_OFF_POLICY, **SMALL_IMITATION, "demos": str(dataset_dir),
-             "policy_kwargs": "dict(net_arch=[16])", "buffer_size": 5000}
+             "policy_kwargs": "dict(net_arch=[16])", "buffer_size": 5000,
+             # the dataset's 0.1 s decisions (crossq.yml's default interval is 0.2 s)
+             "env_kwargs": {"max_deviation_ft": 300.0, "decision_interval_s": None}}
     path = _small_file(tmp_path, algo, extra)
     base = ["train", "--algo", algo, "--aid", "bc-optimal+ft", "--timesteps", "64", "--out",
             str(tmp_path), "--hyperparams", str(path), "--eval-freq", "0", "--eval-terrains", "0"]
