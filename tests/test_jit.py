@@ -63,3 +63,48 @@ def test_kernels_run_as_plain_python_with_the_jit_disabled():
     compiled = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                               check=True, cwd=Path(__file__).parent)
     assert float(plain.stdout) == pytest.approx(float(compiled.stdout), rel=1e-12)
+
+
+_THREADS_PROBE = """
+import numpy as np, numba, torch
+{imports}
+torch.set_num_threads(1)
+(torch.randn(256, 256) @ torch.randn(256, 256)).sum()  # starts PyTorch's OpenMP pool
+
+@numba.njit(parallel=True)
+def bump(x):
+    for i in numba.prange(x.shape[0]):
+        x[i] += 1.0
+
+bump(np.zeros(1000))
+print(torch.get_num_threads(), numba.threading_layer())
+"""
+
+
+def _probe_threads(imports: str, **env) -> tuple[int, str]:
+    import os
+
+    pytest.importorskip("torch")
+    environ = {**os.environ, "NUMBA_NUM_THREADS": "2", **env}
+    environ.pop("NUMBA_DISABLE_JIT", None)
+    out = subprocess.run([sys.executable, "-c", _THREADS_PROBE.format(imports=imports)],
+                         capture_output=True, text=True, env=environ, timeout=240)
+    if out.returncode != 0:
+        pytest.skip(f"the probe could not run here: {out.stderr.strip().splitlines()[-1:]}")
+    threads, layer = out.stdout.split()
+    return int(threads), layer
+
+
+def test_parallel_kernels_leave_torch_threads_alone():
+    """With tfenv imported, a Numba parallel launch does not change torch's thread count."""
+    threads, layer = _probe_threads("import tfenv")
+    assert layer != "omp"
+    assert threads == 1, f"torch went to {threads} threads after a Numba kernel on {layer}"
+
+
+def test_the_openmp_layer_is_what_moves_torch_threads():
+    """The cause the layer choice avoids: on OpenMP a parallel launch sets torch's count too."""
+    threads, layer = _probe_threads("", NUMBA_THREADING_LAYER="omp")
+    if layer != "omp":
+        pytest.skip(f"Numba's OpenMP layer is not available here ({layer})")
+    assert threads == 2

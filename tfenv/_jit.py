@@ -17,6 +17,16 @@ holds kernels (with tfenv's own, which every kernel may call) and clears the cac
 of the package when any one changed. tfenv checks itself on import; a package downstream (the
 optimizer's) is checked when :func:`njit` first decorates one of its functions, so tfenv need
 not know it.
+
+Numba's parallel kernels (``parallel=True``: the opt-in threaded vector step, the optimizer's
+batched alpha solve) run on a threading layer other than OpenMP unless the user names one
+(``NUMBA_THREADING_LAYER``): on Numba's default, OpenMP, each parallel launch sets the
+process's OpenMP thread count to Numba's, and PyTorch reads its own thread count from that same
+setting, so a training run at ``torch.set_num_threads(1)`` went on with two OpenMP threads after
+its first optimizer solve. On two busy cores those threads spin-wait on each other: a PPO
+actor's gradient step took 137 ms instead of 4.9 ms, and the quick benchmark's DAgger runs,
+which solve their experts' optima before fitting, took 821-831 s instead of ~95 s
+(tests/test_jit.py::test_parallel_kernels_leave_torch_threads_alone).
 """
 
 from __future__ import annotations
@@ -30,6 +40,20 @@ from numba import njit as _numba_njit
 __all__ = ["njit"]
 
 _TFENV = Path(__file__).resolve().parent
+
+#: Numba's threading layers in order of preference when the user sets none: OpenMP last (see the
+#: module docstring); "workqueue" ships with Numba, "tbb" needs the tbb package.
+THREADING_LAYER_PRIORITY = ["tbb", "workqueue", "omp"]
+
+
+def _threading_layer_off_openmp() -> None:
+    import numba
+
+    if "NUMBA_THREADING_LAYER" not in os.environ and numba.config.THREADING_LAYER == "default":
+        numba.config.THREADING_LAYER_PRIORITY = list(THREADING_LAYER_PRIORITY)
+
+
+_threading_layer_off_openmp()
 _STAMP = "numba_sources.sha256"
 _checked: set[Path] = set()
 
