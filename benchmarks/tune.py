@@ -3,6 +3,9 @@
     nice -n 5 python benchmarks/tune.py --algo ppo --trials 12 --timesteps 600000 \
         --storage sqlite:///runs/tune/ppo.db --out runs/tune/ppo
 
+    nice -n 5 python benchmarks/tune.py --algo ppo --aid residual --trials 16 --timesteps 300000 \
+        --storage sqlite:///runs/tune/residual.db --out runs/tune/residual
+
 Each trial trains one seed on ``TerrainFollowRandom-v0``'s train split (``tfbench train``'s
 settings: the batched env, random starts per terrain, the validation end of the split held
 out) with the sampled hyperparameters, and is scored by the mean J*/(J + terminal penalty)
@@ -35,6 +38,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from baselines.io import write_json, write_text  # noqa: E402
+from baselines.run import vec_env_for  # noqa: E402
 from baselines.train import DEFAULT_ENV_ID, TrainSettings, load_hyperparams, train  # noqa: E402
 
 DECISION_INTERVALS_S = (0.1, 0.2, 0.3, 0.5, 0.7, 1.0)
@@ -86,15 +90,50 @@ def sample_sac(trial) -> dict:
     return values
 
 
-def to_params(algo: str, values: dict, max_rollout: int = 10**9) -> dict:
+RESIDUAL_SCALES = (0.1, 0.2, 0.3, 0.5)
+
+
+def sample_residual(trial) -> dict:
+    """PPO's hyperparameters on the residual of the classical controller (``--aid residual``).
+
+    The residual acts at every 0.1 s physics step (the classical controller does), so the
+    decision interval is not searched; the correction's authority (``scale``), the noise and
+    the step size are: the shipped residual starts as the classical controller (0.965 IQM on the
+    test split) and PPO's first updates pull it down (docs/baselines.md).
+    """
+    return {
+        "decision_interval_s": 0.1,
+        "gamma": 1.0 - trial.suggest_float("one_minus_gamma", 1e-3, 1e-2, log=True),
+        "net": trial.suggest_categorical("net", ("small", "medium")),
+        "norm_reward": trial.suggest_categorical("norm_reward", (True, False)),
+        "log_std_init": trial.suggest_float("log_std_init", -4.0, -1.5),
+        "learning_rate": trial.suggest_float("learning_rate", 1e-5, 3e-4, log=True),
+        "scale": trial.suggest_categorical("scale", RESIDUAL_SCALES),
+        "clip_range": trial.suggest_categorical("clip_range", (0.05, 0.1, 0.2)),
+        "gae_lambda": trial.suggest_categorical("gae_lambda", (0.9, 0.95, 0.98)),
+        "n_envs": trial.suggest_categorical("n_envs", (8, 16, 32)),
+        "n_steps": trial.suggest_categorical("n_steps", (128, 256, 512)),
+        "batch_size": trial.suggest_categorical("batch_size", (256, 512, 1024)),
+        "n_epochs": trial.suggest_categorical("n_epochs", (5, 10)),
+        "ent_coef": 0.0,
+    }
+
+
+def to_params(algo: str, values: dict, max_rollout: int = 10**9, aid: str = "none") -> dict:
     """The zoo-format hyperparameters of sampled values (the shipped file's as the base).
 
     PPO's ``n_steps`` is halved until a rollout (``n_envs * n_steps``) is at most
     ``max_rollout`` transitions (the tuner: a tenth of a trial).
     """
-    params = load_hyperparams(algo, DEFAULT_ENV_ID)
+    params = load_hyperparams(algo, DEFAULT_ENV_ID, aid)
     params.pop("n_timesteps", None)
     v = dict(values)
+    if aid == "residual":  # the correction's authority: the aid's wrapper entry, rescaled
+        params["env_wrapper"] = [
+            {"baselines.aids.ResidualClassical": {"scale": float(v["scale"])}}
+            if isinstance(e, dict) and "baselines.aids.ResidualClassical" in e else e
+            for e in params["env_wrapper"]]
+        params["clip_range"] = float(v["clip_range"])
     env_kwargs = dict(params.get("env_kwargs") or {})
     env_kwargs["decision_interval_s"] = float(v["decision_interval_s"])
     params["env_kwargs"] = env_kwargs
@@ -135,6 +174,11 @@ SEEDS = {
          "log_std_init": -1.0, "learning_rate": 3e-4, "gae_lambda": 0.95, "n_envs": 32,
          "n_steps": 256, "batch_size": 1024, "n_epochs": 10, "ent_coef": 1e-6},
     ],
+    "residual": [  # the shipped residual (ppo.yml's TerrainFollowRandom-v0/residual)
+        {"one_minus_gamma": 1e-2, "net": "small", "norm_reward": True, "log_std_init": -2.0,
+         "learning_rate": 3e-4, "scale": 0.3, "clip_range": 0.2, "gae_lambda": 0.95,
+         "n_envs": 32, "n_steps": 256, "batch_size": 1024, "n_epochs": 10},
+    ],
     "sac": [  # the shipped defaults, then the same with the entropy coefficient starting at 0.01
         {"decision_interval_s": 0.5, "one_minus_gamma": 2e-3, "net": "small", "norm_reward": True,
          "log_std_init": -1.0, "learning_rate": 7.3e-4, "n_envs": 16, "replay_ratio": 0.125,
@@ -146,6 +190,18 @@ SEEDS = {
          "initial_ent_coef": 0.01},
     ],
 }
+
+
+SAMPLERS = {"ppo": sample_ppo, "sac": sample_sac, "residual": sample_residual}
+
+
+def _space(args) -> str:
+    """The search space (and the default study and folder) of the arguments."""
+    return "residual" if args.aid == "residual" else args.algo
+
+
+def _label(args) -> str:
+    return args.algo if args.aid == "none" else f"{args.algo}+{args.aid}"
 
 
 # ---------------------------------------------------------------- objective
@@ -168,11 +224,12 @@ def training_returns(run_dir: Path) -> dict:
 def make_objective(args):
     import optuna
 
-    sample = sample_ppo if args.algo == "ppo" else sample_sac
+    sample = SAMPLERS[_space(args)]
 
     def objective(trial):
         values = sample(trial)
-        params = to_params(args.algo, values, max_rollout=max(512, args.timesteps // 10))
+        params = to_params(args.algo, values, max_rollout=max(512, args.timesteps // 10),
+                           aid=args.aid)
         trial.set_user_attr("params", params)
         name = f"trial-{trial.number:03d}"
         run_dir = Path(args.out) / "runs" / name
@@ -187,8 +244,9 @@ def make_objective(args):
             if row["steps"] < args.timesteps and trial.should_prune():
                 raise optuna.TrialPruned(f"pruned at {row['steps']} steps: {value:.3f}")
 
-        settings = TrainSettings(algo=args.algo, seed=args.seed, timesteps=args.timesteps,
-                                 out=str(run_dir.parent), name=name, vec_env="native",
+        settings = TrainSettings(algo=args.algo, aid=args.aid, seed=args.seed,
+                                 timesteps=args.timesteps, out=str(run_dir.parent), name=name,
+                                 vec_env=vec_env_for(args.aid),
                                  eval_freq=max(1, args.timesteps // args.evals), checkpoint_freq=0,
                                  eval_split="validation", eval_terrains=args.validation,
                                  optima_cache=str(Path(args.out) / "optima-cache"))
@@ -255,8 +313,9 @@ def confirm(study, args, out: Path) -> dict:
         if str(seed) in results["seeds"]:
             continue
         name = f"confirm-{args.confirm:03d}-seed{seed}"
-        settings = TrainSettings(algo=args.algo, seed=seed, timesteps=args.timesteps,
-                                 out=str(out / "runs"), name=name, vec_env="native",
+        settings = TrainSettings(algo=args.algo, aid=args.aid, seed=seed,
+                                 timesteps=args.timesteps, out=str(out / "runs"), name=name,
+                                 vec_env=vec_env_for(args.aid),
                                  eval_freq=max(1, args.timesteps // args.evals), checkpoint_freq=0,
                                  eval_split="test", eval_terrains=args.test,
                                  optima_cache=str(Path(args.out) / "optima-cache"), resume=True)
@@ -283,6 +342,8 @@ def main(argv=None) -> None:
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--algo", required=True, choices=("ppo", "sac"))
+    parser.add_argument("--aid", default="none", choices=("none", "residual"),
+                        help="residual: PPO on the residual of the classical controller")
     parser.add_argument("--trials", type=int, default=10, help="trials to run in this call")
     parser.add_argument("--timesteps", type=int, default=600_000, help="agent steps per trial")
     parser.add_argument("--evals", type=int, default=4, help="intermediate evaluations per trial")
@@ -297,18 +358,20 @@ def main(argv=None) -> None:
     parser.add_argument("--test", type=int, default=10, help="test terrains of --confirm")
     parser.add_argument("--write-yml", type=int, default=None, help="print a trial's entry")
     args = parser.parse_args(argv)
+    if args.aid != "none" and args.algo != "ppo":
+        parser.error(f"--aid {args.aid} is searched for ppo only")
     for name, low in (("trials", 0), ("timesteps", 1), ("evals", 1)):
         if getattr(args, name) < low:
             parser.error(f"--{name} must be >= {low}, got {getattr(args, name)}")
     if not 1 <= args.validation <= 10:
         parser.error(f"--validation must be in [1, 10], got {args.validation}")
-    args.out = args.out or f"runs/tune/{args.algo}"
+    args.out = args.out or f"runs/tune/{_space(args)}"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     command = "python benchmarks/tune.py " + " ".join(sys.argv[1:] if argv is None else argv)
     sampler = optuna.samplers.TPESampler(seed=args.seed, n_startup_trials=4, multivariate=True)
     pruner = optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=0)
-    study = optuna.create_study(study_name=args.study or f"tfenv-{args.algo}", storage=args.storage,
+    study = optuna.create_study(study_name=args.study or f"tfenv-{_space(args)}", storage=args.storage,
                                 load_if_exists=True, direction="maximize", sampler=sampler,
                                 pruner=pruner)
     if args.write_yml is not None:
@@ -318,13 +381,13 @@ def main(argv=None) -> None:
         print(json.dumps(confirm(study, args, out), indent=1))
         return
     if not args.show and not study.trials:
-        for values in SEEDS[args.algo]:
+        for values in SEEDS[_space(args)]:
             study.enqueue_trial(values)
     if not args.show and args.trials:
         study.optimize(make_objective(args), n_trials=args.trials, gc_after_trial=True,
                        catch=(ValueError, RuntimeError),
-                       callbacks=[lambda s, t: write_results(s, out, args.algo, command)])
-    write_results(study, out, args.algo, command)
+                       callbacks=[lambda s, t: write_results(s, out, _label(args), command)])
+    write_results(study, out, _label(args), command)
     print((out / "trials.md").read_text())
     complete = [t for t in study.trials if t.value is not None and not math.isnan(t.value)]
     if complete:

@@ -15,15 +15,17 @@ import tune  # noqa: E402
 from baselines import train as train_mod  # noqa: E402
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac"])
-def test_sampled_hyperparameters_are_valid(algo):
+@pytest.mark.parametrize("space", ["ppo", "sac", "residual"])
+def test_sampled_hyperparameters_are_valid(space):
+    algo = "sac" if space == "sac" else "ppo"
+    aid = "residual" if space == "residual" else "none"
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
-    sample = tune.sample_ppo if algo == "ppo" else tune.sample_sac
+    sample = tune.SAMPLERS[space]
     seen = set()
     for _ in range(12):
         trial = study.ask()
         values = sample(trial)
-        params = tune.to_params(algo, values, max_rollout=20_000)
+        params = tune.to_params(algo, values, max_rollout=20_000, aid=aid)
         kwargs = train_mod._algo_kwargs(params, algo)  # unknown keys would raise
         interval = params["env_kwargs"]["decision_interval_s"]
         assert interval in tune.DECISION_INTERVALS_S
@@ -33,14 +35,21 @@ def test_sampled_hyperparameters_are_valid(algo):
             assert kwargs["batch_size"] <= params["n_envs"] * params["n_steps"]
         else:
             assert params["gradient_steps"] >= 1 and params["train_freq"] == 1
-        seen.add(interval)
+        if aid == "residual":  # one residual wrapper, with the sampled authority
+            residual = [e for e in params["env_wrapper"]
+                        if isinstance(e, dict) and "baselines.aids.ResidualClassical" in e]
+            assert residual == [{"baselines.aids.ResidualClassical": {"scale": values["scale"]}}]
+            assert interval == 0.1 and kwargs["clip_range"] == values["clip_range"]
+            seen.add(values["scale"])
+        else:
+            seen.add(interval)
         study.tell(trial, 0.0)
     assert len(seen) > 1
 
 
 def test_seed_trials_are_points_of_the_space():
-    for algo, seeds in tune.SEEDS.items():
+    for space, seeds in tune.SEEDS.items():
         for values in seeds:
             trial = optuna.trial.FixedTrial(values)
-            sampled = (tune.sample_ppo if algo == "ppo" else tune.sample_sac)(trial)
-            assert sampled["decision_interval_s"] == values["decision_interval_s"]
+            sampled = tune.SAMPLERS[space](trial)
+            assert sampled["decision_interval_s"] == values.get("decision_interval_s", 0.1)
