@@ -1,7 +1,8 @@
 """The solver on procedural terrains: success, solve time, J* against the re-flight and collocation.
 
     python benchmarks/solver_procedural.py                     # 100 test terrains, --jobs 2
-    python benchmarks/solver_procedural.py --n 10 --crosscheck 3 --out /tmp/sp
+    python benchmarks/solver_procedural.py --n 10 --out /tmp/sp --results /tmp/sp/summary
+    python benchmarks/solver_procedural.py --crosscheck-only    # re-read docs/results/crosscheck.json
 
 Over the first ``--n`` terrains of the frozen test split (the ``paper-1`` start, the env's phi,
 ell and terminal set, throttle ``auto``: what ``tfbench optima`` solves), from an empty cache:
@@ -11,8 +12,9 @@ ell and terminal set, throttle ``auto``: what ``tfbench optima`` solves), from a
 - J* against the re-flight: ``OptimalPolicy`` flies each optimum in ``TerrainFollow-v0`` and
   the episode's J + terminal penalty is compared with the priced J* (goal within 0.5%);
 - the shipped optima (``optimal.optima.shipped_optimum``) against this fresh solve;
-- the cross-check against ``optimal.collocation`` on ``--crosscheck`` terrains (goal within
-  0.05%), when the installed collocation solves the TF problem;
+- the cross-check of every shipped optimum against the independent collocation, summarized
+  from ``benchmarks/crosscheck.py``'s result (``--crosscheck``; goal: no shipped J* above the
+  collocation's polished basin by more than 0.05%);
 - every failure with its reason (left out of the scores, never dropped).
 
 Writes ``docs/results/solver_procedural.md`` and ``.json`` (``--results`` to change).
@@ -21,7 +23,6 @@ Writes ``docs/results/solver_procedural.md`` and ``.json`` (``--results`` to cha
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import math
 import os
@@ -60,33 +61,6 @@ def reflight(terrain: str, result) -> dict:
             "flown_terminal_penalty": float(out["info"].get("terminal_penalty", math.nan)),
             "relative_difference": (flown - j_star) / j_star,
             "score": j_star / flown if arrived and flown > 0 else 0.0}
-
-
-def collocation_check(terrain: str, result, intervals: int = 60, start: str = "reference") -> dict:
-    """The collocation's J of the same problem against J* (a reason instead when unavailable).
-
-    ``start``: ``reference`` (z = F, the collocation's own independent initial guess) or
-    ``optimum`` (started from the SQP's solution: checks only that it is a local optimum).
-    """
-    from optimal import collocation
-
-    solver = getattr(collocation, "solve_collocation", None)
-    params = inspect.signature(solver).parameters if solver is not None else {}
-    if "phi" not in params:
-        return {"available": False,
-                "reason": "optimal.collocation on this code solves min-time only (no phi/ell)"}
-    wanted = {"objective": "tf", "phi": result.phi, "length_scale_ft": result.length_scale_ft,
-              "terminal": "env", "intervals": intervals,
-              "initial": "reference" if start == "reference" else result}
-    kwargs = {k: v for k, v in wanted.items() if k in params}
-    started = time.perf_counter()
-    out = solver(optima.scenario_for(terrain), **kwargs)
-    get = out.get if isinstance(out, dict) else (lambda k, d=None: getattr(out, k, d))
-    cost = get("priced_cost", get("cost"))
-    j_star = optima.priced_cost(result)
-    return {"available": True, "success": bool(get("success", True)), "cost": cost,
-            "relative_difference": None if cost is None else (j_star - cost) / cost,
-            "time_s": time.perf_counter() - started, "message": str(get("message", ""))}
 
 
 def run(n: int, jobs: int, out_dir: Path) -> dict:
@@ -139,27 +113,33 @@ def compare_shipped(rows) -> str | None:
     return None
 
 
-def add_crosscheck(summary: dict, out_dir: Path, count: int, intervals: int, start: str) -> None:
-    """Cross-check the first ``count`` solved terrains of ``summary`` against the collocation."""
-    done = 0
-    for row in summary["records"]:
-        if done >= count:
-            break
-        if not row["success"]:
-            continue
-        result = optima.load_solution(out_dir, row["terrain"])
-        if result is None:
-            raise SystemExit(f"{row['terrain']}: no cached solution under {out_dir}")
-        row["collocation"] = collocation_check(row["terrain"], result, intervals, start)
-        done += 1
-        c = row["collocation"]
-        print(f"{row['terrain']}: " + (f"J*/J_colloc - 1 = {_pct(c.get('relative_difference'))}, "
-                                       f"{c['time_s']:.0f} s" if c["available"] else c["reason"]),
-              flush=True)
-    summary["crosscheck"] = {"count": done, "intervals": intervals, "start": start,
-                             "command": f"python benchmarks/solver_procedural.py --crosscheck-only "
-                                        f"--out {out_dir} --crosscheck {count} --crosscheck-intervals "
-                                        f"{intervals} --crosscheck-start {start}"}
+def crosscheck_summary(path) -> dict:
+    """The distribution of ``benchmarks/crosscheck.py``'s result (``path``): the shipped J*
+    against the SQP polished from the independent collocation's basin, per terrain."""
+    path = Path(path)
+    if not path.exists():
+        return {"available": False, "reason": f"{path} not found: run `nice -n 15 python "
+                                              "benchmarks/crosscheck.py --n 100 --coarse 60 "
+                                              f"--fine 0 --out {path}` (~15 CPU-s per terrain)"}
+    data = json.loads(path.read_text())
+    rows = data["records"]
+    polished = [r for r in rows if r.get("rel_polish") is not None]
+    worst = max(polished, key=lambda r: r["rel_polish"], default=None)
+    return {"available": True, "path": str(path), "command": data.get("command", ""),
+            "goal": float(data.get("goal", CROSSCHECK_GOAL)), "terrains": len(rows),
+            "polished": len(polished),
+            "errors": [f"{r['terrain']}: {r.get('error') or 'polish failed'}"
+                       for r in rows if r.get("rel_polish") is None],
+            "rel_polish": _distribution([r["rel_polish"] for r in polished]),
+            "rel_coarse": _distribution([r.get("rel_coarse") for r in rows]),
+            "local_optima": [r["terrain"] for r in polished
+                             if r["rel_polish"] > float(data.get("goal", CROSSCHECK_GOAL))],
+            "shipped_lower": sum(r["rel_polish"] < -float(data.get("goal", CROSSCHECK_GOAL))
+                                 for r in polished),
+            "worst": None if worst is None else {"terrain": worst["terrain"],
+                                                 "rel_polish": worst["rel_polish"]},
+            "collocation_time_s": _distribution([r["coarse"]["time_s"] for r in rows
+                                                 if r.get("coarse")])}
 
 
 def _distribution(values) -> dict:
@@ -228,29 +208,35 @@ def markdown(s: dict) -> str:
 
 
 def _crosscheck_lines(s: dict) -> list[str]:
-    checks = [(r["terrain"], r["collocation"]) for r in s["records"] if "collocation" in r]
-    lines = ["", "## Cross-check against optimal.collocation: J* / J_collocation - 1", ""]
-    if not checks:
-        return lines + ["Not run here (`--crosscheck 0`): the collocation takes ~5 CPU-min per terrain "
-                        "(docs/optimal.md); `python benchmarks/solver_procedural.py --crosscheck-only "
-                        "--out runs/optima --crosscheck 20` adds it to this result."]
-    if not checks[0][1]["available"]:
-        return lines + [f"Not available: {checks[0][1]['reason']}."]
-    diffs = [c["relative_difference"] for _, c in checks if c.get("success")]
-    d = _distribution(diffs)
-    cc = s.get("crosscheck", {})
-    origin = "z = F (independent of the SQP)" if cc.get("start") == "reference" else "the SQP optimum"
-    lines += [f"`{cc.get('command', '')}`: trapezoidal collocation, {cc.get('intervals')} intervals, "
-              f"started from {origin}.",
-              "",
-              f"{d.get('count', 0)} of {len(checks)} terrains solved by the collocation; goal: "
-              f"|difference| <= {100 * CROSSCHECK_GOAL:.2f}% (a positive one: the SQP's J* is above "
-              "the collocation's, a local optimum).", "",
-              "| min | 5% | median | 95% | max |", "|---|---|---|---|---|",
-              "| " + " | ".join(_pct(d.get(k)) for k in ("min", "p05", "median", "p95", "max")) + " |",
-              "", "| terrain | J* / J_collocation - 1 | collocation time [s] |", "|---|---|---|"]
-    lines += [f"| {t} | {_pct(c['relative_difference']) if c.get('success') else 'failed: ' + c['message']} "
-              f"| {c['time_s']:.1f} |" for t, c in checks]
+    cc = s.get("crosscheck") or {}
+    lines = ["", "## Cross-check: the shipped J* against the collocation's basin", ""]
+    if not cc.get("available"):
+        return lines + [f"Not available: {cc.get('reason', 'not run')}."]
+    d, c, t = cc["rel_polish"], cc["rel_coarse"], cc["collocation_time_s"]
+    worst = cc["worst"] or {}
+    lines += [
+        f"`{cc['command']}` ({cc['path']}): on each terrain `optimal.collocation` solves the same "
+        "problem by trapezoidal collocation from its own start (z = F, a speed ramp, never the "
+        "SQP's answer), then `optimal.solve(initial=collocation)` polishes that basin on the "
+        "SQP's discretization. (J*_shipped - J_polish) / J_polish > "
+        f"{100 * cc['goal']:.2f}% would mark the shipped J* a local optimum.", "",
+        "| measure | value | goal |", "|---|---|---|",
+        f"| terrains cross-checked (polished) | {cc['terrains']} ({cc['polished']}) | all shipped |",
+        f"| shipped J* above the polished basin by more than {100 * cc['goal']:.2f}% | "
+        f"{len(cc['local_optima'])}" + (f" ({', '.join(cc['local_optima'])})" if cc["local_optima"] else "")
+        + " | 0 |",
+        f"| largest (J*_shipped - J_polish) / J_polish | {_pct(worst.get('rel_polish'))} "
+        f"({worst.get('terrain', '-')}) | <= {100 * cc['goal']:.2f}% |",
+        f"| shipped J* below the polished basin by more than {100 * cc['goal']:.2f}% (the "
+        f"collocation found a worse basin) | {cc['shipped_lower']} | |",
+        f"| raw 60-interval collocation J vs J*, median (discretization) | {_pct(c.get('median'))} | |",
+        f"| collocation time per terrain, median / max | {t.get('median', math.nan):.1f} s / "
+        f"{t.get('max', math.nan):.1f} s | |", "",
+        "(J*_shipped - J_polish) / J_polish:", "",
+        "| min | 5% | median | 95% | max |", "|---|---|---|---|---|",
+        "| " + " | ".join(_pct(d.get(k)) for k in ("min", "p05", "median", "p95", "max")) + " |"]
+    if cc["errors"]:
+        lines += ["", "Not polished: " + "; ".join(cc["errors"])]
     return lines
 
 
@@ -258,31 +244,20 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=100, help="test terrains (default 100)")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
-    parser.add_argument("--crosscheck", type=int, default=20,
-                        help="terrains cross-checked by collocation (default 20)")
+    parser.add_argument("--crosscheck", default="docs/results/crosscheck.json",
+                        help="result of benchmarks/crosscheck.py to summarize")
     parser.add_argument("--out", default=None, help="cache directory (default: a fresh temporary one)")
     parser.add_argument("--results", default="docs/results/solver_procedural",
                         help="stem of the .md and .json written")
-    parser.add_argument("--crosscheck-intervals", type=int, default=60,
-                        help="collocation intervals (default 60)")
-    parser.add_argument("--crosscheck-start", default="reference", choices=("reference", "optimum"),
-                        help="collocation's initial guess: z = F (independent, default) or the SQP's")
     parser.add_argument("--crosscheck-only", action="store_true",
-                        help="add the cross-check to an existing result, from the cache in --out")
+                        help="only re-summarize --crosscheck into an existing result")
     args = parser.parse_args(argv)
     if args.crosscheck_only:
-        if args.out is None:
-            parser.error("--crosscheck-only needs --out, the cache of the timed run")
         summary = json.loads(Path(f"{args.results}.json").read_text())
-        summary["shipped_error"] = compare_shipped(summary["records"])
-        add_crosscheck(summary, Path(args.out), args.crosscheck, args.crosscheck_intervals,
-                       args.crosscheck_start)
     else:
         with tempfile.TemporaryDirectory(prefix="solver_procedural-") as tmp:
             summary = run(args.n, args.jobs, Path(args.out or tmp))
-        if args.crosscheck:
-            add_crosscheck(summary, Path(args.out or tmp), args.crosscheck,
-                           args.crosscheck_intervals, args.crosscheck_start)
+    summary["crosscheck"] = crosscheck_summary(args.crosscheck)
     write_json(f"{args.results}.json", json.loads(json.dumps(summary, default=float)))
     text = markdown(summary)
     write_text(f"{args.results}.md", text)
