@@ -36,8 +36,25 @@ def shipped_priced_cost(tid: str) -> float:
     return float(json.loads((DATA_DIR / MANIFEST_NAME).read_text())["summaries"][tid]["priced_cost"])
 
 
-def check(tid: str, coarse: int, fine: int, maxiter: int) -> dict:
+def _polish(sc, start) -> dict:
     import optimal
+
+    t = time.perf_counter()
+    pol = optimal.solve(sc, "tf", phi=0.5, length_scale_ft=30.0, terminal="env", initial=start)
+    return {"cost": float(pol.priced_cost), "success": bool(pol.success),
+            "switch_points_ft": [float(v) for v in pol.switch_points_ft],
+            "switch_levels": [float(v) for v in pol.switch_levels],
+            "time_s": time.perf_counter() - t, "message": pol.message}
+
+
+def _mesh(c, intervals: int, t0: float) -> dict:
+    on = c["throttle"] > 0.5
+    return {"intervals": intervals, "cost": c["cost"], "success": c["success"], "nit": c["nit"],
+            "time_s": time.perf_counter() - t0,
+            "switches_ft": c["x_ft"][1:][np.diff(on.astype(int)) != 0].tolist()}
+
+
+def check(tid: str, coarse: int, fine: int, maxiter: int, retry_fine: int = 120) -> dict:
     from optimal.collocation import solve_collocation
     from optimal.optima import scenario_for
 
@@ -47,29 +64,28 @@ def check(tid: str, coarse: int, fine: int, maxiter: int) -> dict:
     kw = dict(objective="tf", phi=0.5, length_scale_ft=30.0, terminal="env")
     t = time.perf_counter()
     c1 = solve_collocation(sc, coarse, maxiter, initial="reference", **kw)
-    out["coarse"] = {"intervals": coarse, "cost": c1["cost"], "success": c1["success"],
-                     "nit": c1["nit"], "time_s": time.perf_counter() - t}
-    on = c1["throttle"] > 0.5
-    out["coarse"]["switches_ft"] = c1["x_ft"][1:][np.diff(on.astype(int)) != 0].tolist()
+    out["coarse"] = _mesh(c1, coarse, t)
     c2 = c1
     out["fine"], out["richardson_cost"] = None, None
     if fine:  # --fine 0: polish the coarse solution (the basin is what the polish needs)
         t = time.perf_counter()
         c2 = solve_collocation(sc, fine, maxiter, initial=c1, **kw)
-        out["fine"] = {"intervals": fine, "cost": c2["cost"], "success": c2["success"],
-                       "nit": c2["nit"], "time_s": time.perf_counter() - t}
-        on = c2["throttle"] > 0.5
-        out["fine"]["switches_ft"] = c2["x_ft"][1:][np.diff(on.astype(int)) != 0].tolist()
+        out["fine"] = _mesh(c2, fine, t)
         out["richardson_cost"] = (4.0 * c2["cost"] - c1["cost"]) / 3.0
-    t = time.perf_counter()
-    pol = optimal.solve(sc, "tf", phi=0.5, length_scale_ft=30.0, terminal="env", initial=c2)
-    out["polish"] = {"cost": float(pol.priced_cost), "success": bool(pol.success),
-                     "switch_points_ft": [float(v) for v in pol.switch_points_ft],
-                     "switch_levels": [float(v) for v in pol.switch_levels],
-                     "time_s": time.perf_counter() - t, "message": pol.message}
+    out["polish"] = _polish(sc, c2)
+    if not out["polish"]["success"] and retry_fine and not fine:
+        # the coarse basin led SLSQP astray (test-0089: an arrival at Mach 1.17): refine the
+        # collocation's mesh and polish from there (still nothing of the shipped optimum)
+        t = time.perf_counter()
+        c2 = solve_collocation(sc, retry_fine, maxiter, initial=c1, **kw)
+        out["fine"] = _mesh(c2, retry_fine, t)
+        out["richardson_cost"] = (4.0 * c2["cost"] - c1["cost"]) / 3.0
+        out["polish_coarse"] = out["polish"]
+        out["polish"] = _polish(sc, c2)
+    pol = out["polish"]
     for k, j in (("coarse", c1["cost"]), ("fine", out["fine"] and c2["cost"]),
                  ("richardson", out["richardson_cost"]),
-                 ("polish", pol.priced_cost if pol.success else None)):
+                 ("polish", pol["cost"] if pol["success"] else None)):
         out[f"rel_{k}"] = None if j is None else (j_ship - j) / j
     out["local_optimum"] = out["rel_polish"] is not None and out["rel_polish"] > GOAL
     return out
@@ -85,13 +101,19 @@ def main() -> int:
     ap.add_argument("--coarse", type=int, default=60)
     ap.add_argument("--fine", type=int, default=120, help="0: no refinement, polish the coarse mesh")
     ap.add_argument("--maxiter", type=int, default=1000)
+    ap.add_argument("--retry-fine", type=int, default=120,
+                    help="with --fine 0: intervals of the refined mesh polished when the coarse "
+                         "basin's polish fails (0: none)")
+    ap.add_argument("--redo", nargs="*", default=[],
+                    help="terrains to check again (their records are replaced)")
     ap.add_argument("--out", default="runs/crosscheck.json")
     args = ap.parse_args()
     path = Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)
     rows = {}
     if path.exists():
-        rows = {r["terrain"]: r for r in json.loads(path.read_text())["records"]}
+        rows = {r["terrain"]: r for r in json.loads(path.read_text())["records"]
+                if r["terrain"] not in args.redo}
     command = (f"nice -n 15 python benchmarks/crosscheck.py --n {args.n} --start {args.start} "
                f"--coarse {args.coarse} --fine {args.fine} --out {args.out}")
     for i in range(args.start, args.start + args.n):
@@ -99,7 +121,7 @@ def main() -> int:
         if tid in rows:
             continue
         try:
-            rows[tid] = check(tid, args.coarse, args.fine, args.maxiter)
+            rows[tid] = check(tid, args.coarse, args.fine, args.maxiter, args.retry_fine)
         except Exception as exc:  # recorded, never dropped
             rows[tid] = {"terrain": tid, "error": f"{type(exc).__name__}: {exc}"}
         tmp = path.with_suffix(".tmp")

@@ -151,6 +151,10 @@ def _distribution(values) -> dict:
             "max": q[4], "max_abs": float(np.abs(values).max())}
 
 
+def _sci(x) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{x:+.2e}"
+
+
 def _pct(x) -> str:
     return "-" if x is None or not math.isfinite(x) else f"{100 * x:+.3f}%"
 
@@ -225,16 +229,17 @@ def _crosscheck_lines(s: dict) -> list[str]:
         f"| shipped J* above the polished basin by more than {100 * cc['goal']:.2f}% | "
         f"{len(cc['local_optima'])}" + (f" ({', '.join(cc['local_optima'])})" if cc["local_optima"] else "")
         + " | 0 |",
-        f"| largest (J*_shipped - J_polish) / J_polish | {_pct(worst.get('rel_polish'))} "
+        f"| largest (J*_shipped - J_polish) / J_polish | {_sci(worst.get('rel_polish'))} "
         f"({worst.get('terrain', '-')}) | <= {100 * cc['goal']:.2f}% |",
         f"| shipped J* below the polished basin by more than {100 * cc['goal']:.2f}% (the "
         f"collocation found a worse basin) | {cc['shipped_lower']} | |",
-        f"| raw 60-interval collocation J vs J*, median (discretization) | {_pct(c.get('median'))} | |",
+        f"| (J*_shipped - J_collocation) / J_collocation of the raw 60-interval collocation, "
+        f"median (its discretization error) | {_pct(c.get('median'))} | |",
         f"| collocation time per terrain, median / max | {t.get('median', math.nan):.1f} s / "
         f"{t.get('max', math.nan):.1f} s | |", "",
         "(J*_shipped - J_polish) / J_polish:", "",
         "| min | 5% | median | 95% | max |", "|---|---|---|---|---|",
-        "| " + " | ".join(_pct(d.get(k)) for k in ("min", "p05", "median", "p95", "max")) + " |"]
+        "| " + " | ".join(_sci(d.get(k)) for k in ("min", "p05", "median", "p95", "max")) + " |"]
     if cc["errors"]:
         lines += ["", "Not polished: " + "; ".join(cc["errors"])]
     return lines
