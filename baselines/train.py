@@ -169,7 +169,12 @@ def load_hyperparams(algo: str, env_id: str, aid: str = "none", path=None) -> di
                         f"got {type(table[key]).__name__}")
     params = dict(table[key])
     _check_hyperparams(path, key, params)
-    params["env_wrapper"] = list(params.get("env_wrapper") or []) + AIDS[aid]
+    # the aid's wrappers, unless the entry configures the same wrapper itself (the residual's
+    # authority: ppo.yml's TerrainFollowRandom-v0/residual names its ResidualClassical scale)
+    own = [e for e in params.get("env_wrapper") or []]
+    named = {next(iter(e)) if isinstance(e, dict) else e for e in own}
+    params["env_wrapper"] = own + [e for e in AIDS[aid]
+                                   if (next(iter(e)) if isinstance(e, dict) else e) not in named]
     return params
 
 

@@ -45,8 +45,32 @@ def test_hyperparams_are_zoo_format():
         kwargs = train_mod._algo_kwargs(params)
         assert isinstance(kwargs["policy_kwargs"], dict)
         residual = load_hyperparams(algo, "TerrainFollow-v0", aid="residual")
-        assert any(isinstance(e, dict) and "baselines.aids.ResidualClassical" in e
-                   for e in residual["env_wrapper"])
+        wrappers = [e for e in residual["env_wrapper"]
+                    if isinstance(e, dict) and "baselines.aids.ResidualClassical" in e]
+        assert len(wrappers) == 1  # a file's own entry (its scale) replaces the aid's default
+
+
+def test_a_files_residual_entry_sets_the_authority(tmp_path):
+    path = tmp_path / "r.yml"
+    path.write_text("TerrainFollowRandom-v0:\n  policy: MlpPolicy\n  n_timesteps: 100\n"
+                    "  env_wrapper: [baselines.aids.RandomStarts]\n"
+                    "TerrainFollowRandom-v0/residual:\n  policy: MlpPolicy\n  n_timesteps: 100\n"
+                    "  env_wrapper:\n    - baselines.aids.RandomStarts\n"
+                    "    - baselines.aids.ResidualClassical: {scale: 0.05}\n")
+    residual = load_hyperparams("ppo", "TerrainFollowRandom-v0", aid="residual", path=path)
+    assert residual["env_wrapper"] == ["baselines.aids.RandomStarts",
+                                       {"baselines.aids.ResidualClassical": {"scale": 0.05}}]
+    plain = load_hyperparams("ppo", "TerrainFollowRandom-v0", aid="residual",
+                             path=_plain(tmp_path))
+    assert plain["env_wrapper"] == ["baselines.aids.RandomStarts",
+                                    {"baselines.aids.ResidualClassical": {"scale": 0.3}}]
+
+
+def _plain(tmp_path):
+    path = tmp_path / "plain.yml"
+    path.write_text("TerrainFollowRandom-v0:\n  policy: MlpPolicy\n  n_timesteps: 100\n"
+                    "  env_wrapper: [baselines.aids.RandomStarts]\n")
+    return path
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])

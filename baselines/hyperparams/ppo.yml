@@ -35,18 +35,35 @@ TerrainFollowRandom-v0: &ppo_defaults
   max_grad_norm: 0.5
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.0)"
 
-# The residual and bc variants keep the settings they were tuned with: 0.1 s decisions (the
-# classical controller acts at every physics step), gamma 0.99.
+# The residual: Optuna's best of 16 trials of 300k steps (benchmarks/tune.py --aid residual;
+# docs/results/tune/residual-trials.md): a correction of at most 0.1 of the action range on the
+# classical controller, small steps, no reward normalization. It scored 0.9614 on the 6
+# validation terrains, which is the classical controller's own 0.9614 there: every trial with
+# more authority (0.2-0.5) or larger steps ended below it (0.667-0.957), so the learning adds
+# nothing measurable to the controller (docs/baselines.md). Decisions at every 0.1 s physics
+# step (the classical controller acts at each one).
 TerrainFollowRandom-v0/residual:
   <<: *ppo_defaults
   n_timesteps: !!float 3e5
+  n_envs: 8
+  normalize: "{'norm_obs': True, 'norm_reward': False, 'gamma': 0.998247911605582}"
   env_kwargs: &per_step
     max_deviation_ft: 300.0
     decision_interval_s: null
-  gamma: 0.99
-  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.99}"
-  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-2.0)"
+  env_wrapper:
+    - baselines.aids.RandomStarts
+    - baselines.aids.ResidualClassical:
+        scale: 0.1
+  n_steps: 512
+  batch_size: 1024
+  gamma: 0.998247911605582
+  gae_lambda: 0.98
+  n_epochs: 5
+  learning_rate: !!float 1.2373375674375031e-05
+  clip_range: 0.1
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-1.7360024381102064)"
 
+# The bc variant keeps the settings it was tuned with: 0.1 s decisions, gamma 0.99.
 # Behaviour cloning of the classical controller (bc_episodes demonstrations, bc_epochs epochs)
 # before PPO; a small initial noise and learning rate keep PPO from unlearning it at once.
 TerrainFollowRandom-v0/bc:
