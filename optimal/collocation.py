@@ -100,53 +100,49 @@ def _terminal_price(cp, sc, z_end):
     return price(z_end), grad
 
 
-def solve_collocation(scenario="paper-1", intervals=100, maxiter=300, initial=None,
-                      objective="min-time", phi=0.5, length_scale_ft=30.0, terminal="exact",
-                      cost_model=None):
-    """The optimum by trapezoidal collocation (module docstring); returns a dict.
+class _Transcription:
+    """The trapezoidal transcription: objective, defects and load-factor rows, with Jacobians."""
 
-    The dict holds ``cost`` (J + P_f for ``terminal="env"``, else J), ``time_of_flight_s``, the
-    node arrays and the load factor.
-    """
-    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
-    if objective not in ("min-time", "tf"):
-        raise ValueError(f"objective must be 'min-time' or 'tf', got {objective!r}")
-    if objective == "min-time":
-        phi = 1.0
-    cp = _terminal(sc, terminal, cost_model, phi, length_scale_ft)
-    ac = sc.aircraft.arrays()
-    weight = sc.aircraft.weight_lb
-    n_min, n_max = sc.aircraft.load_factor_min_g, sc.aircraft.load_factor_max_g
-    npts = intervals + 1
-    x = np.linspace(0.0, sc.final_downrange_ft, npts)
-    h = x[1] - x[0]
-    ref = sc.terrain.reference(x)
-    ell = float(length_scale_ft)
-    nv = 5 * npts
-    weights = np.full(npts, h)
-    weights[[0, -1]] = h / 2
+    def __init__(self, sc, intervals, phi, ell, cp):
+        self.sc = sc
+        self.intervals = intervals
+        self.cp = cp
+        self.ac = sc.aircraft.arrays()
+        self.weight = sc.aircraft.weight_lb
+        self.n_min, self.n_max = sc.aircraft.load_factor_min_g, sc.aircraft.load_factor_max_g
+        self.npts = intervals + 1
+        self.x = np.linspace(0.0, sc.final_downrange_ft, self.npts)
+        self.h = self.x[1] - self.x[0]
+        self.ref = sc.terrain.reference(self.x)
+        self.phi = phi
+        self.ell = ell
+        self.nv = 5 * self.npts
+        self.weights = np.full(self.npts, self.h)
+        self.weights[[0, -1]] = self.h / 2
+        self._cache = {}
 
-    def evaluate(p):
-        z = p.reshape(npts, 5) * _VAR_SCALE
-        f0 = _node_rates(ac, weight, z)
-        jac = np.empty((npts, 5, 5))
-        for j in range(5):  # central differences in the scaled variables
-            zp, zm = z.copy(), z.copy()
-            zp[:, j] += 1e-6 * _VAR_SCALE[j]
-            zm[:, j] -= 1e-6 * _VAR_SCALE[j]
-            jac[:, :, j] = (_node_rates(ac, weight, zp) - _node_rates(ac, weight, zm)) / 2e-6
-        # J = int (phi + (1 - phi) ((y - F) / ell)^2) dt/dx dx, Eq. (16), trapezoidal in x
-        dev = (z[:, 0] - ref) / ell
+    def rates(self, z):
+        return _node_rates(self.ac, self.weight, z)
+
+    def _objective(self, z, f0, jac):
+        """J (scaled) and its gradient: J = int (phi + (1 - phi) ((y - F) / ell)^2) dt/dx dx,
+        Eq. (16), trapezoidal in x, plus P_f of the last node for terminal="env"."""
+        phi, ell, weights = self.phi, self.ell, self.weights
+        dev = (z[:, 0] - self.ref) / ell
         rate = phi + (1.0 - phi) * dev * dev
         obj = weights @ (rate * f0[:, 3])
         gz = weights[:, None] * rate[:, None] * jac[:, 3, :]
         gz[:, 0] += weights * (1.0 - phi) * 2.0 * dev / ell * f0[:, 3] * _VAR_SCALE[0]
-        if cp is not None:
-            price, dprice = _terminal_price(cp, sc, z[-1])
+        if self.cp is not None:
+            price, dprice = _terminal_price(self.cp, self.sc, z[-1])
             obj += price
             gz[-1] += dprice * _VAR_SCALE
         obj /= _TIME_SCALE_S
-        grad = (gz / _TIME_SCALE_S).ravel()
+        return obj, (gz / _TIME_SCALE_S).ravel()
+
+    def _defects(self, z, f0, jac):
+        """The trapezoidal defects (scaled) and their Jacobian."""
+        intervals, h, nv = self.intervals, self.h, self.nv
         ceq = np.empty((intervals, 3))
         jeq = np.zeros((intervals, 3, nv))
         k = np.arange(intervals)
@@ -157,58 +153,102 @@ def solve_collocation(scenario="paper-1", intervals=100, maxiter=300, initial=No
                 jeq[k, s, 5 * (k + 1) + c] = -h / 2 * jac[1:, s, c] / _DEFECT_SCALE[s]
             jeq[k, s, 5 * (k + 1) + s] += _VAR_SCALE[s] / _DEFECT_SCALE[s]
             jeq[k, s, 5 * k + s] -= _VAR_SCALE[s] / _DEFECT_SCALE[s]
+        return ceq.ravel(), jeq.reshape(3 * intervals, nv)
+
+    def evaluate(self, p):
+        """(objective, gradient, defects, their Jacobian, load rows, their Jacobian, n)."""
+        npts, nv = self.npts, self.nv
+        z = p.reshape(npts, 5) * _VAR_SCALE
+        f0 = self.rates(z)
+        jac = np.empty((npts, 5, 5))
+        for j in range(5):  # central differences in the scaled variables
+            zp, zm = z.copy(), z.copy()
+            zp[:, j] += 1e-6 * _VAR_SCALE[j]
+            zm[:, j] -= 1e-6 * _VAR_SCALE[j]
+            jac[:, :, j] = (self.rates(zp) - self.rates(zm)) / 2e-6
+        obj, grad = self._objective(z, f0, jac)
+        ceq, jeq = self._defects(z, f0, jac)
         load = f0[:, 4]
         jload = np.zeros((npts, nv))
         for c in range(5):
             jload[np.arange(npts), 5 * np.arange(npts) + c] = jac[:, 4, c]
-        cin = np.concatenate([n_max - load, load - n_min]) / _LOAD_SCALE_G
+        cin = np.concatenate([self.n_max - load, load - self.n_min]) / _LOAD_SCALE_G
         jin = np.concatenate([-jload, jload]) / _LOAD_SCALE_G
-        return obj, grad, ceq.ravel(), jeq.reshape(3 * intervals, nv), cin, jin, load
+        return obj, grad, ceq, jeq, cin, jin, load
 
-    cache = {}
-
-    def get(p, i):
+    def get(self, p, i):
+        """Item i of :meth:`evaluate` at p (one evaluation per point for SLSQP's callbacks)."""
         key = p.tobytes()
-        if key not in cache:
-            cache.clear()
-            cache[key] = evaluate(p)
-        return cache[key][i]
+        if key not in self._cache:
+            self._cache.clear()
+            self._cache[key] = self.evaluate(p)
+        return self._cache[key][i]
 
-    lo = np.zeros((npts, 5))
-    hi = np.zeros((npts, 5))
-    a0 = sc.aircraft.speed_of_sound_fps
-    # min-time: y >= F, Eq. (17); tf: above the ground (the environment's ground strike)
-    lo[:, 0] = ref if objective == "min-time" else sc.terrain.ground(x)
-    hi[:, 0] = ref + 3000.0
-    lo[:, 1], hi[:, 1] = 0.2 * a0, 2.0 * a0
-    lo[:, 2], hi[:, 2] = -1.0, 1.0
-    lo[:, 3], hi[:, 3] = math.radians(sc.aircraft.alpha_min_deg), math.radians(sc.aircraft.alpha_max_deg)
-    lo[:, 4], hi[:, 4] = 0.0, 1.0
-    lo[0, :3] = hi[0, :3] = (sc.initial_altitude_ft, sc.initial_speed_fps,
-                             math.radians(sc.initial_flight_path_deg))
-    if cp is None:
-        lo[-1, :3] = hi[-1, :3] = (ref[-1], sc.final_speed_fps, math.radians(sc.final_flight_path_deg))
+    def bounds(self, objective):
+        """(lo, hi) of the node variables (n, 5), the fixed boundary states included."""
+        sc, x, ref, npts = self.sc, self.x, self.ref, self.npts
+        lo = np.zeros((npts, 5))
+        hi = np.zeros((npts, 5))
+        a0 = sc.aircraft.speed_of_sound_fps
+        # min-time: y >= F, Eq. (17); tf: above the ground (the environment's ground strike)
+        lo[:, 0] = ref if objective == "min-time" else sc.terrain.ground(x)
+        hi[:, 0] = ref + 3000.0
+        lo[:, 1], hi[:, 1] = 0.2 * a0, 2.0 * a0
+        lo[:, 2], hi[:, 2] = -1.0, 1.0
+        lo[:, 3], hi[:, 3] = (math.radians(sc.aircraft.alpha_min_deg),
+                              math.radians(sc.aircraft.alpha_max_deg))
+        lo[:, 4], hi[:, 4] = 0.0, 1.0
+        lo[0, :3] = hi[0, :3] = (sc.initial_altitude_ft, sc.initial_speed_fps,
+                                 math.radians(sc.initial_flight_path_deg))
+        if self.cp is None:
+            lo[-1, :3] = hi[-1, :3] = (ref[-1], sc.final_speed_fps,
+                                       math.radians(sc.final_flight_path_deg))
+        return lo, hi
+
+
+def _initial_nodes(sc, x, initial):
+    """The initial node variables (n, 5): see :func:`solve_collocation`'s ``initial``."""
     if isinstance(initial, str) and initial == "reference":
-        z0 = _reference_start(sc, x)
-    elif isinstance(initial, dict) and "alpha_rad" in initial:
+        return _reference_start(sc, x)
+    if isinstance(initial, dict) and "alpha_rad" in initial:
         # a coarser collocation of the same problem (mesh refinement): its nodes interpolated
-        z0 = np.stack([np.interp(x, initial["x_ft"], initial[k]) for k in
-                       ("altitude_ft", "speed_fps", "flight_path_rad", "alpha_rad", "throttle")],
-                      axis=1)
-    else:
-        if initial is None:
-            import optimal
+        return np.stack([np.interp(x, initial["x_ft"], initial[k]) for k in
+                         ("altitude_ft", "speed_fps", "flight_path_rad", "alpha_rad", "throttle")],
+                        axis=1)
+    if initial is None:
+        import optimal
 
-            initial = optimal.solve(sc, "tf", length_scale_ft=1.0, verify=False, terminal="exact")
-        a = initial.arrays
-        z0 = np.stack([np.interp(x, a["x_ft"], a["altitude_ft"]),
-                       np.interp(x, a["x_ft"], a["speed_fps"]),
-                       np.radians(np.interp(x, a["x_ft"], a["flight_path_deg"])),
-                       np.radians(np.interp(x, a["x_ft"], a["alpha_deg"])),
-                       np.interp(x, a["x_ft"], a["throttle"])], axis=1)
-    p0 = (np.clip(z0, lo, hi) / _VAR_SCALE).ravel()
+        initial = optimal.solve(sc, "tf", length_scale_ft=1.0, verify=False, terminal="exact")
+    a = initial.arrays
+    return np.stack([np.interp(x, a["x_ft"], a["altitude_ft"]),
+                     np.interp(x, a["x_ft"], a["speed_fps"]),
+                     np.radians(np.interp(x, a["x_ft"], a["flight_path_deg"])),
+                     np.radians(np.interp(x, a["x_ft"], a["alpha_deg"])),
+                     np.interp(x, a["x_ft"], a["throttle"])], axis=1)
+
+
+def solve_collocation(scenario="paper-1", intervals=100, maxiter=300, initial=None,
+                      objective="min-time", phi=0.5, length_scale_ft=30.0, terminal="exact",
+                      cost_model=None):
+    """The optimum by trapezoidal collocation (module docstring); returns a dict.
+
+    ``initial``: None (the TF optimum of :func:`optimal.solve`), ``"reference"`` (an
+    independent start, :func:`_reference_start`), a coarser collocation's dict (mesh
+    refinement) or an ``OptimalResult``. The dict holds ``cost`` (J + P_f for
+    ``terminal="env"``, else J), ``time_of_flight_s``, the node arrays and the load factor.
+    """
+    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    if objective not in ("min-time", "tf"):
+        raise ValueError(f"objective must be 'min-time' or 'tf', got {objective!r}")
+    if objective == "min-time":
+        phi = 1.0
+    cp = _terminal(sc, terminal, cost_model, phi, length_scale_ft)
+    nlp = _Transcription(sc, intervals, phi, float(length_scale_ft), cp)
+    lo, hi = nlp.bounds(objective)
+    p0 = (np.clip(_initial_nodes(sc, nlp.x, initial), lo, hi) / _VAR_SCALE).ravel()
     from optimal.blas import single_blas_thread
 
+    get = nlp.get
     with single_blas_thread():  # 1.2 s -> 5.5 ms per iteration on a busy machine (optimal.blas)
         res = minimize(lambda p: get(p, 0), p0, jac=lambda p: get(p, 1), method="SLSQP",
                        bounds=list(zip((lo / _VAR_SCALE).ravel(), (hi / _VAR_SCALE).ravel())),
@@ -217,14 +257,14 @@ def solve_collocation(scenario="paper-1", intervals=100, maxiter=300, initial=No
                                     {"type": "ineq", "fun": lambda p: get(p, 4),
                                      "jac": lambda p: get(p, 5)}],
                        options={"maxiter": maxiter, "ftol": 1e-9})
-    z = res.x.reshape(npts, 5) * _VAR_SCALE
-    out = evaluate(res.x)
+    z = res.x.reshape(nlp.npts, 5) * _VAR_SCALE
+    out = nlp.evaluate(res.x)
     return {"success": bool(res.success), "message": str(res.message), "nit": int(res.nit),
             "cost": float(out[0] * _TIME_SCALE_S),
-            "time_of_flight_s": float(weights @ _node_rates(ac, weight, z)[:, 3]),
-            "max_defect": float(np.abs(out[2]).max()), "x_ft": x, "altitude_ft": z[:, 0],
+            "time_of_flight_s": float(nlp.weights @ nlp.rates(z)[:, 3]),
+            "max_defect": float(np.abs(out[2]).max()), "x_ft": nlp.x, "altitude_ft": z[:, 0],
             "speed_fps": z[:, 1], "flight_path_rad": z[:, 2], "alpha_rad": z[:, 3],
-            "throttle": z[:, 4], "load_factor_g": out[6], "reference_altitude_ft": ref}
+            "throttle": z[:, 4], "load_factor_g": out[6], "reference_altitude_ft": nlp.ref}
 
 
 def main(argv=None) -> int:
