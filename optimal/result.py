@@ -12,7 +12,22 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["OptimalResult", "load_result", "ARRAY_FIELDS", "SCALAR_FIELDS"]
+__all__ = ["OptimalResult", "load_result", "ARRAY_FIELDS", "SCALAR_FIELDS", "STOP_REASONS",
+           "STOP_CONVERGED", "STOP_STALLED", "STOP_NOT_CONVERGED", "STOP_UNRECORDED",
+           "STATUS_OPTIMAL", "STATUS_NOT_CONVERGED", "STATUS_INFEASIBLE", "STATUS_DISAGREES"]
+
+#: ``OptimalResult.status``: the verdict of the solver's judge (:func:`optimal.solver.solve`).
+STATUS_OPTIMAL = 0  # SLSQP stopped converged, the constraints hold, the re-simulation agrees
+STATUS_NOT_CONVERGED = 1  # SLSQP stopped without converging (the constraints hold)
+STATUS_INFEASIBLE = 2  # a constraint is violated at the end (the message names it and where)
+STATUS_DISAGREES = 3  # the re-simulation through tfenv's integrator disagrees with the path
+
+#: ``OptimalResult.stop_reason``: why the optimizer stopped (independent of the verdict).
+STOP_CONVERGED = "converged"  # SLSQP's own test (objective change and violation below ftol)
+STOP_STALLED = "stalled"  # the feasible objective settled (solver._Stagnation): its best iterate
+STOP_NOT_CONVERGED = "not-converged"  # SLSQP gave up: iteration limit, line search, singular QP
+STOP_UNRECORDED = "unrecorded"  # a result saved before the field existed
+STOP_REASONS = (STOP_CONVERGED, STOP_STALLED, STOP_NOT_CONVERGED, STOP_UNRECORDED)
 
 #: Arrays on the fine output grid, in public units.
 ARRAY_FIELDS = (
@@ -51,7 +66,7 @@ SCALAR_FIELDS = (
     "switch_points_ft", "switch_levels", "solve_time_s", "final_speed_fps",
     "final_speed_error_fps", "max_alpha_violation_deg", "min_deviation_ft", "max_abs_deviation_ft",
     "n_altitude_nodes", "n_throttle_parameters", "n_parameters", "integration_step_ft",
-    "verification", "theorem",
+    "verification", "theorem", "stop_reason",
 )
 
 
@@ -65,10 +80,12 @@ class OptimalResult:
         The optimizer converged, the constraints hold, and the re-simulation through tfenv's own
         integrator agrees with the path within the tolerances in ``verification``.
     status : int
-        0 success; 1 the optimizer did not converge; 2 infeasible (a constraint is violated at
-        the end); 3 the re-simulation disagrees.
+        :data:`STATUS_OPTIMAL` (0) success; :data:`STATUS_NOT_CONVERGED` (1) the optimizer did
+        not converge; :data:`STATUS_INFEASIBLE` (2) a constraint is violated at the end;
+        :data:`STATUS_DISAGREES` (3) the re-simulation disagrees.
     message : str
-        What happened; for an infeasible problem the cause and the downrange position.
+        What happened, for people; for an infeasible problem the cause and the downrange
+        position. Code tests ``status`` and ``stop_reason``, never the text.
     nit, nfev, njev : int
         SQP iterations, function and Jacobian evaluations (summed over the stages of ``auto``).
     cost : float
@@ -97,6 +114,10 @@ class OptimalResult:
     theorem : dict
         SPEC section 5: ``alpha_interior``, ``alpha_margin_deg``, ``n_switches``,
         ``interior_throttle_intervals_ft``.
+    stop_reason : str
+        Why SLSQP stopped, one of :data:`STOP_REASONS`: ``converged`` (its own test),
+        ``stalled`` (the stagnation stop: the best feasible iterate), ``not-converged``;
+        ``unrecorded`` for a result saved before the field existed.
     piecewise_linear : OptimalResult or None
         For ``throttle="auto"``: the piecewise-linear stage (this object is the bang-bang one).
     """
@@ -137,6 +158,7 @@ class OptimalResult:
     theorem: dict
     arrays: dict = dataclasses.field(repr=False)
     parameters: dict = dataclasses.field(repr=False)
+    stop_reason: str = STOP_UNRECORDED
     piecewise_linear: OptimalResult | None = dataclasses.field(default=None, repr=False)
 
     # arrays as attributes: result.x_ft, result.alpha_deg, ...
@@ -208,7 +230,7 @@ def _from_parts(summary, stored, prefix):
     legacy = {"terminal": "exact", "terminal_penalty": 0.0,
               "priced_cost": summary.get("cost"),
               "terminal_mach_error": None, "terminal_flight_path_error_deg": None,
-              "terminal_altitude_error_ft": None}
+              "terminal_altitude_error_ft": None, "stop_reason": STOP_UNRECORDED}
     fields = {name: summary[name] if name in summary else legacy[name] for name in SCALAR_FIELDS}
     return OptimalResult(**fields, arrays=arrays, parameters=parameters, piecewise_linear=alt)
 

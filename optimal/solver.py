@@ -24,6 +24,32 @@ Throttle: ``piecewise-linear`` (node values in [0, 1]), ``bang-bang`` (piecewise
 read off its solution (eta crossing 1/2), then bang-bang with that structure warm-started from it;
 the bang-bang result is returned with the piecewise-linear one attached
 (``result.piecewise_linear``).
+
+Discretization (arguments of :func:`solve`):
+
+- ``node_subdivisions`` (default 2): altitude spline intervals per interval of the terrain's
+  shape knots (nodes at those knots and evenly between them);
+- ``shape_tolerance_ft`` (default 1 ft): the shape knots (:func:`optimal.spline.shape_knots`),
+  the fewest terrain knots whose clamped spline reproduces the ground within this many feet, so
+  the node grid follows the terrain's shape, not its CSV's resolution (the paper and generated
+  terrains keep every knot);
+- ``departure_nodes`` (default 20; 0 turns it off): evenly spaced altitude nodes in the
+  departure zone [0, :func:`departure_zone_ft`] when the start is off F (y0 != F(0)): there the
+  optimum closes the gap with alpha at its bounds, far faster than the subdivision nodes
+  resolve; the integration step there is a quarter of their spacing; the terrain knots stay
+  nodes;
+- ``throttle_nodes`` (default 16): nodes of the piecewise-linear throttle, evenly spaced in x;
+- ``step_ft`` (default 200 ft): the NLP's RK4 step along x (J converged to ~1e-8 relative);
+- ``output_step_ft`` (default 25 ft): the fine output grid; the reported J and arrays are
+  integrated on it.
+
+The statement comes first (:func:`_state_problem`: the arguments checked, the NLP's nodes,
+grids, scales and pricing), then the stages (:func:`_piecewise_linear_stage`, the bang-bang
+run), then the result: each SLSQP answer is flown on the fine grid (:func:`_trajectory`), its
+theorem checks (:func:`_theorem_checks`) and feasibility (:func:`_feasibility_problems`) are
+taken, :func:`optimal.verify.resimulate` measures its re-simulation, and the judge
+(:func:`judge_resimulation`, :func:`_verdict`) rules against the :class:`Tolerances`:
+``status``, ``stop_reason`` and, for people, ``message``.
 """
 
 from __future__ import annotations
@@ -31,6 +57,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import minimize
@@ -53,8 +80,18 @@ from optimal.inverse_dynamics import (
     fly_path,
     integration_grid,
 )
-from optimal.result import OptimalResult
+from optimal.result import (
+    STATUS_DISAGREES,
+    STATUS_INFEASIBLE,
+    STATUS_NOT_CONVERGED,
+    STATUS_OPTIMAL,
+    STOP_CONVERGED,
+    STOP_NOT_CONVERGED,
+    STOP_STALLED,
+    OptimalResult,
+)
 from optimal.spline import END_SLOPE_LENGTH_FT, SHAPE_TOLERANCE_FT, DeviationSpline, node_grid, shape_knots
+from optimal.verify import resimulate
 from tfenv.aircraft import aero_forces
 from tfenv.cost import CostModel, terminal_penalty, validate_length_scale, validate_phi
 from tfenv.scenarios import Scenario, get_scenario
@@ -79,10 +116,16 @@ _FINAL_SPEED_SCALE_FPS = 10.0
 _STALL_MACH = 0.2  # the environment's stall limit [-]
 _SPEED_CONSTRAINT_STRIDE = 4  # the speed floor is checked on every 4th grid point
 _FD_STEP = 1e-7  # forward-difference step in scaled parameters
+_OBJECTIVE_SCALE_FLOOR = 1e-3  # the objective row is J / max(|J(p0)|, this) [s]
+_SWITCH_BISECTIONS = 30  # bisection steps of the initial switch point that meets vf
 _UNREACHABLE_MAXITER = 30  # SQP iterations when vf looks out of reach
 _END_SLOPE_BOUND = 1.0  # terminal="env": bound on the offset of the end slope d'(Xf) [-]
 _SWITCH_ORDER_SCALE = 100.0  # scale of the rows s_k+1 - s_k >= 0 (switch points in [0, 1] of Xf)
 _DEVIATION_BOUND_FT = 5000.0  # bound on |d| at the nodes (min-time: 0 <= d) [ft]
+# the unit of the deviation parameters: min(ell, this) (min-time: this) [ft]
+_DEVIATION_UNIT_FT = 100.0
+_UNREACHABLE_SHARE = 0.05  # full throttle short of vf by more than this share: vf out of reach
+_MIN_PIECE_SHARE = 0.01  # throttle pieces shorter than this share of Xf merge into neighbours
 # the initial path joins F by a cosine taper over min(_TAPER_MAX_FT, _TAPER_SHARE Xf)
 _TAPER_MAX_FT = 15_000.0
 _TAPER_SHARE = 0.3
@@ -361,9 +404,9 @@ class _Problem:
         if self.free_end:  # J + P_f
             self.j_scale = 1.0
             self._cache.clear()
-            self.j_scale = max(abs(self.objective(p0)), 1e-3)
+            self.j_scale = max(abs(self.objective(p0)), _OBJECTIVE_SCALE_FLOOR)
         else:
-            self.j_scale = max(abs(self.fly(p0)[0]), 1e-3)
+            self.j_scale = max(abs(self.fly(p0)[0]), _OBJECTIVE_SCALE_FLOOR)
         self._cache.clear()
         p0 = np.asarray(p0, dtype=float)
         scale = self.curvature_scaling(p0) if self.scaled else np.ones(self.n)
@@ -442,11 +485,16 @@ class _Stagnation:
 _DEPARTURE_MIN_FT = 1.0  # |y0 - F(0)| (or its slope equivalent) below which there is no zone
 _DEPARTURE_ZONE_FACTOR = 2.0  # zone length / the fastest rest-to-rest altitude change
 _DEPARTURE_STEP_PER_NODE = 4  # integration steps per dense node interval in the zone
+_DEPARTURE_MIN_LOAD_G = 0.1  # the push and pull estimates use at least this load change [g]
+_DEPARTURE_MAX_SHARE = 0.5  # the zone covers at most this share of Xf
 # output (and re-simulation) points per dense node interval: alpha swings between its bounds
 # within a few hundred feet there, and the re-simulation's alpha(t) spline through the output
 # points must resolve that (paper-2, 183 ft node spacing: 25 ft output step, altitude gap
 # 3.9 ft at Xf from the dive's alpha error; 10 ft: 0.70 ft; 5 ft: 0.19 ft)
 _DEPARTURE_OUTPUT_PER_NODE = 32
+# the judge's checks on the fine grid
+_INTERIOR_MARGIN_DEG = 0.05  # alpha counts as interior (or a g-limit as active) beyond this [deg]
+_LIMIT_MATCH_DEG = 1e-9  # an admissible alpha this close to a bound is that bound [deg]
 
 
 def departure_zone_ft(scenario: Scenario) -> float:
@@ -471,7 +519,8 @@ def departure_zone_ft(scenario: Scenario) -> float:
     lo, hi = alpha_limits(ac, y0, v0)
     n_lo = aero_forces(ac, y0, v0, lo)[0] / w
     n_hi = aero_forces(ac, y0, v0, hi)[0] / w
-    a_push, a_pull = g * max(1.0 - n_lo, 0.1), g * max(n_hi - 1.0, 0.1)
+    a_push = g * max(1.0 - n_lo, _DEPARTURE_MIN_LOAD_G)
+    a_pull = g * max(n_hi - 1.0, _DEPARTURE_MIN_LOAD_G)
     height = abs(y0 - float(terrain.reference(0.0)))
     slope = math.tan(math.radians(scenario.initial_flight_path_deg)) - float(terrain.reference(0.0, 1))
     # a vertical-speed mismatch v0 * slope costs the altitude it takes to stop it
@@ -479,7 +528,7 @@ def departure_zone_ft(scenario: Scenario) -> float:
     if height < _DEPARTURE_MIN_FT:
         return 0.0
     t = math.sqrt(2.0 * height * (1.0 / a_push + 1.0 / a_pull))
-    return min(_DEPARTURE_ZONE_FACTOR * v0 * t, 0.5 * scenario.final_downrange_ft)
+    return min(_DEPARTURE_ZONE_FACTOR * v0 * t, _DEPARTURE_MAX_SHARE * scenario.final_downrange_ft)
 
 
 def _initial_deviation(spline: DeviationSpline, taper_ft: float) -> np.ndarray:
@@ -506,7 +555,7 @@ def _switch_for_final_speed(problem: _Problem, free_dev) -> float:
         return lo
     if f_hi <= 0.0:
         return hi
-    for _ in range(30):
+    for _ in range(_SWITCH_BISECTIONS):
         mid = 0.5 * (lo + hi)
         if final_speed(mid) > 0.0:
             hi = mid
@@ -603,28 +652,14 @@ def _objective_weights(objective, phi, length_scale_ft):
 
 
 # ---------------------------------------------------------------------- the solver
-def solve(
-    scenario: Scenario | str,
-    objective: str = "tf",
-    phi: float = 0.5,
-    length_scale_ft: float = 30.0,
-    throttle: str = "auto",
-    node_subdivisions: int = 2,
-    departure_nodes: int = 20,
-    throttle_nodes: int = 16,
-    switch_levels=None,
-    step_ft: float = 200.0,
-    output_step_ft: float = 25.0,
-    maxiter: int = 200,
-    ftol: float = 1e-10,
-    verify: bool = True,
-    chattering: bool | None = None,
-    terminal: str = "env",
-    cost_model: CostModel | None = None,
-    shape_tolerance_ft: float = SHAPE_TOLERANCE_FT,
-    tolerances: Tolerances | None = None,
-    initial=None,
-) -> OptimalResult:
+def solve(scenario: Scenario | str, objective: str = "tf", phi: float = 0.5,
+          length_scale_ft: float = 30.0, throttle: str = "auto", node_subdivisions: int = 2,
+          departure_nodes: int = 20, throttle_nodes: int = 16, switch_levels=None,
+          step_ft: float = 200.0, output_step_ft: float = 25.0, maxiter: int = 200,
+          ftol: float = 1e-10, verify: bool = True, chattering: bool | None = None,
+          terminal: str = "env", cost_model: CostModel | None = None,
+          shape_tolerance_ft: float = SHAPE_TOLERANCE_FT, tolerances: Tolerances | None = None,
+          initial=None) -> OptimalResult:
     """The optimal trajectory of a scenario by inverse dynamics and SQP (SPEC section 7).
 
     Parameters
@@ -634,39 +669,15 @@ def solve(
     objective : {"tf", "min-time", "ptf"}
         ``tf``: J of Eq. (16) with 0 < phi < 1; ``min-time``: phi = 1 with y >= F (17);
         ``ptf``: phi = 0.
-    phi : float
-        Time weight of Eq. (16), used by ``tf`` only. Default 0.5 (the paper's, and the
-        environment's default).
-    length_scale_ft : float
-        Deviation length scale ell [ft] of Eq. (16). Default 30 ft, the environment's default;
-        1 ft reproduces the paper (SPEC section 5). Compare a policy only with a solution of its
-        own phi and ell.
+    phi, length_scale_ft : float
+        Time weight (``tf`` only; default 0.5, the paper's and the environment's) and deviation
+        length scale ell [ft] of Eq. (16) (default 30 ft, the environment's; 1 ft reproduces the
+        paper, SPEC section 5). Compare a policy only with a solution of its own phi and ell.
     throttle : {"auto", "piecewise-linear", "bang-bang"}
-        Throttle parametrization (module docstring).
-    node_subdivisions : int
-        Altitude spline intervals per interval of the terrain's shape knots (nodes at those
-        knots and evenly between them). Default 2.
-    shape_tolerance_ft : float
-        The shape knots (:func:`optimal.spline.shape_knots`): the fewest terrain knots whose
-        clamped spline reproduces the ground within this many feet [ft]. The node grid then
-        follows the terrain's shape, not its CSV's resolution (the paper and generated terrains
-        keep every knot). Default 1 ft.
-    tolerances : Tolerances, optional
-        Acceptance tolerances of ``success``; default ``Tolerances()``.
-    departure_nodes : int
-        Altitude nodes, evenly spaced, in the departure zone [0, :func:`departure_zone_ft`]
-        when the start is off F (y0 != F(0)): there the optimum closes the gap with alpha at
-        its bounds, far faster than the subdivision nodes resolve; the integration step there is
-        a quarter of their spacing. The terrain knots stay nodes. 0 turns the zone off. Default 20.
-    throttle_nodes : int
-        Nodes of the piecewise-linear throttle, evenly spaced in x. Default 16.
-    switch_levels : sequence of 0/1, optional
-        Bang-bang structure (levels of the pieces) when ``throttle="bang-bang"``; default
-        ``[1, 0]``: one full-to-zero switch.
-    step_ft : float
-        RK4 step along x of the NLP [ft]. Default 200 ft (J converged to ~1e-8 relative).
-    output_step_ft : float
-        Step of the fine output grid [ft]; the reported J and arrays are integrated on it.
+        Throttle parametrization (module docstring); ``switch_levels`` (0/1 values, default
+        ``[1, 0]``) the bang-bang structure, ``throttle_nodes`` the piecewise-linear nodes.
+    node_subdivisions, shape_tolerance_ft, departure_nodes, step_ft, output_step_ft
+        The discretization (module docstring, *Discretization*).
     maxiter, ftol : SLSQP options.
     verify : bool
         Re-simulate through tfenv's integrator (recommended; ``success`` requires it).
@@ -676,27 +687,28 @@ def solve(
         optimum is no lower bound). Default: on for min-time and for ``terminal="env"`` (the
         yardstick J*), off for ``terminal="exact"`` (the paper's table).
     terminal : {"env", "exact"}
-        ``env`` (default): the optimum over the environment's terminal set, min J + P_f with
-        P_f of :func:`tfenv.cost.terminal_penalty` (zero inside the tolerance box, C1 outside)
-        and the terminal speed, flight-path angle and altitude free; its ``priced_cost`` is the
-        yardstick J* that every policy's J + P_f is divided by, so no arrival can beat it.
-        ``exact``: the paper's terminal conditions (14), (45) as equalities (``tfbench paper``).
+        ``env`` (default): min J + P_f over the environment's terminal set (P_f of
+        :func:`tfenv.cost.terminal_penalty`, zero inside the tolerance box, C1 outside; the
+        terminal speed, flight-path angle and altitude free): its ``priced_cost`` is the
+        yardstick J* of every policy's J + P_f. ``exact``: the paper's terminal conditions (14),
+        (45) as equalities (``tfbench paper``).
     cost_model : tfenv.cost.CostModel, optional
-        The environment's cost model whose terminal tolerances and weight price the arrival
-        (``terminal="env"``); default ``CostModel()`` (TerrainFollow-v0's). Its phi and ell are
-        replaced by the objective's.
+        The cost model whose terminal tolerances and weight price the arrival (``env``);
+        default ``CostModel()`` (TerrainFollow-v0's); its phi and ell become the objective's.
+    tolerances : Tolerances, optional
+        The judge's acceptance tolerances of ``success``; default ``Tolerances()``.
     initial : OptimalResult or dict, optional
-        An initial guess in place of the default one (z = F joined from y0 by a taper, one
-        full-to-zero switch that meets vf): anything with ``x_ft``, ``altitude_ft`` and
-        ``throttle`` arrays (an ``OptimalResult``'s ``arrays``, a collocation's dict). The
-        altitude spline starts at the least-squares fit of its deviation from F, the throttle
-        at its values (piecewise-linear stage) or its switching structure (``bang-bang``).
-        Used by the multi-start of :func:`optimal.optima.solve_optimum` and by the cross-check
-        (``benchmarks/crosscheck.py``).
+        An initial guess with ``x_ft``, ``altitude_ft`` and ``throttle`` arrays (an
+        ``OptimalResult``, a collocation's dict) in place of the default (z = F joined from y0
+        by a taper, one full-to-zero switch that meets vf): the spline starts at the
+        least-squares fit of its deviation from F, the throttle at its values or its switching
+        structure. Used by the multi-start (:func:`optimal.optima.solve_optimum`) and
+        ``benchmarks/crosscheck.py``.
 
     Returns
     -------
     OptimalResult
+        Judged: ``status`` and ``stop_reason`` say how it ended, ``message`` says it in words.
 
     Raises
     ------
@@ -738,13 +750,9 @@ def _fit_deviation(problem: _Problem, guess: dict) -> np.ndarray:
     return np.clip(free, lo, hi)
 
 
-def _solve(scenario, objective, phi, length_scale_ft, throttle, node_subdivisions,
-           departure_nodes, throttle_nodes, switch_levels, step_ft, output_step_ft, maxiter, ftol,
-           verify, chattering, terminal, cost_model, shape_tolerance_ft, tolerances, initial):
-    started = time.perf_counter()
-    sc = _resolve_scenario(scenario)
-    phi_eff, ell = _objective_weights(objective, phi, length_scale_ft)
-    guess = None if initial is None else _initial_arrays(initial)
+def _check_options(throttle, departure_nodes, throttle_nodes, step_ft, output_step_ft, terminal,
+                   cost_model, tolerances) -> None:
+    """Reject bad discretization, terminal, cost-model and tolerance arguments of :func:`solve`."""
     if throttle not in THROTTLE_MODES:
         raise ValueError(f"unknown throttle mode {throttle!r}; choose one of {', '.join(THROTTLE_MODES)}")
     if int(departure_nodes) != departure_nodes or departure_nodes < 0:
@@ -757,16 +765,36 @@ def _solve(scenario, objective, phi, length_scale_ft, throttle, node_subdivision
         raise ValueError(f"unknown terminal mode {terminal!r}; choose one of {', '.join(TERMINAL_MODES)}")
     if cost_model is not None and not isinstance(cost_model, CostModel):
         raise ValueError(f"cost_model must be a tfenv.cost.CostModel, got {type(cost_model).__name__}")
-    pricing = dataclasses.replace(cost_model or CostModel(), phi=phi_eff, length_scale_ft=ell)
     if tolerances is not None and not isinstance(tolerances, Tolerances):
         raise ValueError(f"tolerances must be an optimal.Tolerances, got {type(tolerances).__name__}")
-    tol = tolerances or Tolerances()
+
+
+class _Statement(NamedTuple):
+    """The problem :func:`solve` was asked, validated: the problem first, then the result."""
+
+    scenario: Scenario
+    common: dict  # the _Problem arguments that every stage shares
+    settings: dict  # the arguments of _run: SLSQP's options and the judge's
+    guess: dict | None  # the initial guess's arrays (``initial``), or None
+
+
+def _state_problem(scenario, objective, phi, length_scale_ft, throttle, node_subdivisions,
+                   departure_nodes, throttle_nodes, step_ft, output_step_ft, maxiter, ftol,
+                   verify, chattering, terminal, cost_model, shape_tolerance_ft, tolerances,
+                   initial) -> _Statement:
+    """Check :func:`solve`'s arguments and state the NLP: nodes, grids, scales, pricing."""
+    sc = _resolve_scenario(scenario)
+    phi_eff, ell = _objective_weights(objective, phi, length_scale_ft)
+    guess = None if initial is None else _initial_arrays(initial)
+    _check_options(throttle, departure_nodes, throttle_nodes, step_ft, output_step_ft, terminal,
+                   cost_model, tolerances)
+    pricing = dataclasses.replace(cost_model or CostModel(), phi=phi_eff, length_scale_ft=ell)
     zone = departure_zone_ft(sc) if departure_nodes else 0.0
     knots = shape_knots(sc.terrain, shape_tolerance_ft)
     nodes = node_grid(knots, node_subdivisions, zone, int(departure_nodes))
     fine_step = zone / max(int(departure_nodes), 1) / _DEPARTURE_STEP_PER_NODE if zone else None
     min_time = objective == "min-time"
-    dev_scale = 100.0 if min_time else min(ell, 100.0)
+    dev_scale = _DEVIATION_UNIT_FT if min_time else min(ell, _DEVIATION_UNIT_FT)
     if chattering is None:
         chattering = min_time or terminal == "env"
     common = dict(scenario=sc, phi=phi_eff, ell=ell, min_time=min_time, nodes=nodes,
@@ -774,61 +802,96 @@ def _solve(scenario, objective, phi, length_scale_ft, throttle, node_subdivision
                   scaled=min_time or zone > 0.0, fine_until_ft=zone, fine_step_ft=fine_step,
                   terminal_cost=pricing.arrays() if terminal == "env" else None)
     settings = dict(objective=objective, output_step_ft=float(output_step_ft), maxiter=maxiter,
-                    ftol=ftol, verify=verify, pricing=pricing, tol=tol)
+                    ftol=ftol, verify=verify, pricing=pricing, tol=tolerances or Tolerances())
+    return _Statement(sc, common, settings, guess)
 
-    # initial path and a full-to-zero throttle that meets vf on it
-    probe = _Problem(mode="bang-bang", levels=[1.0, 0.0], **common)
+
+def _initial_path(probe: _Problem, statement: _Statement, terminal: str):
+    """The initial path's free deviation [ft] and the full-to-zero switch [ft] that meets vf on
+    it. Shortens SQP's budget in ``statement.settings`` when vf looks out of reach."""
+    guess = statement.guess
     taper = min(_TAPER_MAX_FT, _TAPER_SHARE * probe.xf)
-    if terminal == "env" and zone > 0.0:
-        taper = zone  # join F within the departure zone, as the optimum does
+    if terminal == "env" and probe.fine_until_ft > 0.0:
+        taper = probe.fine_until_ft  # join F within the departure zone, as the optimum does
     dev0 = _initial_deviation(probe.spline, taper) if guess is None else _fit_deviation(probe, guess)
     s0 = _switch_for_final_speed(probe, dev0)
     full = probe.fly(probe.pack(dev0, [probe.xf]))[2]
-    if full < probe.vf - 0.05 * probe.vf:
+    if full < probe.vf - _UNREACHABLE_SHARE * probe.vf:
         # even full throttle all the way falls well short of vf on the initial path: give SQP a
         # short budget to find a path that does, then let the checks report the cause
-        settings["maxiter"] = min(maxiter, _UNREACHABLE_MAXITER)
+        statement.settings["maxiter"] = min(statement.settings["maxiter"], _UNREACHABLE_MAXITER)
+    return dev0, s0
 
+
+def _piecewise_linear_stage(statement: _Statement, probe: _Problem, dev0, s0, throttle,
+                            throttle_nodes, started):
+    """The piecewise-linear throttle stage: (its result, its free deviation [ft], the switch
+    points [ft] and levels read off it for the bang-bang stage of ``auto``)."""
+    ftol = statement.settings["ftol"]
+    tnodes = np.linspace(0.0, probe.xf, int(throttle_nodes))
+    pl = _Problem(mode="piecewise-linear", throttle_nodes_ft=tnodes, **statement.common)
+    spacing = tnodes[1] - tnodes[0]
+    eta0 = np.clip((s0 - tnodes) / spacing + 0.5, 0.0, 1.0)
+    if statement.guess is not None:
+        eta0 = np.clip(np.interp(tnodes, statement.guess["x_ft"], statement.guess["throttle"]),
+                       0.0, 1.0)
+    pl_settings = dict(statement.settings)
+    if throttle == "auto":
+        pl_settings["ftol"] = max(ftol, _STRUCTURE_FTOL)
+        pl_settings["stall_rtol"] = _STRUCTURE_STALL_RTOL
+    pl_result, pl_p = _run(pl, pl.pack(dev0, eta0), started, **pl_settings)
+    pl_result.nfev += probe.n_kernel
+    points, levels = detect_switching(pl_result.x_ft, pl_result.throttle,
+                                      min_length_ft=_MIN_PIECE_SHARE * probe.xf)
+    if len(levels) == 1:  # no switch at all: keep one, at the end, so the NLP has a parameter
+        levels = levels + [1.0 - levels[0]]
+        points = [probe.xf]
+    return pl_result, pl.free_dev(pl_p), points, levels
+
+
+def _bang_bang_start(statement: _Statement, probe: _Problem, s0, switch_levels):
+    """The switch points [ft] and levels of a bang-bang-only solve: ``switch_levels`` (default
+    one full-to-zero switch, at s0) or the initial guess's structure."""
+    guess = statement.guess
+    levels = [1.0, 0.0] if switch_levels is None else [float(v) for v in switch_levels]
+    if any(v not in (0.0, 1.0) for v in levels) or len(levels) < 2:
+        raise ValueError(f"switch_levels must be two or more 0/1 values, got {switch_levels!r}")
+    guessed = None
+    if guess is not None and switch_levels is None:
+        guessed = detect_switching(guess["x_ft"], guess["throttle"],
+                                   min_length_ft=_MIN_PIECE_SHARE * probe.xf)
+        if len(guessed[1]) < 2:
+            guessed = None
+    if guessed is not None:
+        return guessed
+    if levels == [1.0, 0.0]:
+        return [s0], levels
+    return list(np.linspace(0.0, probe.xf, len(levels) + 1)[1:-1]), levels
+
+
+def _solve(scenario, objective, phi, length_scale_ft, throttle, node_subdivisions,
+           departure_nodes, throttle_nodes, switch_levels, step_ft, output_step_ft, maxiter, ftol,
+           verify, chattering, terminal, cost_model, shape_tolerance_ft, tolerances, initial):
+    """:func:`solve` in the caller's BLAS threads: the statement, the stages, the result."""
+    started = time.perf_counter()
+    statement = _state_problem(scenario, objective, phi, length_scale_ft, throttle,
+                               node_subdivisions, departure_nodes, throttle_nodes, step_ft,
+                               output_step_ft, maxiter, ftol, verify, chattering, terminal,
+                               cost_model, shape_tolerance_ft, tolerances, initial)
+    # the initial path and a full-to-zero throttle that meets vf on it
+    probe = _Problem(mode="bang-bang", levels=[1.0, 0.0], **statement.common)
+    dev0, s0 = _initial_path(probe, statement, terminal)
+    pl_result = None
     if throttle in ("auto", "piecewise-linear"):
-        tnodes = np.linspace(0.0, probe.xf, int(throttle_nodes))
-        pl = _Problem(mode="piecewise-linear", throttle_nodes_ft=tnodes, **common)
-        spacing = tnodes[1] - tnodes[0]
-        eta0 = np.clip((s0 - tnodes) / spacing + 0.5, 0.0, 1.0)
-        if guess is not None:
-            eta0 = np.clip(np.interp(tnodes, guess["x_ft"], guess["throttle"]), 0.0, 1.0)
-        pl_settings = dict(settings)
-        if throttle == "auto":
-            pl_settings["ftol"] = max(ftol, _STRUCTURE_FTOL)
-            pl_settings["stall_rtol"] = _STRUCTURE_STALL_RTOL
-        pl_result, pl_p = _run(pl, pl.pack(dev0, eta0), started, **pl_settings)
-        pl_result.nfev += probe.n_kernel
+        pl_result, dev_start, points, levels = _piecewise_linear_stage(
+            statement, probe, dev0, s0, throttle, throttle_nodes, started)
         if throttle == "piecewise-linear":
             return pl_result
-        points, levels = detect_switching(pl_result.x_ft, pl_result.throttle,
-                                          min_length_ft=0.01 * probe.xf)
-        dev_start = pl.free_dev(pl_p)
-        if len(levels) == 1:  # no switch at all: keep one, at the end, so the NLP has a parameter
-            levels = levels + [1.0 - levels[0]]
-            points = [probe.xf]
     else:
-        pl_result = None
-        levels = [1.0, 0.0] if switch_levels is None else [float(v) for v in switch_levels]
-        if any(v not in (0.0, 1.0) for v in levels) or len(levels) < 2:
-            raise ValueError(f"switch_levels must be two or more 0/1 values, got {switch_levels!r}")
         dev_start = dev0
-        guessed = None
-        if guess is not None and switch_levels is None:
-            guessed = detect_switching(guess["x_ft"], guess["throttle"], min_length_ft=0.01 * probe.xf)
-            if len(guessed[1]) < 2:
-                guessed = None
-        if guessed is not None:
-            points, levels = guessed
-        elif levels == [1.0, 0.0]:
-            points = [s0]
-        else:
-            points = list(np.linspace(0.0, probe.xf, len(levels) + 1)[1:-1])
-    bb = _Problem(mode="bang-bang", levels=levels, **common)
-    bb_result, _ = _run(bb, bb.pack(dev_start, points), started, **settings)
+        points, levels = _bang_bang_start(statement, probe, s0, switch_levels)
+    bb = _Problem(mode="bang-bang", levels=levels, **statement.common)
+    bb_result, _ = _run(bb, bb.pack(dev_start, points), started, **statement.settings)
     if pl_result is not None:
         bb_result.piecewise_linear = pl_result
         bb_result.nit += pl_result.nit
@@ -849,11 +912,12 @@ def _run(problem: _Problem, p0, started, objective, output_step_ft, maxiter, fto
     return result, p
 
 
-def _build_result(problem: _Problem, p, res, objective, output_step_ft, started, verify, pricing,
-                  tol):
+# ---------------------------------------------------------------------- the result
+def _trajectory(problem: _Problem, p, output_step_ft):
+    """The path of parameters p flown on the fine output grid: (J, t_f, v(Xf), the record,
+    the public arrays of :data:`optimal.result.ARRAY_FIELDS`)."""
     sc = problem.scenario
     terrain = sc.terrain
-    ac = problem.ac
     fine_out = None
     if problem.fine_step_ft is not None:
         fine_out = (problem.fine_step_ft * _DEPARTURE_STEP_PER_NODE / _DEPARTURE_OUTPUT_PER_NODE)
@@ -862,19 +926,17 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
     alpha = rec[:, R_ALPHA]
     v = rec[:, R_V]
     z = rec[:, R_Z]
-    lift = np.array([aero_forces(ac, z[i], v[i], alpha[i])[0] for i in range(xg.size)])
-    a0 = sc.aircraft.speed_of_sound_fps
-    reference = terrain.reference(xg)
+    lift = np.array([aero_forces(problem.ac, z[i], v[i], alpha[i])[0] for i in range(xg.size)])
     arrays = {
         "x_ft": xg,
         "t_s": rec[:, R_T].copy(),
         "altitude_ft": z.copy(),
         "speed_fps": v.copy(),
-        "mach": v / a0,
+        "mach": v / sc.aircraft.speed_of_sound_fps,
         "flight_path_deg": rec[:, R_GAMMA] * _DEG,
         "alpha_deg": alpha * _DEG,
         "throttle": rec[:, R_ETA].copy(),
-        "reference_altitude_ft": reference,
+        "reference_altitude_ft": terrain.reference(xg),
         "ground_ft": terrain.ground(xg),
         "deviation_ft": rec[:, R_D].copy(),
         "load_factor_g": lift / sc.aircraft.weight_lb,
@@ -884,6 +946,12 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
         "brake": rec[:, R_BRAKE].copy(),
         "chatter_high_fraction": rec[:, R_CHATTER_HIGH].copy(),
     }
+    return cost, tf, vf, rec, arrays
+
+
+def _parameters(problem: _Problem, p, arrays):
+    """(the exact parameters of :data:`optimal.result.PARAMETER_FIELDS`, switch points [ft],
+    levels): the bang-bang schedule's own, or where a piecewise-linear eta crosses 1/2."""
     tx, tv = problem.schedule(p)
     node_dev = problem.spline.node_values(problem.free_dev(p))
     end_slope = problem.spline.end_data(problem.free_dev(p))[1]
@@ -894,25 +962,26 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
         switches = [float(s) for s in tx[1:-1:2]]
         levels = [float(level) for level in problem.levels]
     else:
-        switches, levels = detect_switching(xg, arrays["throttle"])
-    # constraint checks on the fine grid
-    excess = np.maximum(rec[:, R_ALPHA_LO] - alpha, alpha - rec[:, R_ALPHA_HI]) * _DEG
-    worst = int(np.argmax(excess))
-    speed_error = vf - problem.vf
-    deviation = arrays["deviation_ft"]
+        switches, levels = detect_switching(arrays["x_ft"], arrays["throttle"])
+    return parameters, switches, levels
+
+
+def _theorem_checks(problem: _Problem, arrays, rec, switches, levels) -> dict:
+    """SPEC section 5's statements about the optimum, checked on the fine grid."""
+    aircraft = problem.scenario.aircraft
+    xg = arrays["x_ft"]
+    alpha = rec[:, R_ALPHA]
     margin = np.minimum(alpha - rec[:, R_ALPHA_LO], rec[:, R_ALPHA_HI] - alpha) * _DEG
-    interior = _interior_intervals(xg, arrays["throttle"])
-    if problem.mode == "bang-bang":
-        interior = []
-    bounds_margin = np.minimum(alpha * _DEG - sc.aircraft.alpha_min_deg,
-                               sc.aircraft.alpha_max_deg - alpha * _DEG)
-    g_limited = margin < bounds_margin - 1e-9
-    theorem = {
+    interior = [] if problem.mode == "bang-bang" else _interior_intervals(xg, arrays["throttle"])
+    bounds_margin = np.minimum(alpha * _DEG - aircraft.alpha_min_deg,
+                               aircraft.alpha_max_deg - alpha * _DEG)
+    g_limited = margin < bounds_margin - _LIMIT_MATCH_DEG
+    return {
         # SPEC section 5: alpha strictly inside its bounds (Eq. (44)) everywhere
-        "alpha_interior": bool(np.all(bounds_margin > 0.05)),
+        "alpha_interior": bool(np.all(bounds_margin > _INTERIOR_MARGIN_DEG)),
         "alpha_bounds_margin_deg": float(bounds_margin.min()),
         # the g-limit narrows the admissible alpha (ours, SPEC section 2); active where margin ~ 0
-        "load_factor_limit_active": bool(np.any(g_limited & (margin < 0.05))),
+        "load_factor_limit_active": bool(np.any(g_limited & (margin < _INTERIOR_MARGIN_DEG))),
         "alpha_margin_deg": float(margin.min()),
         "alpha_margin_at_ft": float(xg[int(np.argmin(margin))]),
         "alpha_range_deg": [float(arrays["alpha_deg"].min()), float(arrays["alpha_deg"].max())],
@@ -922,100 +991,125 @@ def _build_result(problem: _Problem, p, res, objective, output_step_ft, started,
         "switch_sequence": levels,
         "interior_throttle_intervals_ft": interior,
     }
-    status = 0
-    message = "optimal: SLSQP converged, constraints hold"
-    if getattr(res, "stalled", False):
-        message = "optimal: SLSQP stopped on stagnation (objective settled), constraints hold"
+
+
+def _terminal_errors(problem: _Problem, arrays, vf) -> dict:
+    """The arrival's misses of the terminal conditions (14), (45) [-, deg, ft]."""
+    sc = problem.scenario
+    return {
+        "terminal_mach_error": float((vf - problem.vf) / sc.aircraft.speed_of_sound_fps),
+        "terminal_flight_path_error_deg": float(arrays["flight_path_deg"][-1]
+                                                - sc.final_flight_path_deg),
+        "terminal_altitude_error_ft": float(arrays["altitude_ft"][-1] - sc.final_altitude_ft),
+    }
+
+
+def _alpha_excess_problem(problem: _Problem, arrays, excess) -> str:
+    """Where and why the path needs an alpha beyond the admissible interval (the worst point)."""
+    aircraft = problem.scenario.aircraft
+    worst = int(np.argmax(excess))
+    a_bad = arrays["alpha_deg"][worst]
+    if a_bad > arrays["alpha_max_deg"][worst]:
+        limit = arrays["alpha_max_deg"][worst]
+        which = ("alpha bound" if abs(limit - aircraft.alpha_max_deg) < _LIMIT_MATCH_DEG
+                 else "load-factor limit n_max")
+    else:
+        limit = arrays["alpha_min_deg"][worst]
+        which = ("alpha bound" if abs(limit - aircraft.alpha_min_deg) < _LIMIT_MATCH_DEG
+                 else "load-factor limit n_min")
+    return (f"the path cannot be flown at x = {arrays['x_ft'][worst]:,.0f} ft: it needs alpha = "
+            f"{a_bad:.1f} deg beyond the admissible {limit:.1f} deg ({which}); the terrain is too "
+            "steep or too sharply curved for the aircraft's alpha bounds and load-factor limits")
+
+
+def _feasibility_problems(problem: _Problem, arrays, excess, vf, terminal_errors, pricing,
+                          tol: Tolerances) -> list:
+    """The constraints the final path violates beyond ``tol``, each said with its place."""
+    xg = arrays["x_ft"]
+    a0 = problem.a0
     problems = []
-    if excess[worst] > tol.alpha_deg:
-        x_bad = xg[worst]
-        lo_b, hi_b = sc.aircraft.alpha_min_deg, sc.aircraft.alpha_max_deg
-        a_bad = alpha[worst] * _DEG
-        if a_bad > arrays["alpha_max_deg"][worst]:
-            limit = arrays["alpha_max_deg"][worst]
-            which = "alpha bound" if abs(limit - hi_b) < 1e-9 else "load-factor limit n_max"
-        else:
-            limit = arrays["alpha_min_deg"][worst]
-            which = "alpha bound" if abs(limit - lo_b) < 1e-9 else "load-factor limit n_min"
-        problems.append(
-            f"the path cannot be flown at x = {x_bad:,.0f} ft: it needs alpha = {a_bad:.1f} deg "
-            f"beyond the admissible {limit:.1f} deg ({which}); the terrain is too steep or too "
-            "sharply curved for the aircraft's alpha bounds and load-factor limits")
-    slow = np.nonzero(v < problem.vmin)[0]
+    if excess.max() > tol.alpha_deg:
+        problems.append(_alpha_excess_problem(problem, arrays, excess))
+    slow = np.nonzero(arrays["speed_fps"] < problem.vmin)[0]
     if slow.size:
         problems.append(f"the speed falls below Mach {_STALL_MACH} at x = {xg[slow[0]]:,.0f} ft")
+    deviation = arrays["deviation_ft"]
     if problem.min_time and deviation.min() < -tol.min_deviation_ft:
         i = int(np.argmin(deviation))
         problems.append(f"min-time path is {-deviation[i]:.1f} ft below F at x = {xg[i]:,.0f} ft")
-    terminal_errors = {
-        "terminal_mach_error": float(speed_error / a0),
-        "terminal_flight_path_error_deg": float(arrays["flight_path_deg"][-1]
-                                                - sc.final_flight_path_deg),
-        "terminal_altitude_error_ft": float(z[-1] - sc.final_altitude_ft),
-    }
-    penalty = float(terminal_penalty(pricing.arrays(), terminal_errors["terminal_mach_error"],
-                                     math.radians(terminal_errors["terminal_flight_path_error_deg"]),
-                                     terminal_errors["terminal_altitude_error_ft"]))
     if problem.free_end:
         problems += _terminal_set_problems(problem, pricing, terminal_errors, vf,
                                            tol.terminal_box_factor)
-    elif abs(speed_error) > tol.final_speed_fps:
+    elif abs(vf - problem.vf) > tol.final_speed_fps:
         problems.append(
             f"terminal speed vf = {problem.vf:.1f} ft/s (Mach {problem.vf / a0:.3f}) unreachable: "
             f"the best trajectory found arrives at x = {problem.xf:,.0f} ft with "
             f"v = {vf:.1f} ft/s (Mach {vf / a0:.3f})")
+    return problems
+
+
+def _stop_reason(res) -> str:
+    """Why SLSQP stopped (:data:`optimal.result.STOP_REASONS`)."""
+    if getattr(res, "stalled", False):
+        return STOP_STALLED
+    return STOP_CONVERGED if res.success else STOP_NOT_CONVERGED
+
+
+def _verdict(stop_reason: str, slsqp_message: str, problems: list, verification: dict):
+    """The judge: (status, message) from the stop, the violated constraints and the
+    re-simulation (:data:`optimal.result.STATUS_OPTIMAL` ...)."""
     if problems:
-        status = 2
-        message = "infeasible: " + "; ".join(problems)
-    elif not res.success:
-        status = 1
-        message = f"SLSQP did not converge: {res.message}"
+        return STATUS_INFEASIBLE, "infeasible: " + "; ".join(problems)
+    if stop_reason == STOP_NOT_CONVERGED:
+        return STATUS_NOT_CONVERGED, f"SLSQP did not converge: {slsqp_message}"
+    if verification and not verification["agrees"]:
+        return STATUS_DISAGREES, ("re-simulation disagrees with the path: "
+                                  + verification["disagreement"])
+    if stop_reason == STOP_STALLED:
+        return STATUS_OPTIMAL, ("optimal: SLSQP stopped on stagnation (objective settled), "
+                                "constraints hold")
+    return STATUS_OPTIMAL, "optimal: SLSQP converged, constraints hold"
+
+
+def _build_result(problem: _Problem, p, res, objective, output_step_ft, started, verify, pricing,
+                  tol):
+    """The judged result of SLSQP's answer p: arrays, theorem checks, feasibility, verdict."""
+    cost, tf, vf, rec, arrays = _trajectory(problem, p, output_step_ft)
+    parameters, switches, levels = _parameters(problem, p, arrays)
+    theorem = _theorem_checks(problem, arrays, rec, switches, levels)
+    alpha = rec[:, R_ALPHA]
+    excess = np.maximum(rec[:, R_ALPHA_LO] - alpha, alpha - rec[:, R_ALPHA_HI]) * _DEG
+    terminal_errors = _terminal_errors(problem, arrays, vf)
+    penalty = float(terminal_penalty(pricing.arrays(), terminal_errors["terminal_mach_error"],
+                                     math.radians(terminal_errors["terminal_flight_path_error_deg"]),
+                                     terminal_errors["terminal_altitude_error_ft"]))
+    problems = _feasibility_problems(problem, arrays, excess, vf, terminal_errors, pricing, tol)
     verification = {}
     if verify:
-        from optimal.verify import resimulate
-
-        measured = resimulate(sc, problem.phi, problem.ell, arrays, switches, levels,
+        measured = resimulate(problem.scenario, problem.phi, problem.ell, arrays, switches, levels,
                               problem.mode, cost,
                               terminal_state=_path_end(arrays) if problem.free_end else None)
         verification = judge_resimulation(measured, tol)
-        if status == 0 and not verification["agrees"]:
-            status = 3
-            message = "re-simulation disagrees with the path: " + verification["disagreement"]
+    stop_reason = _stop_reason(res)
+    status, message = _verdict(stop_reason, res.message, problems, verification)
+    deviation = arrays["deviation_ft"]
     return OptimalResult(
-        success=status == 0,
-        status=status,
-        message=message,
-        nit=int(res.nit),
-        nfev=int(problem.n_kernel),
-        njev=int(getattr(res, "njev", 0) or 0),
-        scenario=sc.name,
-        objective=objective,
-        throttle_mode=problem.mode,
-        phi=problem.phi,
-        length_scale_ft=problem.ell,
-        cost=float(cost),
-        terminal="env" if problem.free_end else "exact",
-        terminal_penalty=penalty,
-        priced_cost=float(cost + penalty),
-        **terminal_errors,
-        time_of_flight_s=float(tf),
-        deviation_cost=float(cost - problem.phi * tf),
-        switch_points_ft=switches,
-        switch_levels=levels,
-        solve_time_s=time.perf_counter() - started,
-        final_speed_fps=float(vf),
-        final_speed_error_fps=float(speed_error),
-        max_alpha_violation_deg=float(max(excess[worst], 0.0)),
+        success=status == STATUS_OPTIMAL, status=status, message=message, stop_reason=stop_reason,
+        nit=int(res.nit), nfev=int(problem.n_kernel), njev=int(getattr(res, "njev", 0) or 0),
+        scenario=problem.scenario.name, objective=objective, throttle_mode=problem.mode,
+        phi=problem.phi, length_scale_ft=problem.ell, cost=float(cost),
+        terminal="env" if problem.free_end else "exact", terminal_penalty=penalty,
+        priced_cost=float(cost + penalty), **terminal_errors, time_of_flight_s=float(tf),
+        deviation_cost=float(cost - problem.phi * tf), switch_points_ft=switches,
+        switch_levels=levels, solve_time_s=time.perf_counter() - started,
+        final_speed_fps=float(vf), final_speed_error_fps=float(vf - problem.vf),
+        max_alpha_violation_deg=float(max(excess.max(), 0.0)),
         min_deviation_ft=float(deviation.min()),
         max_abs_deviation_ft=float(np.abs(deviation).max()),
         n_altitude_nodes=int(problem.spline.nodes_ft.size),
-        n_throttle_parameters=int(problem.n_thr),
-        n_parameters=int(problem.n),
-        integration_step_ft=float(problem.step_ft),
-        verification=verification,
-        theorem=theorem,
-        arrays=arrays,
-        parameters=parameters,
+        n_throttle_parameters=int(problem.n_thr), n_parameters=int(problem.n),
+        integration_step_ft=float(problem.step_ft), verification=verification, theorem=theorem,
+        arrays=arrays, parameters=parameters,
     )
 
 

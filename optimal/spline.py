@@ -171,6 +171,13 @@ class DeviationSpline:
         self.end_slope = float(end_slope)
 
     def _coefficients(self, values, s0, s1):
+        # Not tfenv.terrain.clamped_spline_coeffs, though it is the same clamped cubic spline:
+        # that builder solves the tridiagonal system for the second derivatives M_i, scipy's
+        # CubicSpline for the first derivatives, so their coefficients differ in the last bits
+        # (on the paper and test terrains 0 of 160 basis splines agree bit for bit, up to 1e-15
+        # relative), and either switch moves J* (this basis feeds every SLSQP iterate; the
+        # terrain's feeds the environment too). One builder waits for a change that may move
+        # the shipped optima (issue 13 item 1).
         spline = CubicSpline(self.nodes_ft, values, bc_type=((1, s0), (1, s1)))
         return np.ascontiguousarray(spline.c[::-1].T)  # ascending powers of (x - x_i)
 

@@ -276,6 +276,18 @@ def test_resimulation_rejects_a_perturbed_solution(paper1_tf):
     assert not verdict["agrees"]
     assert verdict["max_altitude_gap_ft"] > Tolerances().resim_altitude_gap_ft
     assert "altitude gap" in verdict["disagreement"]
+    # resimulate only measures: no verdict in its own answer
+    measured = resimulate(sc, r.phi, r.length_scale_ft, perturbed, r.switch_points_ft,
+                          r.switch_levels, r.throttle_mode, r.cost)
+    assert "agrees" not in measured and "tolerances" not in measured
+    # and the solver's judge turns the disagreement into the verdict, as it did not for the
+    # solution as solved
+    from optimal.solver import _verdict
+
+    status, message = _verdict(r.stop_reason, "", [], verdict)
+    assert status == optimal.result.STATUS_DISAGREES
+    assert message.startswith("re-simulation disagrees") and "altitude gap" in message
+    assert _verdict(r.stop_reason, "", [], judged(r.arrays))[0] == optimal.result.STATUS_OPTIMAL
 
 
 def test_solve_takes_its_tolerances_and_judges_the_resimulation():
@@ -290,6 +302,44 @@ def test_solve_takes_its_tolerances_and_judges_the_resimulation():
     assert r.verification["tolerances"]["altitude_gap_ft"] == 1e-6 and not r.verification["agrees"]
     with pytest.raises(ValueError, match="tolerances must be"):
         optimal.solve("paper-3", tolerances={"alpha_deg": 1.0})
+
+
+def test_stop_reason_is_a_field():
+    # issue 13 item 2: why SLSQP stopped is a field of the result, not a prefix of the message
+    from types import SimpleNamespace
+
+    from optimal.result import STOP_CONVERGED, STOP_NOT_CONVERGED, STOP_REASONS, STOP_STALLED
+    from optimal.solver import _stop_reason
+
+    assert _stop_reason(SimpleNamespace(success=True, stalled=False)) == STOP_CONVERGED
+    assert _stop_reason(SimpleNamespace(success=True, stalled=True)) == STOP_STALLED
+    assert _stop_reason(SimpleNamespace(success=False, stalled=False)) == STOP_NOT_CONVERGED
+    assert _stop_reason(SimpleNamespace(success=False)) == STOP_NOT_CONVERGED  # no stall monitor
+    # two SQP iterations do not converge: status 1 and the field say so, whatever the text
+    r = optimal.solve("paper-3", "tf", length_scale_ft=1.0, terminal="exact", maxiter=2,
+                      verify=False)
+    assert r.stop_reason == STOP_NOT_CONVERGED and r.status == 1 and not r.success
+    assert r.summary()["stop_reason"] == STOP_NOT_CONVERGED
+    assert r.piecewise_linear.stop_reason in STOP_REASONS
+
+
+def test_stop_reason_of_a_converged_solve_and_of_an_old_file(paper1_tf, tmp_path):
+    from optimal.result import STOP_CONVERGED, STOP_STALLED, STOP_UNRECORDED
+
+    assert paper1_tf.success and paper1_tf.stop_reason in (STOP_CONVERGED, STOP_STALLED)
+    assert ("stagnation" in paper1_tf.message) == (paper1_tf.stop_reason == STOP_STALLED)
+    npz, _ = paper1_tf.save(tmp_path / "p1")
+    assert optimal.load_result(npz).stop_reason == paper1_tf.stop_reason
+    # a result saved before the field existed still loads, its stop reason unrecorded
+    with np.load(npz) as data:
+        stored = {name: data[name] for name in data.files}
+    summary = json.loads(str(stored["summary_json"]))
+    del summary["stop_reason"], summary["piecewise_linear"]["stop_reason"]
+    stored["summary_json"] = np.array(json.dumps(summary))
+    np.savez(tmp_path / "old.npz", **stored)
+    old = optimal.load_result(tmp_path / "old.npz")
+    assert old.stop_reason == STOP_UNRECORDED and old.piecewise_linear.stop_reason == STOP_UNRECORDED
+    assert old.cost == paper1_tf.cost and old.success == paper1_tf.success
 
 
 # ---------------------------------------------------------------------- bad input

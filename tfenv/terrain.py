@@ -243,6 +243,9 @@ def clamped_spline_coeffs(x: np.ndarray, g: np.ndarray, slope_start: float,
 
     Solves the tridiagonal system for the second derivatives M_i (the end rows impose the slopes),
     then on segment i with s = x - x_i: G = g_i + c1 s + M_i / 2 s^2 + (M_{i+1} - M_i) / (6 h_i) s^3.
+    The optimizer's deviation spline (:class:`optimal.spline.DeviationSpline`) is built by
+    scipy's ``CubicSpline`` (a system for the slopes), which rounds differently: see there why
+    the two builders are not one.
     """
     h = np.diff(x)
     secant = np.diff(g) / h
