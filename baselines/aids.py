@@ -358,19 +358,19 @@ class ResidualPolicy:
                          for o, a in zip(obs, action)]), state
 
 
-def pretrain_bc(model, venv, env_id: str, params: dict, seed: int, episodes: int = 32,
+def pretrain_bc(model, venv, env_id: str, env_kwargs: dict, seed: int, episodes: int = 32,
                 epochs: int = 30, batch_size: int = 256, learning_rate: float = 1e-3) -> dict:
     """Fit the policy's deterministic action to the classical controller's (MSE), in place.
 
     Demonstrations: ``episodes`` episodes of the classical controller from :class:`RandomStarts`
-    in the training env's arguments. If ``venv`` is a VecNormalize its observation statistics
+    in the training env (``env_id`` with ``env_kwargs``:
+    :func:`baselines.envs.training_env_kwargs`). If ``venv`` is a VecNormalize its observation statistics
     are set from the demonstrations first, so that the cloned policy sees what it will see in
     training. Returns the final training loss and the number of samples.
     """
     from baselines.imitation import fit_actions, set_obs_stats
-    from baselines.train import training_env_kwargs
 
-    env = RandomStarts(gym.make(env_id, **training_env_kwargs(env_id, params)), seed=seed)
+    env = RandomStarts(gym.make(env_id, **env_kwargs), seed=seed)
     controller = classical_for(env)
     observations, actions = [], []
     for episode in range(episodes):

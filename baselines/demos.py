@@ -207,7 +207,7 @@ def write_demos(split: str, n: int, out, decision_interval_s=None, jobs: int = 1
     import minari
     from minari.data_collector import EpisodeBuffer
 
-    from baselines.train import VALIDATION_TERRAINS
+    from baselines.splits import VALIDATION_TERRAINS
 
     size = tfenv.TerrainGenerator().split_size(split)
     if split == "train":  # the end of the train split is held out of training (validation)

@@ -400,19 +400,11 @@ def run_label(run_dir) -> tuple[str, int]:
 
 
 def run_env_kwargs(run_dir) -> dict:
-    """The env kwargs a trained run flies with (``baselines.train.run_env_kwargs``).
+    """The env kwargs a trained run flies with (:func:`baselines.hyperparams.run_env_kwargs`),
+    less the case's own and an unset decision interval (the env's default)."""
+    from baselines import hyperparams
 
-    Until that contract exists: ``decision_interval_s`` of the run's
-    ``settings.json -> hyperparams.env_kwargs`` (absent: the env's default).
-    """
-    from baselines import train
-
-    if hasattr(train, "run_env_kwargs"):
-        kwargs = dict(train.run_env_kwargs(run_dir))
-    else:
-        meta = json.loads((Path(run_dir) / "settings.json").read_text())
-        interval = ((meta.get("hyperparams") or {}).get("env_kwargs") or {}).get("decision_interval_s")
-        kwargs = {} if interval is None else {"decision_interval_s": interval}
+    kwargs = dict(hyperparams.run_env_kwargs(run_dir))
     for key in ("scenario", "terrain", "random_terrain", "split"):  # the cases set these
         kwargs.pop(key, None)
     if kwargs.get("decision_interval_s", 0) is None:
@@ -516,7 +508,7 @@ def _classical(scenario, cache: dict):
 def _row_policies(entry: _Entry, scenarios, optima: dict, cases) -> list:
     """One policy per row (the same object where rows can share one batched predict)."""
     from baselines.fly import RandomPolicy
-    from baselines.train import load_run_policy
+    from baselines.loading import load_run_policy
 
     if isinstance(entry.source, Path):
         if entry.error:

@@ -133,13 +133,9 @@ def action_error(model, venv, obs, actions) -> float:
 
 # ---------------------------------------------------------------- DAgger
 def _learner(model, venv):
-    import copy
+    from baselines.policies import NormalizedPolicy
 
-    from baselines.train import NormalizedPolicy
-
-    rms = getattr(venv, "obs_rms", None)
-    return NormalizedPolicy(model, None if rms is None else copy.deepcopy(rms),
-                            getattr(venv, "clip_obs", 10.0), getattr(venv, "epsilon", 1e-8))
+    return NormalizedPolicy.frozen(model, venv)
 
 
 def _labelled_flight(learner, expert, env, beta: float, rng, seed: int):
@@ -505,11 +501,11 @@ def check_init_run(params: dict, aid: str) -> dict | None:
 def _load_clone(model, venv, run_dir, aid: str) -> dict:
     """Copy the policy and observation statistics of a finished imitation run into ``model``."""
     from baselines.errors import UserError
-    from baselines.train import _load_model
+    from baselines.rundir import load_run_files
 
     log = check_init_run({"init_run": run_dir}, aid)
     run_dir = Path(run_dir)
-    clone, vecnorm = _load_model("ppo", run_dir / "model.zip", run_dir / "vecnormalize.pkl")
+    clone, vecnorm = load_run_files("ppo", run_dir)
     try:
         model.policy.load_state_dict(clone.policy.state_dict())
     except RuntimeError as exc:

@@ -216,7 +216,7 @@ def _run_locked(budget_name: str, budget: Budget, out: Path, progress, jobs: int
     # 1. the optimum (cached by content hash; evaluation reads the cache) and the kernels
     t0 = time.perf_counter()
     with progress.stage("solving the optima"):
-        from baselines.train import case_optima, curve_cases
+        from baselines.curve import case_optima, curve_cases
 
         evaluate(["optimal"], (), tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache)
         case_optima(curve_cases("test", budget.eval_terrains), cache)

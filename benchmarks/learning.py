@@ -28,7 +28,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from baselines.train import HYPERPARAMS_DIR, TrainSettings, train
+from baselines.hyperparams import HYPERPARAMS_DIR
+from baselines.train import TrainSettings, train
 
 THRESHOLDS = (0.9, 0.95)
 

@@ -26,7 +26,8 @@ import gymnasium as gym
 import numpy as np
 
 from baselines.aids import RandomStarts, classical_for
-from baselines.train import DEFAULT_ENV_ID, load_hyperparams, training_env_kwargs
+from baselines.envs import training_env_kwargs
+from baselines.hyperparams import DEFAULT_ENV_ID, load_hyperparams
 
 
 def fly(env, policy, episodes: int, seed: int):

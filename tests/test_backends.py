@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import yaml
 
+from baselines import hyperparams
 from baselines import run as run_mod
 from baselines import train as train_mod
 from baselines.backends import LocalBackend, RayBackend
@@ -68,7 +69,7 @@ def tiny_budget(tmp_path, monkeypatch):
              "sac": {"n_envs": 2, "learning_starts": 32, "batch_size": 16, "buffer_size": 500}}
     files = {}
     for algo, overrides in small.items():
-        table = yaml.safe_load((train_mod.HYPERPARAMS_DIR / f"{algo}.yml").read_text())
+        table = yaml.safe_load((hyperparams.HYPERPARAMS_DIR / f"{algo}.yml").read_text())
         for key in table:
             table[key].update(overrides)
         files[algo] = tmp_path / f"{algo}.yml"

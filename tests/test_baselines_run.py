@@ -22,11 +22,11 @@ def test_run_end_to_end_and_resume(tmp_path, monkeypatch):
              "sac": {"n_envs": 2, "learning_starts": 32, "batch_size": 16, "buffer_size": 500}}
     import yaml
 
-    from baselines import train as train_mod
+    from baselines.hyperparams import HYPERPARAMS_DIR
 
     files = {}
     for algo, overrides in small.items():
-        table = yaml.safe_load((train_mod.HYPERPARAMS_DIR / f"{algo}.yml").read_text())
+        table = yaml.safe_load((HYPERPARAMS_DIR / f"{algo}.yml").read_text())
         for key in table:
             table[key].update(overrides)
         files[algo] = tmp_path / f"{algo}.yml"
@@ -79,7 +79,7 @@ def test_unknown_budget(tmp_path, capsys):
 
 def test_progress_is_one_line_per_stage_off_a_terminal(tmp_path):
     from baselines.progress import JobProgress, read_progress
-    from baselines.train import write_progress
+    from baselines.rundir import write_progress
 
     lines = []
     progress = JobProgress(log=lines.append, live=False)
@@ -101,7 +101,7 @@ def test_progress_is_one_line_per_stage_off_a_terminal(tmp_path):
 
 def test_live_progress_follows_the_runs(tmp_path):
     from baselines.progress import JobProgress
-    from baselines.train import write_progress
+    from baselines.rundir import write_progress
 
     progress = JobProgress(live=True)
     run_dir = tmp_path / "run"

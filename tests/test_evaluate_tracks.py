@@ -144,10 +144,10 @@ def _fake_run(root, name, seed=0, interval=None):
 
 
 def test_a_run_is_identified_by_its_directory(tmp_path, monkeypatch):
-    from baselines import train
+    from baselines import loading
     from baselines.classical import ClassicalController
 
-    monkeypatch.setattr(train, "load_run_policy", lambda run_dir, env=None: ClassicalController())
+    monkeypatch.setattr(loading, "load_run_policy", lambda run_dir, env=None: ClassicalController())
     a = _fake_run(tmp_path / "runs", "ppo-none-seed0")
     b = _fake_run(tmp_path / "runs", "ppo-none-seed0-again")
     c = _fake_run(tmp_path / "runs", "ppo-none-seed1", seed=1)
@@ -164,10 +164,10 @@ def test_a_run_is_identified_by_its_directory(tmp_path, monkeypatch):
 def test_run_ids_do_not_depend_on_where_the_runs_lie(tmp_path, monkeypatch):
     """The same runs in two output directories (two backends, a moved folder) get the same ids,
     so the same records and trajectory file names; two runs of one name stay apart."""
-    from baselines import train
+    from baselines import loading
     from baselines.classical import ClassicalController
 
-    monkeypatch.setattr(train, "load_run_policy", lambda run_dir, env=None: ClassicalController())
+    monkeypatch.setattr(loading, "load_run_policy", lambda run_dir, env=None: ClassicalController())
     seen = []
     for out in (tmp_path / "local", tmp_path / "elsewhere" / "ray"):
         runs = [_fake_run(out / "runs" / sub, "ppo-none-seed0") for sub in ("a", "b")]
@@ -185,10 +185,10 @@ def test_run_ids_do_not_depend_on_where_the_runs_lie(tmp_path, monkeypatch):
 
 
 def test_a_run_flies_and_shows_its_own_decision_interval(tmp_path, monkeypatch):
-    from baselines import train
+    from baselines import loading
     from baselines.classical import ClassicalController
 
-    monkeypatch.setattr(train, "load_run_policy", lambda run_dir, env=None: ClassicalController())
+    monkeypatch.setattr(loading, "load_run_policy", lambda run_dir, env=None: ClassicalController())
     plain = _fake_run(tmp_path, "ppo-none-seed0")
     slow = _fake_run(tmp_path, "ppo-none-dt0.5-seed0", interval=0.5)
     records = ev.evaluate([], [plain, slow], tracks="paper")

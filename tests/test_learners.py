@@ -15,9 +15,9 @@ pytest.importorskip("stable_baselines3")
 minari = pytest.importorskip("minari", reason="the demos extra (minari) is not installed")
 
 from baselines import demos as demos_mod  # noqa: E402
-from baselines import imitation  # noqa: E402
-from baselines import train as train_mod  # noqa: E402
+from baselines import hyperparams, imitation  # noqa: E402
 from baselines.cli import UserError, main  # noqa: E402
+from baselines.loading import load_run_policy  # noqa: E402
 
 pytestmark = [
     pytest.mark.filterwarnings("ignore::DeprecationWarning"),
@@ -39,7 +39,7 @@ def dataset_dir(tmp_path_factory) -> Path:
 
 
 def _small_file(tmp_path: Path, algo: str, extra: dict) -> Path:
-    table = yaml.safe_load((train_mod.HYPERPARAMS_DIR / f"{algo}.yml").read_text())
+    table = yaml.safe_load((hyperparams.HYPERPARAMS_DIR / f"{algo}.yml").read_text())
     for key in table:
         table[key].update(extra)
     path = tmp_path / f"{algo}-small.yml"
@@ -230,7 +230,7 @@ def test_imitation_aids_train_through_the_cli(aid, dataset_dir, tmp_path, capsys
     else:  # imitation only: the env steps are the demonstrations and the DAgger flights
         assert done["steps"] == log["demo_transitions"] + log.get("dagger", {}).get("dagger_env_steps", 0)
     assert ("dagger" in log) == aid.startswith("dagger")
-    policy = train_mod.load_run_policy(run_dir)
+    policy = load_run_policy(run_dir)
     assert policy.predict(np.zeros(21, dtype=np.float32))[0].shape == (2,)
 
 
@@ -311,7 +311,7 @@ def test_contrib_algorithms_train_through_the_cli(algo, tmp_path):
                  "--checkpoint-freq", "100"]) == 0
     run_dir = tmp_path / f"{algo}-none-seed0"
     assert (run_dir / "checkpoint" / "replay_buffer.pkl").exists()
-    policy = train_mod.load_run_policy(run_dir)
+    policy = load_run_policy(run_dir)
     assert policy.predict(np.zeros(21, dtype=np.float32))[0].shape == (2,)
 
 

@@ -22,11 +22,12 @@ from hypothesis import strategies as st
 
 pytest.importorskip("stable_baselines3")
 
-from baselines import train as train_mod  # noqa: E402
+from baselines import callbacks, hyperparams  # noqa: E402
 from baselines.cli import UserError, main  # noqa: E402
 from baselines.io import write_json, write_text  # noqa: E402
+from baselines.loading import load_run_policy  # noqa: E402
 from baselines.lock import DirectoryLock, LockedError  # noqa: E402
-from baselines.train import TrainSettings, load_run_policy, train  # noqa: E402
+from baselines.train import TrainSettings, train  # noqa: E402
 
 pytestmark = [pytest.mark.filterwarnings("ignore::DeprecationWarning"),
               pytest.mark.filterwarnings("ignore:.*GPU.*:UserWarning")]
@@ -34,7 +35,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def small_hyperparams(tmp_path: Path, algo: str = "ppo", **overrides) -> Path:
-    table = yaml.safe_load((train_mod.HYPERPARAMS_DIR / f"{algo}.yml").read_text())
+    table = yaml.safe_load((hyperparams.HYPERPARAMS_DIR / f"{algo}.yml").read_text())
     small = {"ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1},
              "sac": {"n_envs": 2, "learning_starts": 50, "batch_size": 32, "buffer_size": 2000}}
     for key in table:
@@ -206,17 +207,17 @@ def test_atomic_writes_get_the_mode_of_a_normal_write(tmp_path):
 
 # ---------------------------------------------------------------- runs (items 5, 12, 14; issue 11.6)
 def _killed_after_first_checkpoint(tmp_path, monkeypatch, name):
-    original = train_mod.write_checkpoint
+    original = callbacks.write_checkpoint
 
     def write_then_die(directory, model, state):
         original(directory, model, state)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(train_mod, "write_checkpoint", write_then_die)
+    monkeypatch.setattr(callbacks, "write_checkpoint", write_then_die)
     settings = _settings(tmp_path, name, timesteps=512)
     with pytest.raises(KeyboardInterrupt):
         train(settings)
-    monkeypatch.setattr(train_mod, "write_checkpoint", original)
+    monkeypatch.setattr(callbacks, "write_checkpoint", original)
     return TrainSettings(**{**settings.__dict__, "resume": True})
 
 
@@ -253,7 +254,7 @@ def test_a_failed_start_does_not_block_a_corrected_rerun(tmp_path, capsys):
 
 def test_a_run_flies_with_plain_sb3_outside_tfbench(tmp_path):
     """model.zip + VecNormalize.load of vecnormalize.pkl, the zoo's files and a model card."""
-    from baselines.train import run_env_kwargs
+    from baselines.hyperparams import run_env_kwargs
 
     def run_settings(directory):
         return json.loads((directory / "settings.json").read_text())["settings"]
@@ -291,19 +292,20 @@ def test_a_run_flies_with_plain_sb3_outside_tfbench(tmp_path):
             break
 
 
-def test_load_run_policy_reads_no_pickle_when_the_json_exists(tmp_path, monkeypatch):
-    import pickle
+def test_load_run_policy_reads_the_statistics_by_vecnormalize_load(tmp_path, monkeypatch):
+    from stable_baselines3.common.vec_env import VecNormalize
 
-    run_dir = train(_settings(tmp_path, "json", timesteps=128, eval_freq=0))
-    (run_dir / "vecnormalize.pkl").write_bytes(b"a crafted pickle would run here")
-    monkeypatch.setattr(pickle, "load", lambda *a, **k: pytest.fail("unpickled vecnormalize"))
+    run_dir = train(_settings(tmp_path, "pkl", timesteps=128, eval_freq=0))
+    loads = []
+    original = VecNormalize.load
+    monkeypatch.setattr(VecNormalize, "load", staticmethod(
+        lambda path, venv: loads.append(path) or original(path, venv)))
+    (run_dir / "vecnormalize.json").unlink()  # not read: the pickle is the statistics
     policy = load_run_policy(run_dir)
-    assert policy.obs_rms is not None and policy.obs_rms.mean.shape == (21,)
-
-
-def test_older_runs_with_only_the_pickle_still_load(tmp_path):
-    run_dir = train(_settings(tmp_path, "old", timesteps=128, eval_freq=0))
-    expected = load_run_policy(run_dir).obs_rms.mean
-    (run_dir / "vecnormalize.json").unlink()
-    np.testing.assert_array_equal(load_run_policy(run_dir).obs_rms.mean, expected)
+    assert loads == [str(run_dir / "vecnormalize.pkl")]
+    assert isinstance(policy.vecnorm, VecNormalize) and not policy.vecnorm.training
+    assert policy.obs_rms.mean.shape == (21,) and policy.obs_rms.count > 0
+    (run_dir / "vecnormalize.pkl").write_bytes(b"not a pickle")
+    with pytest.raises(UserError, match="vecnormalize.pkl: corrupt"):
+        load_run_policy(run_dir)
 

@@ -13,9 +13,11 @@ import yaml
 
 pytest.importorskip("stable_baselines3")
 
-from baselines import train as train_mod  # noqa: E402
+from baselines import callbacks, envs, hyperparams, splits  # noqa: E402
 from baselines.cli import UserError, main  # noqa: E402
-from baselines.train import TrainSettings, load_hyperparams, load_run_policy, train  # noqa: E402
+from baselines.hyperparams import load_hyperparams  # noqa: E402
+from baselines.loading import load_run_policy  # noqa: E402
+from baselines.train import TrainSettings, train  # noqa: E402
 
 pytestmark = [
     pytest.mark.filterwarnings("ignore::DeprecationWarning"),
@@ -28,7 +30,7 @@ SMALL = {"ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 2},
 
 def small_hyperparams(tmp_path: Path, algo: str) -> Path:
     """The shipped file with rollouts small enough for a few hundred steps."""
-    table = yaml.safe_load((train_mod.HYPERPARAMS_DIR / f"{algo}.yml").read_text())
+    table = yaml.safe_load((hyperparams.HYPERPARAMS_DIR / f"{algo}.yml").read_text())
     for key in table:
         table[key].update(SMALL[algo])
     path = tmp_path / f"{algo}-small.yml"
@@ -42,7 +44,7 @@ def test_hyperparams_are_zoo_format():
         assert params["policy"] == "MlpPolicy"
         assert params["n_timesteps"] > 0 and params["n_envs"] >= 1
         assert "baselines.aids.RandomStarts" in params["env_wrapper"]
-        kwargs = train_mod._algo_kwargs(params)
+        kwargs = hyperparams.algo_kwargs(params)
         assert isinstance(kwargs["policy_kwargs"], dict)
         residual = load_hyperparams(algo, "TerrainFollow-v0", aid="residual")
         assert any(isinstance(e, dict) and "baselines.aids.ResidualClassical" in e
@@ -91,7 +93,7 @@ def test_twin_runs_give_identical_numbers(tmp_path):
 
 
 def test_resume_after_a_killed_run(tmp_path, monkeypatch):
-    original = train_mod.write_checkpoint
+    original = callbacks.write_checkpoint
     calls = []
 
     def write_then_die(directory, model, state):
@@ -99,7 +101,7 @@ def test_resume_after_a_killed_run(tmp_path, monkeypatch):
         calls.append(state["steps"])
         raise KeyboardInterrupt  # killed right after the first checkpoint
 
-    monkeypatch.setattr(train_mod, "write_checkpoint", write_then_die)
+    monkeypatch.setattr(callbacks, "write_checkpoint", write_then_die)
     settings = _settings(tmp_path, "killed", timesteps=512)
     with pytest.raises(KeyboardInterrupt):
         train(settings)
@@ -107,7 +109,7 @@ def test_resume_after_a_killed_run(tmp_path, monkeypatch):
     assert not (run_dir / "done.json").exists()
     saved = json.loads((run_dir / "checkpoint" / "state.json").read_text())
     assert saved["steps"] == calls[0] >= 128
-    monkeypatch.setattr(train_mod, "write_checkpoint", original)
+    monkeypatch.setattr(callbacks, "write_checkpoint", original)
     train(TrainSettings(**{**settings.__dict__, "resume": True}))
     done = json.loads((run_dir / "done.json").read_text())
     assert done["steps"] >= 512
@@ -192,7 +194,7 @@ def test_native_vector_env_trains_with_random_starts_and_refuses_other_wrappers(
 
 
 def test_native_random_starts_draw_from_the_box():
-    from baselines.train import make_train_env
+    from baselines.envs import make_train_env
 
     params = {"n_envs": 64, "env_wrapper": [{"baselines.aids.RandomStarts":
                                              {"height_above_reference_ft": [50.0, 250.0],
@@ -219,7 +221,7 @@ def test_native_random_starts_draw_from_the_box():
 def test_curriculum_and_shaping_aids_train(tmp_path, aid, vec_env):
     path = small_hyperparams(tmp_path, "ppo")
     params = load_hyperparams("ppo", "TerrainFollow-v0", aid=aid, path=path)
-    venv = train_mod.make_train_env("TerrainFollow-v0", params, seed=0, vec_env=vec_env)
+    venv = envs.make_train_env("TerrainFollow-v0", params, seed=0, vec_env=vec_env)
     if aid == "shaping":
         from baselines.aids import ProgressShaping
 
@@ -241,7 +243,8 @@ def test_an_aid_configured_in_the_file_needs_its_key(tmp_path, capsys):
 
 @pytest.mark.parametrize("vec_env", ["native", "dummy"])
 def test_training_draws_only_the_train_split_without_its_validation_end(vec_env):
-    from baselines.train import VALIDATION_TERRAINS, make_train_env, validation_cases
+    from baselines.envs import make_train_env
+    from baselines.splits import VALIDATION_TERRAINS, validation_cases
 
     params = load_hyperparams("ppo", "TerrainFollowRandom-v0", aid="curriculum")
     params["n_envs"] = 8
@@ -258,7 +261,7 @@ def test_training_draws_only_the_train_split_without_its_validation_end(vec_env)
     assert all(name.startswith("train-") for name in seen)
     assert max(indices) < size - VALIDATION_TERRAINS
     held_out = {case[1]["terrain"].fingerprint() for case in validation_cases()}
-    test = {case[1]["terrain"].fingerprint() for case in train_mod.test_cases(100)}
+    test = {case[1]["terrain"].fingerprint() for case in splits.test_cases(100)}
     assert not held_out & test  # the validation and test terrains are different ground
     with pytest.raises(UserError, match="split must be 'train'"):
         make_train_env("TerrainFollowRandom-v0", {**params, "env_kwargs": {"split": "test"}},
@@ -285,7 +288,7 @@ def test_run_env_kwargs_carry_the_decision_interval(tmp_path):
     interval = load_hyperparams("ppo", "TerrainFollowRandom-v0", path=path)["env_kwargs"][
         "decision_interval_s"]
     assert interval == 0.5  # the shipped PPO decides every 0.5 s
-    assert train_mod.run_env_kwargs(run_dir) == {"decision_interval_s": interval}
+    assert hyperparams.run_env_kwargs(run_dir) == {"decision_interval_s": interval}
     assert load_run_policy(run_dir).env_kwargs == {"decision_interval_s": interval}
     with pytest.raises(UserError, match="decision_interval_s"):
         load_run_policy(run_dir, env=gym.make("TerrainFollow-v0"))  # every 0.1 s: refused
@@ -296,7 +299,7 @@ def test_run_env_kwargs_carry_the_decision_interval(tmp_path):
     progress = json.loads((run_dir / "progress.json").read_text())
     assert progress["steps"] == progress["total"] >= 128
     with pytest.raises(UserError, match="settings"):
-        train_mod.run_env_kwargs(tmp_path / "nothing")
+        hyperparams.run_env_kwargs(tmp_path / "nothing")
 
 
 def test_unknown_hyperparameter_keys_are_refused(tmp_path, capsys):
@@ -318,7 +321,7 @@ def test_shipped_variants_discount_consistently(algo):
             params = load_hyperparams(algo, "TerrainFollowRandom-v0", aid=aid)
         except UserError:
             continue  # an aid this algorithm's file does not configure
-        norm = train_mod._normalize_kwargs(params.get("normalize"))
+        norm = hyperparams.normalize_kwargs(params.get("normalize"))
         assert norm is None or norm.get("gamma", params["gamma"]) == params["gamma"], aid
         for entry in params.get("vec_env_wrapper") or []:
             name, kwargs = next(iter(entry.items()))

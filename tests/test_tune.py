@@ -12,7 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import tune  # noqa: E402
 
-from baselines import train as train_mod  # noqa: E402
+from baselines import hyperparams  # noqa: E402
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
@@ -24,7 +24,7 @@ def test_sampled_hyperparameters_are_valid(algo):
         trial = study.ask()
         values = sample(trial)
         params = tune.to_params(algo, values, max_rollout=20_000)
-        kwargs = train_mod._algo_kwargs(params, algo)  # unknown keys would raise
+        kwargs = hyperparams.algo_kwargs(params, algo)  # unknown keys would raise
         interval = params["env_kwargs"]["decision_interval_s"]
         assert interval in tune.DECISION_INTERVALS_S
         assert 0.99 <= params["gamma"] <= 0.9995
