@@ -190,60 +190,86 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1, backend=None,
 
 def _run_locked(budget_name: str, budget: Budget, out: Path, progress, jobs: int, backend,
                 n_test: int) -> Path:
-    from baselines.backends import LocalBackend
-    from baselines.evaluate import (
-        REFERENCE_POLICIES,
-        evaluate,
-        print_table,
-        solve_smooth_optima,
-        track_cases,
-        write_records,
-    )
+    """The stages of the job under its lock: solve, compile, train, evaluate, report."""
     from baselines.report import build_report
-    from baselines.train import TrainSettings
 
     manifest_path = out / "run.json"
+    manifest = _start_manifest(manifest_path, budget_name, budget)
+    cache = out / "cache"
+    # 1. the optimum (cached by content hash; evaluation reads the cache) and the kernels
+    _solve_stage(budget, cache, progress, jobs, n_test, manifest)
+    with progress.stage("compiling the environment kernels (cached after the first run)"):
+        _compile_kernels()
+    # 2. training, resumable run by run, `jobs` runs at a time, on the train split
+    run_dirs = _train_stage(budget, out / "runs", cache, progress, jobs, backend, manifest)
+    # 3. evaluation of everything, 4. the report
+    _evaluate_stage(run_dirs, out, cache, progress, n_test, manifest)
+    with progress.stage("writing the report"):
+        path = build_report(out, out, run_dirs, title=f"tfenv benchmark ({budget_name})",
+                            notes=_report_notes(budget_name, budget, manifest, run_dirs))
+    manifest["steps"]["total_s"] = round(time.perf_counter() - progress.t0, 1)
+    write_json(manifest_path, manifest)
+    progress.log(f"wrote {path}, {path.with_suffix('.html')} and {out / 'metrics.json'}")
+    return path
+
+
+def _start_manifest(manifest_path: Path, budget_name: str, budget: Budget) -> dict:
+    """``run.json`` of the job (budget, machine, stage times so far), refused for another budget."""
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     if manifest.get("budget", budget_name) != budget_name:
-        raise UserError(f"{out} holds a --budget {manifest['budget']} run; use another --out")
+        raise UserError(f"{manifest_path.parent} holds a --budget {manifest['budget']} run; "
+                        "use another --out")
     manifest.update({"budget": budget_name, "budget_settings": dataclasses.asdict(budget),
                      "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.system()}",
                      "steps": manifest.get("steps", {})})
     write_json(manifest_path, manifest)
-    cache = out / "cache"
+    return manifest
 
-    log = progress.log
-    # 1. the optimum (cached by content hash; evaluation reads the cache) and the kernels
+
+def _solve_stage(budget: Budget, cache: Path, progress, jobs: int, n_test: int,
+                 manifest: dict) -> None:
+    """The optima of every evaluated case and of the learning curves, and the smooth optima."""
+    from baselines.curve import case_optima, curve_cases
+    from baselines.evaluate import evaluate, solve_smooth_optima, track_cases
+
     t0 = time.perf_counter()
     with progress.stage("solving the optima"):
-        from baselines.curve import case_optima, curve_cases
-
         evaluate(["optimal"], (), tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache)
         case_optima(curve_cases("test", budget.eval_terrains), cache)
         # the smooth optimum, a reference row (the ceiling without the chattering speed brake)
         labels = [c.scenario for t in EVAL_TRACKS for c in track_cases(t, n_test)]
         failed = {k: v for k, v in solve_smooth_optima(labels, cache, jobs).items() if v}
         if failed:
-            log(f"smooth optimum failed on {len(failed)} case(s): "
-                + "; ".join(f"{k}: {v}" for k, v in list(failed.items())[:3]))
+            progress.log(f"smooth optimum failed on {len(failed)} case(s): "
+                         + "; ".join(f"{k}: {v}" for k, v in list(failed.items())[:3]))
     manifest["steps"]["solve_s"] = round(time.perf_counter() - t0, 1)
-    with progress.stage("compiling the environment kernels (cached after the first run)"):
-        _compile_kernels()
 
-    # 2. training, resumable run by run, `jobs` runs at a time, on the train split
-    t0 = time.perf_counter()
-    runs_dir = out / "runs"
+
+def _train_settings(budget: Budget, runs_dir: Path, cache: Path) -> list:
+    """The :class:`baselines.train.TrainSettings` of every run of the budget."""
+    from baselines.train import TrainSettings
+
     # at least four points on every learning curve (the time to quality of benchmarks/learning.py)
-    jobs_list = [TrainSettings(algo=algo, aid=aid, seed=seed, timesteps=steps, out=str(runs_dir),
-                               eval_freq=min(budget.eval_freq, max(1, steps // 4)),
-                               checkpoint_freq=budget.checkpoint_freq,
-                               resume=True, vec_env=vec_env_for(aid), eval_split="test",
-                               eval_terrains=budget.eval_terrains, optima_cache=str(cache))
-                 for algo, aid, steps in budget.runs for seed in budget.seeds]
+    return [TrainSettings(algo=algo, aid=aid, seed=seed, timesteps=steps, out=str(runs_dir),
+                          eval_freq=min(budget.eval_freq, max(1, steps // 4)),
+                          checkpoint_freq=budget.checkpoint_freq,
+                          resume=True, vec_env=vec_env_for(aid), eval_split="test",
+                          eval_terrains=budget.eval_terrains, optima_cache=str(cache))
+            for algo, aid, steps in budget.runs for seed in budget.seeds]
+
+
+def _train_stage(budget: Budget, runs_dir: Path, cache: Path, progress, jobs: int, backend,
+                 manifest: dict) -> list[Path]:
+    """Train (or reuse, or resume) every run, a line per finished run; their directories."""
+    from baselines.backends import LocalBackend
+
+    t0 = time.perf_counter()
+    jobs_list = _train_settings(budget, runs_dir, cache)
     run_dirs = [settings.run_dir for settings in jobs_list]
     todo = sum(not (d / "done.json").exists() for d in run_dirs)
-    log(f"training: {len(run_dirs)} runs on TerrainFollowRandom-v0's train split "
-        f"({len(run_dirs) - todo} finished before), {(backend or LocalBackend(jobs)).describe(todo)}")
+    progress.log(f"training: {len(run_dirs)} runs on TerrainFollowRandom-v0's train split "
+                 f"({len(run_dirs) - todo} finished before), "
+                 f"{(backend or LocalBackend(jobs)).describe(todo)}")
     progress.add_runs([(str(s.run_dir), f"{s.algo}+{s.aid} seed {s.seed}", s.run_dir, s.timesteps)
                        for s in jobs_list])
     for settings, outcome in _train_all(jobs_list, jobs, backend, poll=progress.poll_runs):
@@ -256,28 +282,30 @@ def _run_locked(budget_name: str, budget: Budget, out: Path, progress, jobs: int
             progress.finish_run(key, f"{outcome:7s} {settings.algo}+{settings.aid} seed "
                                 f"{settings.seed}: {done['steps']} steps, {done['wall_time_s']:.0f} s")
     manifest["steps"]["train_s"] = round(time.perf_counter() - t0, 1)
+    return run_dirs
 
-    # 3. evaluation of everything, 4. the report
-    evaluating = progress.stage("evaluating every policy")
-    evaluating.__enter__()
-    t0 = time.perf_counter()
-    records = evaluate(REFERENCE_POLICIES, run_dirs, tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache,
-                       trajectories_dir=out / "trajectories")
-    write_records(records, out / "metrics.json", out / "metrics.csv")
-    manifest["steps"]["evaluate_s"] = round(time.perf_counter() - t0, 1)
-    evaluating.__exit__(None, None, None)
+
+def _evaluate_stage(run_dirs: list[Path], out: Path, cache: Path, progress, n_test: int,
+                    manifest: dict) -> None:
+    """Every policy on every track: ``metrics.json``, ``metrics.csv``, the table on stdout."""
+    from baselines.evaluate import REFERENCE_POLICIES, evaluate, print_table, write_records
+
+    with progress.stage("evaluating every policy"):
+        t0 = time.perf_counter()
+        records = evaluate(REFERENCE_POLICIES, run_dirs, tracks=EVAL_TRACKS, n_test=n_test,
+                           cache_dir=cache, trajectories_dir=out / "trajectories")
+        write_records(records, out / "metrics.json", out / "metrics.csv")
+        manifest["steps"]["evaluate_s"] = round(time.perf_counter() - t0, 1)
     print_table(records)
+
+
+def _report_notes(budget_name: str, budget: Budget, manifest: dict, run_dirs: list[Path]) -> str:
+    """The report's line on the job: machine, seeds, steps, training wall time."""
     trained = [json.loads((d / "done.json").read_text()) for d in run_dirs if (d / "done.json").exists()]
-    notes = (f"`tfbench run --budget {budget_name}` on {manifest['machine']}: "
-             f"{len(budget.seeds)} seeds per learned policy; training steps "
-             + ", ".join(f"{a}+{aid} {n:,}" for a, aid, n in budget.runs)
-             + f"; total training wall time {sum(d['wall_time_s'] for d in trained) / 60:.1f} min.")
-    with progress.stage("writing the report"):
-        path = build_report(out, out, run_dirs, title=f"tfenv benchmark ({budget_name})", notes=notes)
-    manifest["steps"]["total_s"] = round(time.perf_counter() - progress.t0, 1)
-    write_json(manifest_path, manifest)
-    log(f"wrote {path}, {path.with_suffix('.html')} and {out / 'metrics.json'}")
-    return path
+    return (f"`tfbench run --budget {budget_name}` on {manifest['machine']}: "
+            f"{len(budget.seeds)} seeds per learned policy; training steps "
+            + ", ".join(f"{a}+{aid} {n:,}" for a, aid, n in budget.runs)
+            + f"; total training wall time {sum(d['wall_time_s'] for d in trained) / 60:.1f} min.")
 
 
 def add_parser(subparsers):

@@ -329,3 +329,68 @@ def test_shipped_variants_discount_consistently(algo):
                 assert kwargs["gamma"] == params["gamma"], aid  # the theorem needs the same one
         interval = params["env_kwargs"].get("decision_interval_s")
         assert interval is None or round(interval / 0.1, 9) == round(interval / 0.1)
+
+
+# ---------------------------------------------------------------- the command line is TrainSettings
+def _train_parser():
+    import argparse
+
+    from baselines import train as train_mod
+
+    subparsers = argparse.ArgumentParser().add_subparsers()
+    return train_mod.add_parser(subparsers)
+
+
+def test_every_setting_is_an_option_with_the_settings_default():
+    import dataclasses
+
+    parser = _train_parser()
+    dests = {a.dest: a for a in parser._actions if a.dest != "help"}
+    fields = {f.name: f for f in dataclasses.fields(TrainSettings)}
+    assert set(dests) == set(fields)
+    flags = {flag for a in parser._actions for flag in a.option_strings}
+    assert {"--algo", "--env", "--aid", "--seed", "--timesteps", "--out", "--name", "--hyperparams",
+            "--eval-freq", "--eval-split", "--eval-terrains", "--checkpoint-freq", "--resume",
+            "--fresh-normalization", "--progress-bar", "--no-progress-bar", "--vec-env",
+            "--torch-threads", "--optima-cache"} <= flags
+    args = parser.parse_args(["--algo", "sac"])
+    parsed = TrainSettings(**{name: getattr(args, name) for name in fields})
+    assert parsed == TrainSettings(algo="sac")
+    args = parser.parse_args(["--algo", "ppo", "--env", "TerrainFollow-v0", "--timesteps", "64",
+                              "--torch-threads", "3", "--resume", "--progress-bar",
+                              "--vec-env", "native", "--eval-split", "validation"])
+    assert (args.env_id, args.timesteps, args.torch_threads, args.resume, args.progress_bar,
+            args.vec_env, args.eval_split) == ("TerrainFollow-v0", 64, 3, True, True, "native",
+                                               "validation")
+    assert "held-out end of the train split" in dests["eval_split"].help  # the field's docstring
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--torch-threads", "0"], "--torch-threads must be a positive integer"),
+    (["--torch-threads", "two"], "invalid int value"),
+    (["--vec-env", "ray"], "invalid choice"),
+    (["--seed", "-1"], "--seed must be an integer"),
+])
+def test_bad_settings_are_clear_errors(tmp_path, capsys, argv, message):
+    try:
+        code = main(["train", "--algo", "ppo", "--out", str(tmp_path), *argv])
+    except SystemExit as exc:  # argparse's own refusals
+        code = exc.code
+    assert code == 2
+    assert message in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+def test_torch_threads_reach_torch(tmp_path, monkeypatch):
+    import torch
+
+    class Reached(Exception):
+        pass
+
+    def set_num_threads(n):
+        raise Reached(n)
+
+    monkeypatch.setattr(torch, "set_num_threads", set_num_threads)
+    with pytest.raises(Reached) as caught:
+        main(["train", "--algo", "ppo", "--out", str(tmp_path), "--torch-threads", "3"])
+    assert caught.value.args == (3,)
