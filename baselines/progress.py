@@ -6,7 +6,7 @@ estimate, and an overall training bar; finished runs and stages print a line abo
 terminal (CI, a log file) it is quiet: one line per stage and per finished run.
 
 The training runs report from their worker processes through ``progress.json`` in each run
-directory (written by :func:`baselines.train.write_progress` about once a second), which
+directory (written by :func:`baselines.rundir.write_progress` about once a second), which
 :meth:`JobProgress.poll_runs` reads.
 """
 

@@ -181,7 +181,7 @@ def model_card(settings, params: dict, state: dict) -> str:
     if any("ResidualClassical" in str(e) for e in params.get("env_wrapper") or []):
         lines += ["The policy is a residual on the classical controller "
                   "(`baselines.aids.ResidualClassical`): fly it with that wrapper, or through "
-                  "`baselines.train.load_run_policy`.", ""]
+                  "`baselines.loading.load_run_policy`.", ""]
     lines += _card_scores(state)
     lines += ["Run directories hold pickles (`model.zip`'s objects, `vecnormalize.pkl`, "
               "`replay_buffer.pkl`): load only those you trust, as you would run a script.", ""]

@@ -6,7 +6,7 @@
 #   RandomStarts: start states drawn per terrain (height above its F(0), Mach) in a box that
 #   holds the three paper cases' starts.
 # env_kwargs.decision_interval_s is the agent's decision interval: part of the policy, flown
-# with it at evaluation (baselines.train.run_env_kwargs).
+# with it at evaluation (baselines.hyperparams.run_env_kwargs).
 # Keys "TerrainFollowRandom-v0/<aid>" hold the variants of `tfbench train --aid <aid>` (the zoo
 # ignores them).
 TerrainFollowRandom-v0: &ppo_defaults
