@@ -104,7 +104,6 @@ def next_terrains(venv, rows, seeds=None) -> list:
     if not venv.random_terrain:
         terrain = venv.terrains[0]
         return [terrain] * len(rows)
-    template = venv._template  # the batched env's own settings (generator, split)
     rngs = venv.np_random
     out = []
     for i in rows:
@@ -116,7 +115,7 @@ def next_terrains(venv, rows, seeds=None) -> list:
         else:
             raise ValueError(f"row {i} of the batched env has no RNG yet: seed it to draw starts "
                              "relative to its terrain")
-        out.append(_drawn_terrain(template.terrain_generator, template.split, rng))
+        out.append(_drawn_terrain(venv.terrain_generator, venv.split, rng))
     return out
 
 

@@ -1,6 +1,6 @@
 """A classical terrain-following controller: inverse dynamics with PD feedback and an energy cut.
 
-No learning. From the observation alone (decoded with the scales of :mod:`tfenv.observation`) it
+No learning. From the observation alone (decoded by :func:`tfenv.observation.decode`) it
 
 1. commands the curvature of the path along x that tracks F with critically damped feedback,
 
@@ -28,12 +28,7 @@ import math
 import numpy as np
 
 from tfenv.aircraft import Aircraft, aero_forces, lift_per_rad, max_thrust, normal_force
-from tfenv.observation import (
-    ALTITUDE_SCALE_FT,
-    ANGLE_SCALE_RAD,
-    DEVIATION_SCALE_FT,
-    DISTANCE_SCALE_FT,
-)
+from tfenv.observation import decode
 from tfenv.scenarios import paper_aircraft
 
 __all__ = ["ClassicalController"]
@@ -79,15 +74,16 @@ class ClassicalController:
         """(alpha [rad], throttle [-]) for one observation."""
         a = self.aircraft
         g = a.gravity_fps2
-        deviation = DEVIATION_SCALE_FT * math.sinh(float(obs[0]))
-        v = float(obs[2]) * a.speed_of_sound_fps
-        gamma = float(obs[3]) * ANGLE_SCALE_RAD
-        slope = math.tan(gamma - float(obs[4]) * ANGLE_SCALE_RAD)
-        curvature = math.sinh(float(obs[5])) * g / (v * v)
-        to_go = DISTANCE_SCALE_FT * math.sinh(float(obs[7]))
-        final_altitude_error = DEVIATION_SCALE_FT * math.sinh(float(obs[9]))
-        previous_throttle = 0.5 * (float(obs[11]) + 1.0)
-        y = ALTITUDE_SCALE_FT * math.sinh(float(obs[12]))
+        o = decode(obs)
+        deviation = o.deviation_ft
+        v = o.mach * a.speed_of_sound_fps
+        gamma = o.flight_path_rad
+        slope = math.tan(gamma - o.flight_path_minus_slope_rad)
+        curvature = o.curvature_load_g * g / (v * v)
+        to_go = o.distance_to_go_ft
+        final_altitude_error = o.final_altitude_error_ft
+        previous_throttle = 0.5 * (o.previous_throttle_action + 1.0)
+        y = o.altitude_ft
 
         # Throttle: coast when the energy left after a coast meets the terminal energy.
         vf = self.final_speed_fps

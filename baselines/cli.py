@@ -20,7 +20,7 @@ __all__ = ["UserError", "build_parser", "main"]
 COMMAND_MODULES = (
     "baselines.fly",
     "optimal.cli",
-    "optimal.optima",
+    "baselines.optima",
     "baselines.train",
     "baselines.evaluate",
     "baselines.report",

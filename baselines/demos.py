@@ -2,7 +2,7 @@
 
 Each episode is the exact optimum of one terrain of a split (``optimal.solve`` of the paper-1
 start on ``tfenv.TerrainGenerator().sample(split, i)``, with the env's phi 0.5 and ell 30 ft),
-flown by :class:`optimal.policy.OptimalPolicy` in ``TerrainFollow-v0`` at the agent's decision
+flown by :class:`baselines.optimal_policy.OptimalPolicy` in ``TerrainFollow-v0`` at the agent's decision
 interval (:func:`expert`): the observations the agent sees, the actions the optimum takes, the
 env's rewards and its terminal/truncation flags. A dataset is a directory that ``minari.load_dataset`` opens::
 
@@ -79,13 +79,14 @@ def _interval(env_kwargs: dict) -> float:
 
 
 def expert(solution, env, interval_s: float):
-    """:class:`optimal.policy.OptimalPolicy` of ``solution`` for an agent deciding every ``interval_s``.
+    """:class:`baselines.optimal_policy.OptimalPolicy` of ``solution`` for an agent deciding
+    every ``interval_s``.
 
     Its altitude loop's bandwidth is lowered for long holds, omega = min(3, 0.6 / interval)
     rad/s: with the default 3 rad/s the held controls overshoot from 0.3 s on (train-0000
     stalls at 0.5 s and 1.0 s; 1.5 rad/s arrives at 0.5 s, 0.6 rad/s at 1.0 s).
     """
-    from optimal.policy import OptimalPolicy
+    from baselines.optimal_policy import OptimalPolicy
 
     return OptimalPolicy(solution, scenario=env.unwrapped.scenario, dt_s=interval_s,
                          bandwidth_rad_s=min(3.0, 0.6 / interval_s))
@@ -107,36 +108,25 @@ def terrain_solution(split: str, index: int, cache_dir=None):
     The smooth optimum over the environment's terminal set (``chattering=False``): the
     benchmark's J* is the relaxed optimum, whose speed brake alternates alpha between its
     g-limits from one 0.1 s step to the next (docs/optimal.md), which a deterministic policy of
-    the observation cannot imitate; the smooth optimum is ~3 % above it and imitable. Cached
-    under ``cache_dir/smooth`` by the key of :func:`optimal.optima.solution_key`.
+    the observation cannot imitate; the smooth optimum is ~3 % above it and imitable. Solved
+    and cached by :func:`baselines.evaluate.optimal_solution` (``cache_dir/smooth-<key>``, the
+    evaluation's own cache).
 
     Raises
     ------
     UserError
         The optimizer failed on that terrain.
     """
-    from optimal import optima
-    from optimal.result import load_result
-    from optimal.solver import solve
+    from baselines.evaluate import case_of, optimal_solution
 
     terrain = f"{split}-{index:04d}"
-    stem = None
-    if cache_dir is not None:
-        stem = Path(cache_dir) / "smooth" / f"{terrain}.{optima.solution_key(terrain)}"
-        if Path(f"{stem}.npz").exists() and Path(f"{stem}.json").exists():
-            try:
-                return load_result(str(stem))
-            except Exception:  # a broken entry: solve again
-                pass
-    result = solve(optima.scenario_for(terrain), "tf", phi=optima.DEFAULT_PHI,
-                   length_scale_ft=optima.DEFAULT_LENGTH_SCALE_FT, throttle="auto",
-                   terminal="env", chattering=False)
-    if not result.success:
-        raise UserError(f"the optimizer failed on {terrain}: {result.message}")
-    if stem is not None:
-        stem.parent.mkdir(parents=True, exist_ok=True)
-        result.save(str(stem))
-    return result
+    env = case_of(terrain).env()
+    try:
+        return optimal_solution(env, cache_dir, chattering=False)
+    except UserError as exc:
+        raise UserError(f"{terrain}: {exc}") from None
+    finally:
+        env.close()
 
 
 def fly_optimum(split: str, index: int, solution, env_kwargs: dict) -> dict:
@@ -244,10 +234,11 @@ def write_demos(split: str, n: int, out, decision_interval_s=None, jobs: int = 1
         spec = _env_spec(spec_kwargs)
         dataset = minari.create_dataset_from_buffers(
             dataset_id(split), buffers, env=spec, observation_space=env.observation_space,
-            action_space=env.action_space, algorithm_name="optimal.OptimalPolicy",
+            action_space=env.action_space, algorithm_name="baselines.optimal_policy.OptimalPolicy",
             author="tfenv", description=f"The exact optimum of {n} {split} terrains "
             f"(paper-1 start, phi 0.5, ell 30 ft) flown at a {_interval(env_kwargs)} s decision "
-            "interval by optimal.policy.OptimalPolicy.", requirements=[f"tfenv=={tfenv.__version__}"])
+            "interval by baselines.optimal_policy.OptimalPolicy.",
+            requirements=[f"tfenv=={tfenv.__version__}"])
         env.close()
         dataset.storage.update_metadata({
             "tfenv_version": tfenv.__version__, "decision_interval_s": _interval(env_kwargs),
@@ -255,7 +246,7 @@ def write_demos(split: str, n: int, out, decision_interval_s=None, jobs: int = 1
             "terrain_ids": [f"{split}-{i:04d}" for i in range(n)],
             "optimal_costs": [e["optimal_cost"] for e in episodes],
             "expert": "smooth optimum over the env's terminal set (optimal.solve chattering=False), "
-                      "flown by optimal.policy.OptimalPolicy"})
+                      "flown by baselines.optimal_policy.OptimalPolicy"})
     if final.exists() and not overwrite:  # another process built the same dataset meanwhile
         shutil.rmtree(building, ignore_errors=True)
         return final

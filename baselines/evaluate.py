@@ -232,8 +232,10 @@ def optimal_solution(env, cache_dir=None, chattering: bool = True):
     The key hashes the terrain's fingerprint, the scenario (name and initial state), phi, ell
     and :func:`optimal.solver_fingerprint` (so a changed solver or model solves again);
     solutions live in ``cache_dir/optimal-<key>.npz/.json`` and in memory. ``chattering=False``
-    is the smooth optimum (no chattering speed brake, ``smooth-<key>``); a smooth solve that
-    fails is retried on the finer throttle grids of ``optimal.optima.RETRY_THROTTLE_NODES``.
+    is the smooth optimum (no chattering speed brake, ``smooth-<key>``), by
+    :func:`optimal.optima.solve_smooth_optimum` (retried on finer throttle grids where it fails).
+    The one cache of solved optima: the demonstrations and DAgger read their expert's here too
+    (:func:`baselines.demos.terrain_solution`).
 
     Raises
     ------
@@ -271,18 +273,14 @@ def optimal_solution(env, cache_dir=None, chattering: bool = True):
 
 
 def _solve(optimal, scenario, cm, chattering: bool):
-    kwargs = dict(objective="tf", phi=float(cm.phi), length_scale_ft=float(cm.length_scale_ft),
-                  terminal="env", cost_model=cm)
-    if chattering:
-        return optimal.solve(scenario, **kwargs)
-    from optimal.optima import RETRY_THROTTLE_NODES
+    """One solve of the relaxed optimum; the smooth one by its retrying solve."""
+    phi, ell = float(cm.phi), float(cm.length_scale_ft)
+    if not chattering:
+        from optimal.optima import solve_smooth_optimum
 
-    first = optimal.solve(scenario, chattering=False, **kwargs)
-    for nodes in () if first.success else RETRY_THROTTLE_NODES:
-        retry = optimal.solve(scenario, chattering=False, throttle_nodes=nodes, **kwargs)
-        if retry.success:
-            return retry
-    return first
+        return solve_smooth_optimum(scenario, phi, ell, cost_model=cm)
+    return optimal.solve(scenario, objective="tf", phi=phi, length_scale_ft=ell, terminal="env",
+                         cost_model=cm)
 
 
 def _smooth_work(label: str, cache_dir, phi: float, length_scale_ft: float) -> str | None:
@@ -530,9 +528,9 @@ def _row_policies(entry: _Entry, scenarios, optima: dict, cases) -> list:
         space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         return [RandomPolicy(copy.deepcopy(space), entry.seed) for _ in scenarios]
     if entry.source in ("optimal", SMOOTH):  # optima: the smooth ones for SMOOTH
-        import optimal
+        from baselines.optimal_policy import OptimalPolicy
 
-        return [optimal.OptimalPolicy(optima[c.scenario][0], scenario=s)
+        return [OptimalPolicy(optima[c.scenario][0], scenario=s)
                 for c, s in zip(cases, scenarios)]
     raise UserError(f"unknown policy {entry.source!r}; choose from {', '.join(REFERENCE_POLICIES)} "
                     "or give training runs with --runs")

@@ -5,7 +5,7 @@
 - :func:`dagger`: DAgger (Ross, Gordon & Bagnell, AISTATS 2011) with the exact optimum of each
   train terrain as the expert: roll the learner out on the demonstration terrains (the expert's
   action executed with probability beta_i = 0.5^i), label every visited state with
-  :class:`optimal.policy.OptimalPolicy`'s action for that terrain's optimum, aggregate, refit.
+  :class:`baselines.optimal_policy.OptimalPolicy`'s action for that terrain's optimum, aggregate, refit.
 - :func:`pretrain_critic`: PPO's value head regressed on the expert's discounted returns-to-go
   under the run's gamma (in the reward normalization's units), the policy frozen, so that the
   first PPO updates do not follow the advantages of an untrained critic.

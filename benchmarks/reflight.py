@@ -27,6 +27,7 @@ import numpy as np
 import optimal
 import tfenv  # noqa: F401  (registers the env)
 from baselines.classical import ClassicalController
+from baselines.optimal_policy import OptimalPolicy
 from baselines.rollout import rollout
 from optimal.optima import load_solution, scenario_for, solve_terrain
 
@@ -48,8 +49,8 @@ def _fly(label, optimum, policy_kwargs):
     env = _make_env(label)
     base = env.unwrapped
     out = {}
-    for name, policy in (("optimal", optimal.OptimalPolicy(optimum, scenario=base.scenario, dt_s=base.dt,
-                                                           **policy_kwargs)),
+    for name, policy in (("optimal", OptimalPolicy(optimum, scenario=base.scenario, dt_s=base.dt,
+                                                   **policy_kwargs)),
                          ("classical", ClassicalController())):
         traj = rollout(env, policy, seed=0)
         priced = traj.cost + traj.terminal_penalty

@@ -6,8 +6,8 @@
 
 ``--reflight N`` solves the paper cases and the first N test terrains with the environment's
 defaults (phi 0.5, ell 30 ft, terminal="env"; the paper-1 start on test terrains), flies each
-optimum with :class:`optimal.OptimalPolicy` in TerrainFollow-v0 and reports the re-flight error
-eps = J_env / J* - 1 (J_env = J + P_f of the flight, J* = ``priced_cost``) and the score
+optimum with :class:`baselines.optimal_policy.OptimalPolicy` in TerrainFollow-v0 and reports the
+re-flight error eps = J_env / J* - 1 (J_env = J + P_f of the flight, J* = ``priced_cost``) and the score
 J* / J_env of the classical controller on the same terrain.
 
 Each case is solved once untimed first (so Numba's compilation and cache loading are not timed),
@@ -63,15 +63,16 @@ CASES = {
 
 def _env_price(env, policy) -> tuple[float, str]:
     """(J + P_f of one deterministic episode, its event)."""
-    from optimal.policy import fly_in_env
+    from baselines.rollout import rollout
 
-    out = fly_in_env(policy, env)
-    return -out["return"], out["info"]["event"]
+    flight = rollout(env, policy, seed=0)
+    return -flight.episode_return, flight.event
 
 
 def reflight(n_test: int) -> int:
     """Re-flight error of the optimum and classical scores, paper cases + N test terrains."""
     from baselines.aids import classical_for
+    from baselines.optimal_policy import OptimalPolicy
 
     generator = tfenv.TerrainGenerator()
     cases = [(case, {"scenario": case}) for case in tfenv.PAPER_CASES]
@@ -85,7 +86,7 @@ def reflight(n_test: int) -> int:
         started = time.perf_counter()
         r = optimal.solve(env.unwrapped.scenario, "tf", cost_model=env.unwrapped.cost_model)
         times.append(time.perf_counter() - started)
-        j_env, event = _env_price(env, optimal.OptimalPolicy(r, scenario=env.unwrapped.scenario))
+        j_env, event = _env_price(env, OptimalPolicy(r, scenario=env.unwrapped.scenario))
         j_classical, event_c = _env_price(env, classical_for(env))
         env.close()
         e = j_env / r.priced_cost - 1.0 if event == "arrived" else float("nan")

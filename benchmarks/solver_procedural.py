@@ -35,8 +35,9 @@ import numpy as np
 
 import tfenv  # noqa: F401  (registers the environments)
 from baselines.io import write_json, write_text
+from baselines.optimal_policy import OptimalPolicy
+from baselines.rollout import rollout
 from optimal import optima
-from optimal.policy import OptimalPolicy, fly_in_env
 
 REFLIGHT_GOAL = 5e-3
 CROSSCHECK_GOAL = 5e-4
@@ -50,14 +51,15 @@ def reflight(terrain: str, result) -> dict:
         {"scenario": optima.TERRAIN_START, "terrain": sc.terrain}
     env = gym.make("TerrainFollow-v0", **kwargs)
     try:
-        out = fly_in_env(OptimalPolicy(result, scenario=sc), env)
+        flight = rollout(env, OptimalPolicy(result, scenario=sc), seed=0)
     finally:
         env.close()
     j_star = optima.priced_cost(result)
-    flown = -float(out["return"])
-    arrived = out["info"].get("event") == "arrived"
-    return {"event": out["info"].get("event"), "flown_priced_cost": flown,
-            "flown_terminal_penalty": float(out["info"].get("terminal_penalty", math.nan)),
+    flown = -float(flight.episode_return)
+    arrived = flight.event == "arrived"
+    ended = flight.event != "truncated"  # a truncated flight has neither event nor penalty
+    return {"event": flight.event if ended else None, "flown_priced_cost": flown,
+            "flown_terminal_penalty": flight.terminal_penalty if ended else math.nan,
             "relative_difference": (flown - j_star) / j_star,
             "score": j_star / flown if arrived and flown > 0 else 0.0}
 

@@ -3,7 +3,7 @@
 Inverse dynamics along downrange (the altitude profile is the unknown, alpha follows from
 Eq. (37)) and SQP over the spline nodes and the throttle schedule, on the very model and cost of
 :mod:`tfenv`. ``solve(scenario, objective)`` returns an :class:`OptimalResult`;
-:class:`OptimalPolicy` flies a solution in ``TerrainFollow-v0``.
+:class:`baselines.optimal_policy.OptimalPolicy` flies a solution in ``TerrainFollow-v0``.
 """
 
 from __future__ import annotations
@@ -15,13 +15,13 @@ from pathlib import Path
 from optimal.result import OptimalResult, load_result
 from optimal.solver import OBJECTIVES, THROTTLE_MODES, Tolerances, solve
 
-__all__ = ["solve", "OptimalResult", "load_result", "OptimalPolicy", "OBJECTIVES",
+__all__ = ["solve", "OptimalResult", "load_result", "OBJECTIVES",
            "THROTTLE_MODES", "Tolerances", "solver_fingerprint", "SCORE_TOLERANCE"]
 
 #: Largest J*/(J + penalty) above 1 that the re-flight's integration and interpolation error
 #: explains [-]: an episode scoring above 1 + SCORE_TOLERANCE is a defect of the yardstick (a
 #: local optimum, a terminal set that differs from the environment's), never a result.
-#: Measured: ``python benchmarks/solver.py --reflight 20`` (OptimalPolicy flown in
+#: Measured: ``python benchmarks/solver.py --reflight 20`` (baselines' OptimalPolicy flown in
 #: TerrainFollow-v0 against ``priced_cost``, terminal="env") and ``tfbench evaluate --policies
 #: optimal --scenarios test --n-test 20``: the re-flight beat J* by at most 4.8e-5 (paper-2;
 #: never on the test terrains), and the open-loop re-simulation at 0.01 s
@@ -43,11 +43,3 @@ def solver_fingerprint() -> str:
             digest.update(path.name.encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()
-
-
-def __getattr__(name):
-    if name == "OptimalPolicy":
-        from optimal.policy import OptimalPolicy
-
-        return OptimalPolicy
-    raise AttributeError(name)

@@ -1,6 +1,7 @@
 """The optima of whole terrain splits: solved in parallel, cached, and shipped with the package.
 
-``tfbench optima --split test --n 100 --out DIR [--jobs N]`` solves the optimum of each terrain
+``tfbench optima --split test --n 100 --out DIR [--jobs N]`` (the command is
+:mod:`baselines.optima`'s; :func:`solve_split` here) solves the optimum of each terrain
 of a frozen split of :class:`tfenv.TerrainGenerator`, flown as the ``paper-1`` start (as
 ``TerrainFollowRandom-v0`` and the evaluation's test set fly it) with the environment's defaults
 (phi 0.5, ell 30 ft, its terminal set, ``throttle="auto"``), in a spawned process pool. Each
@@ -29,9 +30,7 @@ import json
 import multiprocessing
 import os
 import re
-import signal
 import sys
-import threading
 import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -46,9 +45,10 @@ from tfenv.terrain import TerrainGenerator
 
 __all__ = [
     "REGENERATE_COMMAND", "SHIPPED_IDS", "StaleOptimaError", "terrain_id", "parse_terrain_id",
-    "scenario_for", "solve_optimum", "priced_cost", "terminal_penalty", "solution_key",
+    "scenario_for", "solve_optimum", "solve_smooth_optimum", "priced_cost", "terminal_penalty",
+    "solution_key",
     "problem_fingerprint", "solve_terrain", "solve_terrains", "solve_split", "load_solution",
-    "shipped_optimum", "shipped_ids", "shipped_scenario", "check_shipped", "ship", "add_parser",
+    "shipped_optimum", "shipped_ids", "shipped_scenario", "check_shipped", "ship",
 ]
 
 #: The one command that regenerates the shipped optima (named by :class:`StaleOptimaError`).
@@ -230,6 +230,29 @@ def solve_optimum(scenario: Scenario, phi: float = DEFAULT_PHI,
     return chosen
 
 
+def solve_smooth_optimum(scenario: Scenario, phi: float = DEFAULT_PHI,
+                         length_scale_ft: float = DEFAULT_LENGTH_SCALE_FT,
+                         cost_model: CostModel | None = None) -> OptimalResult:
+    """The smooth TF optimum of ``scenario`` over the environment's terminal set.
+
+    ``chattering=False``: no chattering speed brake, the optimum a deterministic policy of the
+    observation can imitate (the imitation learners' expert, ``tfbench evaluate``'s
+    ``optimal-smooth``). One solve; where it fails, retried on the finer throttle grids of
+    :data:`RETRY_THROTTLE_NODES`. Returns the first success, else the first failure.
+    ``cost_model`` prices the arrival (default ``CostModel()``, the environment's).
+    """
+    from optimal.solver import solve
+
+    kwargs = dict(objective="tf", phi=phi, length_scale_ft=length_scale_ft, terminal="env",
+                  cost_model=cost_model, chattering=False)
+    first = solve(scenario, **kwargs)
+    for nodes in () if first.success else RETRY_THROTTLE_NODES:
+        retry = solve(scenario, throttle_nodes=nodes, **kwargs)
+        if retry.success:
+            return retry
+    return first
+
+
 def terminal_penalty(result: OptimalResult) -> float:
     """The environment's terminal penalty of the optimum's arrival [s] (0 for exact terminals)."""
     try:
@@ -250,8 +273,7 @@ def priced_cost(result: OptimalResult) -> float:
 #: tfenv modules that define the problem (model, cost and terminal set, terrains, scenarios).
 _TFENV_SOURCES = ("aircraft.py", "dynamics.py", "cost.py", "terrain.py", "scenarios.py")
 #: optimal modules that do not define J* (every other optimal/*.py counts as the solver).
-_NOT_SOLVER = ("__init__.py", "cli.py", "plots.py", "policy.py", "optima.py", "collocation.py",
-               "result.py")
+_NOT_SOLVER = ("__init__.py", "cli.py", "plots.py", "optima.py", "collocation.py", "result.py")
 
 
 def _strip_docstrings(tree: ast.AST) -> ast.AST:
@@ -651,7 +673,8 @@ def shipped_ids(directory=DATA_DIR) -> tuple[str, ...]:
 
 
 def shipped_scenario(terrain: str) -> Scenario:
-    """The scenario a shipped optimum was solved for (give it to ``OptimalPolicy``)."""
+    """The scenario a shipped optimum was solved for (give it to
+    :class:`baselines.optimal_policy.OptimalPolicy`)."""
     return scenario_for(terrain)
 
 
@@ -701,62 +724,3 @@ def ship(out_dir="runs/optima", jobs: int | None = None, progress: bool | None =
             raise RuntimeError(f"{record['terrain']}: no solution to ship ({record['message']})")
         results[record["terrain"]] = result
     return records, write_bundle(results, directory)
-
-
-# ---------------------------------------------------------------------- tfbench optima
-def add_parser(subparsers):
-    """``tfbench optima``: the optima of a terrain split (or ``--ship``: the shipped ones)."""
-    p = subparsers.add_parser(
-        "optima", help="solve the optimum of every terrain of a split (cached, parallel)",
-        description="Solve the optimum of terrains [start, start + n) of a frozen split, flown as "
-                    f"the {TERRAIN_START} start with the environment's phi, ell and terminal set; "
-                    "one cached file per terrain (resumable) and DIR/optima.json. --ship solves "
-                    "the shipped set (test-0000..0099, paper-1..3) and writes optimal/data/.")
-    p.add_argument("--split", default="test", help="terrain split: test or train (default test)")
-    p.add_argument("--n", type=int, default=100, help="number of terrains (default 100)")
-    p.add_argument("--start", type=int, default=0, help="first terrain index (default 0)")
-    p.add_argument("--out", default="runs/optima", help="output and cache directory (default runs/optima)")
-    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: one per CPU)")
-    p.add_argument("--ship", action="store_true",
-                   help="solve the shipped set and write the package's optimal/data/optima.*")
-    p.add_argument("--quiet", action="store_true", help="no progress bar and no table")
-    from baselines.backends import add_backend_arguments  # local: optimal needs no baselines
-
-    add_backend_arguments(p)
-    p.set_defaults(func=run)
-    return p
-
-
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
-def run(args) -> int:
-    """Run ``tfbench optima``; exit 0 when every terrain solved, 1 otherwise."""
-    started = time.perf_counter()
-    progress = False if args.quiet else None
-    if threading.current_thread() is threading.main_thread():  # `kill`: stop the workers too
-        signal.signal(signal.SIGTERM, _interrupt)
-    if args.jobs is not None and args.jobs < 1:
-        raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
-    backend = None
-    if getattr(args, "backend", "local") == "ray" or getattr(args, "address", None):
-        from baselines.backends import backend_from_args
-
-        backend = backend_from_args(args)  # connects (or fails) before anything is written
-    if args.ship:
-        records, paths = ship(args.out, args.jobs, progress, backend=backend)
-    else:
-        records = solve_split(args.split, args.n, args.start, args.out, jobs=args.jobs,
-                              progress=progress, backend=backend)
-        paths = (Path(args.out) / "optima.json",)
-    failed = [r for r in records if not r["success"]]
-    if not args.quiet:
-        for r in failed:
-            print(f"{r['terrain']}: FAILED: {r['message']}")
-    fresh = [r["solve_time_s"] for r in records if not r.get("cached") and r["solve_time_s"]]
-    times = f", median solve {float(np.median(fresh)):.2f} s" if fresh else ""
-    print(f"{len(records) - len(failed)}/{len(records)} solved "
-          f"({sum(bool(r.get('cached')) for r in records)} from the cache){times}; "
-          f"{time.perf_counter() - started:.1f} s wall; wrote {', '.join(map(str, paths))}")
-    return 0 if not failed else 1

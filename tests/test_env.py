@@ -1,5 +1,6 @@
 """The TerrainFollow-v0 environment: API contract, determinism, bad input, observations."""
 
+import dataclasses
 import math
 import pickle
 import subprocess
@@ -303,3 +304,70 @@ def test_every_observation_is_finite_and_inside_the_space(actions, env_id, mach,
             assert info["event"] in {"arrived", "ground_strike", "stall", "envelope", "corridor"}
             break
 
+
+
+def test_decode_reads_the_observation_back_in_physical_units():
+    # tfenv.observation.decode, the decoder the policies use, inverts the observation up to its
+    # float32 rounding: the state of the info, the terrain ahead, the action just flown
+    from tfenv.observation import decode
+
+    env = TerrainFollowEnv(scenario="paper-2", preview_points=3)
+    obs, info = env.reset(seed=0, options={"initial_x_ft": 20_000.0, "initial_mach": 0.9})
+    action = np.array([0.3, 0.6], np.float32)
+    for _ in range(40):
+        obs, _, _, _, info = env.step(action)
+    o = decode(obs)
+    x, y = info["x_ft"], info["altitude_ft"]
+    xf = env.terrain.length_ft
+    close = dict(rel=1e-6, abs=1e-3)
+    assert o.deviation_ft == pytest.approx(info["deviation_ft"], **close)
+    assert o.height_above_ground_ft == pytest.approx(y - info["ground_ft"], **close)
+    assert o.altitude_ft == pytest.approx(y, **close)
+    assert o.mach == pytest.approx(info["mach"], rel=1e-6)
+    assert o.flight_path_rad == pytest.approx(math.radians(info["flight_path_deg"]), rel=1e-6)
+    assert o.progress * xf == pytest.approx(x, rel=1e-6)
+    assert o.distance_to_go_ft == pytest.approx(xf - x, rel=1e-6)
+    assert o.final_altitude_error_ft == pytest.approx(y - env.scenario.final_altitude_ft, **close)
+    assert o.speed_error_mach == pytest.approx(info["mach"] - env.scenario.final_mach, rel=1e-5)
+    slope = env.terrain.reference(x, 1)
+    assert o.flight_path_minus_slope_rad == pytest.approx(o.flight_path_rad - math.atan(slope),
+                                                          abs=1e-6)
+    v = info["speed_fps"]
+    g = env.aircraft.gravity_fps2
+    assert o.curvature_load_g == pytest.approx(v * v * env.terrain.reference(x, 2) / g,
+                                               rel=1e-4, abs=1e-6)
+    assert (o.previous_alpha_action, o.previous_throttle_action) == (float(action[0]), float(action[1]))
+    ahead = [env.reference_altitude_ft(min(x + (k + 1) * 500.0, xf)) - y for k in range(3)]
+    assert o.preview_ft == pytest.approx(ahead, rel=1e-6, abs=1e-3)
+    with pytest.raises(ValueError, match="at least 13"):
+        decode(obs[:5])
+
+
+def test_the_vector_env_takes_the_single_envs_keyword_arguments_and_checks():
+    # one configuration (tfenv.episode.EnvConfig) for both environments: the same signature,
+    # the same errors, the same settings
+    import inspect
+
+    from tfenv.episode import EnvConfig
+    from tfenv.vector import TerrainFollowVectorEnv
+
+    params = inspect.signature(TerrainFollowEnv).parameters
+    fields = [f.name for f in dataclasses.fields(EnvConfig) if f.init]
+    assert list(params) == fields + ["render_mode"]
+    assert all(params[name].default == getattr(EnvConfig, name) for name in fields)
+    for kwargs, error in [({"phi": 1.5}, ValueError), ({"dt": 0.0}, ValueError),
+                          ({"random_terrain": True, "split": "validation"}, ValueError),
+                          ({"no_such_argument": 1}, TypeError)]:
+        with pytest.raises(error) as single:
+            TerrainFollowEnv(**kwargs)
+        with pytest.raises(error) as batched:
+            TerrainFollowVectorEnv(num_envs=2, **kwargs)
+        assert str(single.value) == str(batched.value)
+    kwargs = dict(scenario="paper-3", decision_interval_s=0.5, preview_points=4, ceiling_ft=9000.0)
+    single, batched = TerrainFollowEnv(**kwargs), TerrainFollowVectorEnv(num_envs=2, **kwargs)
+    assert batched.single_observation_space == single.observation_space
+    assert batched.observation_names == single.observation_names
+    assert batched.decision_interval_s == single.decision_interval_s == 0.5
+    np.testing.assert_array_equal(batched._ep[1], single.episode_setup().ep)
+    assert batched._limits[0] == single.episode_step_limit()
+    assert batched.reference_altitude_ft(12_345.0) == single.reference_altitude_ft(12_345.0)

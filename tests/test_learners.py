@@ -156,7 +156,7 @@ def test_bc_reduces_the_action_error_on_the_demos(dataset_dir):
 
 
 def test_dagger_aggregates_expert_labels(dataset_dir, monkeypatch):
-    from optimal.policy import OptimalPolicy
+    from baselines.optimal_policy import OptimalPolicy
 
     arrays = demos_mod.demo_arrays(demos_mod.load_demos(dataset_dir))
     solution = demos_mod.terrain_solution("train", 0, dataset_dir.parent / "optima-cache")

@@ -15,8 +15,9 @@ import gymnasium as gym
 import pytest
 
 import optimal
+from baselines.optimal_policy import OptimalPolicy
+from baselines.rollout import rollout
 from optimal import optima
-from optimal.policy import OptimalPolicy, fly_in_env
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -79,7 +80,7 @@ def test_problem_fingerprint_covers_model_cost_terrain_and_solver():
                  ("tfenv", "terrain.py"), ("tfenv", "scenarios.py"), ("optimal", "solver.py"),
                  ("optimal", "inverse_dynamics.py"), ("optimal", "spline.py")]:
         assert must in names
-    for never in ["policy.py", "optima.py", "plots.py", "cli.py"]:
+    for never in ["optima.py", "plots.py", "cli.py"]:
         assert ("optimal", never) not in names
 
 
@@ -166,12 +167,12 @@ def test_optimal_policy_reflies_a_shipped_optimum_within_0p5_percent(terrain):
     kwargs = {"scenario": sc.name} if terrain.startswith("paper") else \
         {"scenario": "paper-1", "terrain": sc.terrain}
     env = gym.make("TerrainFollow-v0", **kwargs)
-    out = fly_in_env(OptimalPolicy(shipped, scenario=sc), env)
+    flight = rollout(env, OptimalPolicy(shipped, scenario=sc), seed=0)
     env.close()
-    assert out["info"]["event"] == "arrived"
+    assert flight.event == "arrived"
     j_star = optima.priced_cost(shipped)
-    assert abs(-out["return"] - j_star) <= 5e-3 * j_star
-    assert out["info"]["terminal_penalty"] == 0.0  # arrives inside the box
+    assert abs(-flight.episode_return - j_star) <= 5e-3 * j_star
+    assert flight.terminal_penalty == 0.0  # arrives inside the box
     assert shipped.brake.max() > 0.5  # the shipped J* is the relaxed (chattering) optimum
 
 

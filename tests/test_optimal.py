@@ -17,8 +17,10 @@ import pytest
 
 import optimal
 import tfenv  # noqa: F401  (registers the environments)
+from baselines import optimal_policy
+from baselines.optimal_policy import OptimalPolicy
+from baselines.rollout import rollout
 from optimal.inverse_dynamics import N_RECORD, fly_path, integration_grid, solve_alpha
-from optimal.policy import OptimalPolicy, fly_in_env
 from optimal.spline import DeviationSpline, node_grid
 from tfenv.dynamics import derivatives
 from tfenv.scenarios import get_scenario
@@ -172,14 +174,14 @@ def test_refinement_changes_cost_little(paper1_tf):
 def test_optimal_policy_return_matches_optimum(env_default_solutions):
     r = env_default_solutions["paper-1"]  # the env's defaults: phi 0.5, ell 30 ft
     env = gym.make("TerrainFollow-v0")
-    out = fly_in_env(OptimalPolicy(r), env)
+    flight = rollout(env, OptimalPolicy(r), seed=0)
     env.close()
-    assert out["info"]["event"] == "arrived"
+    assert flight.event == "arrived"
     # the env prices the arrival as the solver does: J + P_f (terminal="env")
     assert r.terminal == "env" and r.priced_cost == r.cost + r.terminal_penalty
-    assert abs(out["return"] + r.priced_cost) / r.priced_cost < 0.005
+    assert abs(flight.episode_return + r.priced_cost) / r.priced_cost < 0.005
     # the relaxed control is flown: the arrival is aimed inside the box, so no penalty is paid
-    assert out["info"]["terminal_penalty"] == 0.0
+    assert flight.terminal_penalty == 0.0
 
 
 def test_env_yardstick_is_the_relaxed_optimum(env_default_solutions, smooth_solutions):
@@ -421,11 +423,11 @@ def test_smooth_optimum_reflies_at_its_priced_cost(case, interval_s, bound, smoo
     env = gym.make("TerrainFollow-v0", scenario=sc.name, terrain=sc.terrain,
                    **decision_env_kwargs(interval_s))
     policy = expert(r, env, interval_s)  # at 0.1 s: OptimalPolicy(r) with its defaults
-    assert policy.arrival_margin == optimal.policy.ARRIVAL_MARGIN_SMOOTH and policy.predict_gamma
-    out = fly_in_env(policy, env)
+    assert policy.arrival_margin == optimal_policy.ARRIVAL_MARGIN_SMOOTH and policy.predict_gamma
+    flight = rollout(env, policy, seed=0)
     env.close()
-    assert out["info"]["event"] == "arrived"
-    flown = -out["return"]  # J + P_f of the flight
+    assert flight.event == "arrived"
+    flown = -flight.episode_return  # J + P_f of the flight
     assert abs(flown / r.priced_cost - 1.0) < bound, (flown, r.priced_cost)
 
 
@@ -450,9 +452,60 @@ def test_env_default_optimum_refined_and_not_beaten(case, env_default_solutions)
     assert abs(fine.cost - r.cost) / r.cost < 0.005
     # the tracker of the optimum flies it within 0.5 % and does not beat it beyond noise
     env = gym.make("TerrainFollow-v0", scenario=case)
-    out = fly_in_env(OptimalPolicy(r), env)
+    flight = rollout(env, OptimalPolicy(r), seed=0)
     env.close()
-    assert out["info"]["event"] == "arrived" and out["info"]["terminal_penalty"] == 0.0
+    assert flight.event == "arrived" and flight.terminal_penalty == 0.0
     # paper-3's long braking arc (half the flight) costs the 0.1 s modulation ~0.9 %
     bound = 0.01 if case == "paper-3" else 0.005
-    assert -r.priced_cost * (1 + bound) <= out["return"] <= -r.priced_cost * (1 - 0.002)
+    assert -r.priced_cost * (1 + bound) <= flight.episode_return <= -r.priced_cost * (1 - 0.002)
+
+
+# ---------------------------------------------------------------------- the collocation cross-check
+@pytest.mark.parametrize("objective, terminal", [("min-time", "exact"), ("tf", "env")])
+def test_collocation_solves_a_tiny_grid_consistently(objective, terminal):
+    # optimal.collocation, the independent check of the optimum, on 6 intervals from its
+    # independent start: it converges, holds the boundary conditions, and the cost, flight time
+    # and defect it reports are those of tfenv's own rates at the nodes it returns
+    from optimal.collocation import solve_collocation
+    from tfenv.cost import CostModel, terminal_penalty
+
+    sc = get_scenario("paper-1")
+    r = solve_collocation(sc, intervals=6, maxiter=100, initial="reference", objective=objective,
+                          terminal=terminal)
+    assert r["success"], r["message"]
+    x, y, v, gamma = r["x_ft"], r["altitude_ft"], r["speed_fps"], r["flight_path_rad"]
+    alpha, eta = r["alpha_rad"], r["throttle"]
+    assert x.shape == (7,) and x[0] == 0.0 and x[-1] == sc.final_downrange_ft
+    fixed = dict(rel=1e-12, abs=1e-12)  # bounds, scaled and back
+    assert [y[0], v[0], gamma[0]] == pytest.approx(
+        [sc.initial_altitude_ft, sc.initial_speed_fps, math.radians(sc.initial_flight_path_deg)],
+        **fixed)
+    if terminal == "exact":
+        assert [y[-1], v[-1], gamma[-1]] == pytest.approx(
+            [float(sc.terrain.reference(x[-1])), sc.final_speed_fps, 0.0], **fixed)
+    a = sc.aircraft
+    assert np.all((math.radians(a.alpha_min_deg) <= alpha) & (alpha <= math.radians(a.alpha_max_deg)))
+    assert np.all((0.0 <= eta) & (eta <= 1.0))
+    n = r["load_factor_g"]
+    assert np.all((a.load_factor_min_g - 1e-6 <= n) & (n <= a.load_factor_max_g + 1e-6))
+    ac = a.arrays()
+    rates = np.array([derivatives(ac, *node) for node in zip(y, v, gamma, alpha, eta)])
+    per_x = np.stack([rates[:, 0], rates[:, 2], rates[:, 3]], axis=1) / rates[:, 1:2]
+    h = x[1] - x[0]
+    state = np.stack([y, v, gamma], axis=1)
+    defect = (np.diff(state, axis=0) - h / 2 * (per_x[1:] + per_x[:-1])) / [100.0, 1000.0, 0.1]
+    assert r["max_defect"] == pytest.approx(np.abs(defect).max(), rel=1e-6, abs=1e-12)
+    assert r["max_defect"] < 1e-6  # converged: the trapezoidal dynamics hold
+    dt_dx = 1.0 / rates[:, 1]
+    weights = np.full(7, h)
+    weights[[0, -1]] = h / 2
+    assert r["time_of_flight_s"] == pytest.approx(weights @ dt_dx, rel=1e-12)
+    phi = 1.0 if objective == "min-time" else 0.5
+    dev = (y - sc.terrain.reference(x)) / 30.0
+    j = weights @ ((phi + (1 - phi) * dev ** 2) * dt_dx)
+    if terminal == "env":
+        cp = CostModel().arrays()
+        j += terminal_penalty(cp, (v[-1] - sc.final_speed_fps) / a.speed_of_sound_fps,
+                              gamma[-1] - math.radians(sc.final_flight_path_deg),
+                              y[-1] - sc.final_altitude_ft)
+    assert r["cost"] == pytest.approx(j, rel=1e-9)

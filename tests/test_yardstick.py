@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 import optimal
 import tfenv
 from baselines.classical import ClassicalController
+from baselines.optimal_policy import OptimalPolicy
 
 TERRAINS = ("paper-1", "test-0000", "test-0002")  # test-002: classical scored 1.0017 before
 
@@ -90,7 +91,7 @@ def test_perturbed_optimal_controls_never_beat_the_yardstick(optima, label, band
                                                               amplitudes, periods_s, phases):
     env = _env(label)
     base = env.unwrapped
-    tracker = optimal.OptimalPolicy(optima[label], scenario=base.scenario, dt_s=base.dt,
+    tracker = OptimalPolicy(optima[label], scenario=base.scenario, dt_s=base.dt,
                                     bandwidth_rad_s=bandwidth, damping=damping)
     policy = _Perturbed(tracker, amplitudes, periods_s, phases, base.dt)
     assert _score(env, policy, optima[label]) <= 1.0 + optimal.SCORE_TOLERANCE

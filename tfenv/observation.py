@@ -24,12 +24,15 @@ index  name                       definition                                   b
 13+k   preview_k                  asinh((F(x + (k+1) s) - y) / 50 ft)          [-12, 12]
 =====  =========================  ===========================================  ==========
 
-k = 0 .. preview_points - 1 and s = preview_spacing_ft.
+k = 0 .. preview_points - 1 and s = preview_spacing_ft. :func:`decode` reads an observation back
+into these quantities in physical units (:class:`Observation`): policies use it rather than
+indices and scales.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -38,7 +41,8 @@ from tfenv.aircraft import P_A0, P_GRAVITY
 from tfenv.dynamics import S_GAMMA, S_V, S_X, S_Y
 from tfenv.terrain import terrain_eval_from, terrain_piece
 
-__all__ = ["FEATURES", "observation_names", "observation_bounds", "observe", "observe_at"]
+__all__ = ["FEATURES", "Observation", "decode", "observation_names", "observation_bounds", "observe",
+           "observe_at"]
 
 DEVIATION_SCALE_FT = 50.0  # scale of the asinh height features [ft]
 HEIGHT_SCALE_FT = 500.0  # scale of the height above ground [ft]
@@ -76,6 +80,54 @@ def observation_bounds(preview_points: int) -> tuple[np.ndarray, np.ndarray]:
     low = np.array([lo for _, lo, _ in FEATURES] + [-PREVIEW_BOUND] * preview_points, np.float32)
     high = np.array([hi for _, _, hi in FEATURES] + [PREVIEW_BOUND] * preview_points, np.float32)
     return low, high
+
+
+class Observation(NamedTuple):
+    """One observation in physical units (:func:`decode`), a field per row of the module table.
+
+    The inverse of :func:`observe` up to the float32 rounding of the observation and its clipping
+    to the bounds (a height error beyond ~4e6 ft, say). F is the reference (ground + clearance),
+    G the ground, Xf the final downrange, vf and a0 the required final speed and the speed of
+    sound.
+    """
+
+    deviation_ft: float  # y - F(x)
+    height_above_ground_ft: float  # y - G(x)
+    mach: float  # v / a0
+    flight_path_rad: float  # gamma
+    flight_path_minus_slope_rad: float  # gamma - atan F'(x)
+    curvature_load_g: float  # v^2 F''(x) / g [g]
+    progress: float  # x / Xf
+    distance_to_go_ft: float  # Xf - x
+    speed_error_mach: float  # (v - vf) / a0
+    final_altitude_error_ft: float  # y - F(Xf)
+    previous_alpha_action: float  # the previous action's a[0], in [-1, 1]
+    previous_throttle_action: float  # the previous action's a[1], in [-1, 1]
+    altitude_ft: float  # y
+    preview_ft: tuple[float, ...]  # F(x + (k + 1) s) - y, k = 0 .. preview_points - 1
+
+
+def decode(obs) -> Observation:
+    """The :class:`Observation` of one observation vector (float32 or float64, 13 + k entries)."""
+    o = [float(value) for value in obs]
+    if len(o) < N_FIXED:
+        raise ValueError(f"an observation has at least {N_FIXED} entries, got {len(o)}")
+    return Observation(
+        deviation_ft=DEVIATION_SCALE_FT * math.sinh(o[0]),
+        height_above_ground_ft=HEIGHT_SCALE_FT * math.sinh(o[1]),
+        mach=o[2],
+        flight_path_rad=o[3] * ANGLE_SCALE_RAD,
+        flight_path_minus_slope_rad=o[4] * ANGLE_SCALE_RAD,
+        curvature_load_g=math.sinh(o[5]),
+        progress=o[6],
+        distance_to_go_ft=DISTANCE_SCALE_FT * math.sinh(o[7]),
+        speed_error_mach=o[8],
+        final_altitude_error_ft=DEVIATION_SCALE_FT * math.sinh(o[9]),
+        previous_alpha_action=o[10],
+        previous_throttle_action=o[11],
+        altitude_ft=ALTITUDE_SCALE_FT * math.sinh(o[12]),
+        preview_ft=tuple(DEVIATION_SCALE_FT * math.sinh(v) for v in o[N_FIXED:]),
+    )
 
 
 @njit(nrt=False)

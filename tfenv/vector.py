@@ -59,6 +59,7 @@ from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
+from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -67,9 +68,10 @@ from numba import prange
 from tfenv import stepper
 from tfenv._jit import njit
 from tfenv.dynamics import EVENT_NAMES, EVENT_NONE, N_STATE
-from tfenv.env import RESET_OPTIONS, STEP_LIMIT_MARGIN, TerrainFollowEnv
-from tfenv.scenarios import Scenario, get_scenario, initial_height_above_reference_ft
-from tfenv.terrain import Terrain, TerrainGenerator
+from tfenv.episode import DEFAULT_CEILING_MARGIN_FT, RESET_OPTIONS, STEP_LIMIT_MARGIN, EnvConfig
+from tfenv.observation import observation_names
+from tfenv.scenarios import Scenario, initial_height_above_reference_ft
+from tfenv.terrain import Terrain, TerrainGenerator, terrain_eval
 from tfenv.terrain_bank import TerrainBank
 
 __all__ = ["TerrainFollowVectorEnv", "batch_step", "batch_step_parallel", "RESET"]
@@ -179,39 +181,62 @@ class TerrainFollowVectorEnv(VectorEnv):
         if kwargs.get("render_mode") is not None:
             raise ValueError("TerrainFollowVectorEnv does not render; "
                              "render a single TerrainFollowEnv")
-        # One single environment, never stepped: it validates the keyword arguments and owns the
-        # scenario set-up (episode vector, ceiling) that every row copies.
         if not (isinstance(max_episode_steps, str) and max_episode_steps == "auto"):
             if "step_limit" in kwargs and kwargs["step_limit"] != max_episode_steps:
                 raise ValueError(f"give max_episode_steps ({max_episode_steps!r}) or step_limit "
                                  f"({kwargs['step_limit']!r}), not both")
-            kwargs["step_limit"] = max_episode_steps  # validated by TerrainFollowEnv
-        self._template = TerrainFollowEnv(**kwargs)
-        t = self._template
+            kwargs["step_limit"] = max_episode_steps  # checked by EnvConfig
+        kwargs.pop("render_mode", None)
+        #: The checked keyword arguments, the same for every row (:class:`tfenv.episode.EnvConfig`).
+        self.config = config = EnvConfig(**kwargs)
         self.num_envs = n = int(num_envs)
         #: The setting: an int, None (no limit) or "auto" (per episode).
-        self.max_episode_steps = t.settings.step_limit
-        self._settings = t.settings
-        self.decision_interval_s = t.decision_interval_s
+        self.max_episode_steps = config.settings.step_limit
+        self._settings = config.settings
+        self.decision_interval_s = config.settings.decision_step_s
         self.autoreset_mode = mode
         self.parallel = bool(parallel)
         self._kernel = batch_step_parallel if self.parallel else batch_step
         self.metadata = {"render_modes": [], "autoreset_mode": mode}
         self.render_mode = None
-        self.single_observation_space = t.observation_space
-        self.single_action_space = t.action_space
-        self.observation_space = batch_space(t.observation_space, n)
-        self.action_space = batch_space(t.action_space, n)
-        self.observation_names = t.observation_names
-        self.random_terrain = t.random_terrain
+        self.random_terrain = config.random_terrain
+        self.terrain_generator: TerrainGenerator = config.terrain_generator
+        self.split = config.split
 
-        setup = t.episode_setup()
+        setup = config.setup()
         self._ac = setup.ac
         self._cp = setup.cp
         self._a0 = setup.scenario.aircraft.speed_of_sound_fps
-        self._mach_max = t.aircraft.mach_max  # the start's Mach bound, as TerrainFollowEnv.reset
+        self._mach_max = setup.scenario.aircraft.mach_max  # the start's Mach bound, as the env's
         self._low, self._high = setup.low, setup.high
-        obs_dim = t.observation_space.shape[0]
+        self.single_observation_space = spaces.Box(setup.low, setup.high, dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
+        self.observation_names = observation_names(config.settings.preview_points)
+        self._allocate(n, setup.low.shape[0])
+        # The scenario's start, the same for every terrain (see _default_start).
+        sc = setup.scenario
+        self._start_v0 = sc.initial_mach * self._a0  # as TerrainFollowEnv.reset
+        self._start_gamma0 = math.radians(float(sc.initial_flight_path_deg))
+        self._fixed_start: tuple[float, float, float, float, float] | None = None
+        self._start_checked = False
+        if self.random_terrain:
+            gen = config.terrain_generator
+            self._bank = TerrainBank.of(gen, config.split)
+            self._terrain_index = np.full(n, -1, np.int64)
+            self._bank_clearance = float(gen.clearance_ft if config.clearance_ft is None
+                                         else config.clearance_ft)
+            self._start_offset = initial_height_above_reference_ft(config.scenario)
+            self._ep_base = setup.ep.copy()  # the terrain's columns are overwritten per row
+        else:
+            self._fixed_terrain = (setup.ta, sc.terrain.clearance_ft)
+            episode = self._episode_of(sc)
+            for i in range(n):
+                self._load(i, episode)
+
+    def _allocate(self, n: int, obs_dim: int) -> None:
+        """The batch's per-row arrays, zeroed (the terrains' padded arrays grow on load)."""
         self._s = np.zeros((n, N_STATE))
         self._prev = np.zeros((n, 2))
         self._obs = np.zeros((n, obs_dim), np.float32)
@@ -230,8 +255,7 @@ class TerrainFollowVectorEnv(VectorEnv):
         self._episodes: list[_Episode | None] = [None] * n
         self._cache: dict[int, _Episode] = {}
         self._elapsed = np.zeros(n, np.int64)
-        no_limit = np.iinfo(np.int64).max
-        self._limits = np.full(n, no_limit, np.int64)  # per-row truncation limit
+        self._limits = np.full(n, np.iinfo(np.int64).max, np.int64)  # per-row truncation limit
         self._terminations = np.zeros(n, bool)
         self._truncations = np.zeros(n, bool)
         self._autoreset = np.zeros(n, bool)
@@ -239,28 +263,11 @@ class TerrainFollowVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._seeds: list[int | None] = [None] * n
         self._no_actions = np.zeros((n, 2))
-        # The scenario's start, the same for every terrain (see _default_start).
-        sc = t.scenario
-        self._start_v0 = sc.initial_mach * self._a0  # as TerrainFollowEnv.reset
-        self._start_gamma0 = math.radians(float(sc.initial_flight_path_deg))
-        self._fixed_start: tuple[float, float, float, float, float] | None = None
-        self._start_checked = False
-        if self.random_terrain:
-            gen: TerrainGenerator = t.terrain_generator
-            self._bank = TerrainBank.of(gen, t.split)
-            self._terrain_index = np.full(n, -1, np.int64)
-            self._bank_clearance = float(gen.clearance_ft if t.clearance_ft is None else t.clearance_ft)
-            self._start_offset = initial_height_above_reference_ft(t.scenario_name)
-            self._ep_base = setup.ep.copy()  # the terrain's columns are overwritten per row
-        else:
-            episode = self._episode_of(t.scenario)
-            for i in range(n):
-                self._load(i, episode)
 
     # ------------------------------------------------------------------ set-up
     def _episode_of(self, scenario) -> _Episode:
-        setup = self._template.episode_setup(scenario)
-        limit = self._template.episode_step_limit(float(setup.ep[stepper.E_XF]))
+        setup = self.config.setup(scenario)
+        limit = self.config.step_limit_of(float(setup.ep[stepper.E_XF]))
         return _Episode(setup.scenario, setup.ep, np.iinfo(np.int64).max if limit is None else limit)
 
     def _load(self, i: int, episode: _Episode) -> None:
@@ -328,7 +335,6 @@ class TerrainFollowVectorEnv(VectorEnv):
         """Put the bank's terrains ``indices`` and their episode vectors into ``rows``."""
         bank = self._bank
         bank.ensure(indices)
-        t = self._template
         k = bank.max_knots
         if self._knots.shape[1] != k:  # the bank's padding grew (or this is the first load)
             knots = np.zeros((self.num_envs, k))
@@ -347,12 +353,12 @@ class TerrainFollowVectorEnv(VectorEnv):
         ep[:, stepper.E_XF] = xf
         ep[:, stepper.E_YF] = bank.ground_end_ft[indices] + self._bank_clearance
         if self._settings.ceiling_ft is None:
-            ep[:, stepper.E_CEILING] = bank.highest_ground_ft[indices] + 5000.0
+            ep[:, stepper.E_CEILING] = bank.highest_ground_ft[indices] + DEFAULT_CEILING_MARGIN_FT
         self._ep[rows] = ep
         setting = self._settings.step_limit
         if isinstance(setting, str):  # "auto": per terrain, as default_max_episode_steps
-            stall = t.stall_mach * t.aircraft.speed_of_sound_fps
-            self._limits[rows] = np.ceil(STEP_LIMIT_MARGIN * xf / stall / t.decision_interval_s)
+            stall = self._settings.stall_mach * self._a0
+            self._limits[rows] = np.ceil(STEP_LIMIT_MARGIN * xf / stall / self.decision_interval_s)
         else:
             self._limits[rows] = np.iinfo(np.int64).max if setting is None else int(setting)
         self._terrain_index[rows] = indices
@@ -364,9 +370,7 @@ class TerrainFollowVectorEnv(VectorEnv):
         index = int(self._terrain_index[i])
         episode = self._cache.get(index)
         if episode is None:
-            t = self._template
-            scenario = get_scenario(t.scenario_name, clearance_ft=t.clearance_ft,
-                                    terrain=t.terrain_generator.sample(t.split, index))
+            scenario = self.config.scenario_of(self.terrain_generator.sample(self.split, index))
             episode = self._cache[index] = self._episode_of(scenario)
         return episode
 
@@ -585,22 +589,20 @@ class TerrainFollowVectorEnv(VectorEnv):
         if self.random_terrain:
             raise ValueError("the sub-environments of a random-terrain env fly different "
                              "terrains; ask vector_env.terrains[i] for one")
-        return self._template.reference_altitude_ft(x_ft)
+        ta, clearance = self._fixed_terrain
+        return float(terrain_eval(ta, float(x_ft))[0]) + clearance
 
     @property
     def terrains(self) -> tuple[Terrain | None, ...]:
         """The terrain each sub-environment flies now (None before its first reset)."""
         if not self.random_terrain:
             return tuple(None if e is None else e.terrain for e in self._episodes)
-        t = self._template
+        clearance = self.config.clearance_ft
         terrains = []
         for index in self._terrain_index.tolist():
             if index < 0:
                 terrains.append(None)
                 continue
-            terrain = t.terrain_generator.sample(t.split, index)
-            terrains.append(terrain if t.clearance_ft is None else terrain.with_clearance(t.clearance_ft))
+            terrain = self.terrain_generator.sample(self.split, index)
+            terrains.append(terrain if clearance is None else terrain.with_clearance(clearance))
         return tuple(terrains)
-
-    def close_extras(self, **kwargs: Any) -> None:
-        self._template.close()

@@ -1,8 +1,8 @@
 """``OptimalPolicy``: fly an optimal solution in ``TerrainFollow-v0`` by feedback on its path.
 
-The policy reads the state from the observation (no access to the environment's internals):
-x = progress * Xf, y = F(x) + 50 sinh(obs[deviation]) ft, v = Mach * a0, gamma; see
-:mod:`tfenv.observation`. It then
+The policy reads the state from the observation (no access to the environment's internals),
+decoded by :func:`tfenv.observation.decode`: x = progress * Xf, y = F(x) + (y - F), v = Mach * a0
+and gamma. It then
 
 - commands the flight-path rate that the path needs, Eq. (35) (dgamma/dt = v cos^3(gamma_ref)
   z''), plus PD corrections on the altitude and flight-path errors,
@@ -60,7 +60,7 @@ from optimal.spline import DeviationSpline
 from tfenv.aircraft import alpha_limits
 from tfenv.cost import CostModel
 from tfenv.dynamics import derivatives
-from tfenv.observation import ANGLE_SCALE_RAD, DEVIATION_SCALE_FT, observation_names
+from tfenv.observation import decode
 from tfenv.scenarios import Scenario, get_scenario
 from tfenv.stepper import controls_to_action
 from tfenv.terrain import terrain_eval
@@ -151,11 +151,6 @@ class OptimalPolicy:
         # cumulative integral of eta(x) at the schedule points (trapezoids are exact)
         self._cum = np.concatenate([[0.0], np.cumsum(0.5 * (tv[1:] + tv[:-1]) * np.diff(tx))])
         self._tv = tv
-        names = observation_names(0)
-        self._i_dev = names.index("deviation")
-        self._i_mach = names.index("mach")
-        self._i_gamma = names.index("flight_path")
-        self._i_progress = names.index("progress")
         self._alpha = 0.0
         self.tau = float(speed_time_constant_s)
         cost_model = cost_model or CostModel()
@@ -275,12 +270,10 @@ class OptimalPolicy:
     # ------------------------------------------------------------------ control
     def state_from_observation(self, obs):
         """(x [ft], y [ft], v [ft/s], gamma [rad]) decoded from one observation."""
-        obs = np.asarray(obs, dtype=float)
-        x = float(obs[self._i_progress]) * self.xf
-        deviation = DEVIATION_SCALE_FT * math.sinh(float(obs[self._i_dev]))
+        o = decode(obs)
+        x = o.progress * self.xf
         ground = terrain_eval(self.ta, x)[0]
-        return (x, ground + self.ta[2] + deviation, float(obs[self._i_mach]) * self.a0,
-                float(obs[self._i_gamma]) * ANGLE_SCALE_RAD)
+        return x, ground + self.ta[2] + o.deviation_ft, o.mach * self.a0, o.flight_path_rad
 
     def controls(self, x, y, v, gamma):
         """(alpha [rad], eta [-]) for the state."""
@@ -348,17 +341,3 @@ class OptimalPolicy:
             actions[i] = controls_to_action(self.ac, alpha, eta)
         return (actions[0] if single else actions), state
 
-
-def fly_in_env(policy: OptimalPolicy, env, seed: int = 0) -> dict:
-    """Fly one episode of ``env`` with the policy; return its return and the final ``info``."""
-    obs, info = env.reset(seed=seed)
-    total = 0.0
-    steps = 0
-    while True:
-        action, _ = policy.predict(obs)
-        obs, reward, terminated, truncated, info = env.step(action)
-        total += reward
-        steps += 1
-        if terminated or truncated:
-            break
-    return {"return": total, "steps": steps, "info": info}
