@@ -109,18 +109,18 @@ def terrain_solution(split: str, index: int, cache_dir=None):
     benchmark's J* is the relaxed optimum, whose speed brake alternates alpha between its
     g-limits from one 0.1 s step to the next (docs/optimal.md), which a deterministic policy of
     the observation cannot imitate; the smooth optimum is ~3 % above it and imitable. Solved
-    and cached by :func:`baselines.evaluate.optimal_solution` (``cache_dir/smooth-<key>``, the
-    evaluation's own cache).
+    and cached by :func:`baselines.solutions.optimal_solution` (``cache_dir/smooth-<key>``, as
+    the evaluation caches it).
 
     Raises
     ------
     UserError
         The optimizer failed on that terrain.
     """
-    from baselines.evaluate import case_of, optimal_solution
+    from baselines.solutions import optimal_solution
 
     terrain = f"{split}-{index:04d}"
-    env = case_of(terrain).env()
+    env = make_demo_env(split, index, {})
     try:
         return optimal_solution(env, cache_dir, chattering=False)
     except UserError as exc:

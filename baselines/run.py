@@ -188,50 +188,29 @@ def run_benchmark(budget_name: str, out, log=_log, jobs: int = 1, backend=None,
             progress.close()
 
 
-def _run_locked(budget_name: str, budget: Budget, out: Path, progress, jobs: int, backend,
-                n_test: int) -> Path:
+def _solve_optima(budget: Budget, cache: Path, n_test: int, jobs: int, log) -> None:
+    """Stage 1: the optima of the evaluated cases and of the learning curves' terrains, and the
+    smooth optima (a reference row: the ceiling without the chattering speed brake), all cached
+    by content hash in ``cache`` (the evaluation reads them there)."""
+    from baselines.evaluate import evaluate, solve_smooth_optima, track_cases
+    from baselines.train import case_optima, curve_cases
+
+    evaluate(["optimal"], (), tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache)
+    case_optima(curve_cases("test", budget.eval_terrains), cache)
+    labels = [c.scenario for t in EVAL_TRACKS for c in track_cases(t, n_test)]
+    failed = {k: v for k, v in solve_smooth_optima(labels, cache, jobs).items() if v}
+    if failed:
+        log(f"smooth optimum failed on {len(failed)} case(s): "
+            + "; ".join(f"{k}: {v}" for k, v in list(failed.items())[:3]))
+
+
+def _train_runs(budget: Budget, out: Path, cache: Path, jobs: int, backend, progress) -> list[Path]:
+    """Stage 2: train every run of the budget on the train split, resumable run by run, ``jobs``
+    runs at a time; returns the run directories."""
     from baselines.backends import LocalBackend
-    from baselines.evaluate import (
-        REFERENCE_POLICIES,
-        evaluate,
-        print_table,
-        solve_smooth_optima,
-        track_cases,
-        write_records,
-    )
-    from baselines.report import build_report
     from baselines.train import TrainSettings
 
-    manifest_path = out / "run.json"
-    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
-    if manifest.get("budget", budget_name) != budget_name:
-        raise UserError(f"{out} holds a --budget {manifest['budget']} run; use another --out")
-    manifest.update({"budget": budget_name, "budget_settings": dataclasses.asdict(budget),
-                     "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.system()}",
-                     "steps": manifest.get("steps", {})})
-    write_json(manifest_path, manifest)
-    cache = out / "cache"
-
     log = progress.log
-    # 1. the optimum (cached by content hash; evaluation reads the cache) and the kernels
-    t0 = time.perf_counter()
-    with progress.stage("solving the optima"):
-        from baselines.train import case_optima, curve_cases
-
-        evaluate(["optimal"], (), tracks=EVAL_TRACKS, n_test=n_test, cache_dir=cache)
-        case_optima(curve_cases("test", budget.eval_terrains), cache)
-        # the smooth optimum, a reference row (the ceiling without the chattering speed brake)
-        labels = [c.scenario for t in EVAL_TRACKS for c in track_cases(t, n_test)]
-        failed = {k: v for k, v in solve_smooth_optima(labels, cache, jobs).items() if v}
-        if failed:
-            log(f"smooth optimum failed on {len(failed)} case(s): "
-                + "; ".join(f"{k}: {v}" for k, v in list(failed.items())[:3]))
-    manifest["steps"]["solve_s"] = round(time.perf_counter() - t0, 1)
-    with progress.stage("compiling the environment kernels (cached after the first run)"):
-        _compile_kernels()
-
-    # 2. training, resumable run by run, `jobs` runs at a time, on the train split
-    t0 = time.perf_counter()
     runs_dir = out / "runs"
     # at least four points on every learning curve (the time to quality of benchmarks/learning.py)
     jobs_list = [TrainSettings(algo=algo, aid=aid, seed=seed, timesteps=steps, out=str(runs_dir),
@@ -255,6 +234,36 @@ def _run_locked(budget_name: str, budget: Budget, out: Path, progress, jobs: int
             done = json.loads((settings.run_dir / "done.json").read_text())
             progress.finish_run(key, f"{outcome:7s} {settings.algo}+{settings.aid} seed "
                                 f"{settings.seed}: {done['steps']} steps, {done['wall_time_s']:.0f} s")
+    return run_dirs
+
+
+def _run_locked(budget_name: str, budget: Budget, out: Path, progress, jobs: int, backend,
+                n_test: int) -> Path:
+    from baselines.evaluate import REFERENCE_POLICIES, evaluate, print_table, write_records
+    from baselines.report import build_report
+
+    manifest_path = out / "run.json"
+    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
+    if manifest.get("budget", budget_name) != budget_name:
+        raise UserError(f"{out} holds a --budget {manifest['budget']} run; use another --out")
+    manifest.update({"budget": budget_name, "budget_settings": dataclasses.asdict(budget),
+                     "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.system()}",
+                     "steps": manifest.get("steps", {})})
+    write_json(manifest_path, manifest)
+    cache = out / "cache"
+
+    log = progress.log
+    # 1. the optimum (cached by content hash; evaluation reads the cache) and the kernels
+    t0 = time.perf_counter()
+    with progress.stage("solving the optima"):
+        _solve_optima(budget, cache, n_test, jobs, log)
+    manifest["steps"]["solve_s"] = round(time.perf_counter() - t0, 1)
+    with progress.stage("compiling the environment kernels (cached after the first run)"):
+        _compile_kernels()
+
+    # 2. training, resumable run by run, `jobs` runs at a time, on the train split
+    t0 = time.perf_counter()
+    run_dirs = _train_runs(budget, out, cache, jobs, backend, progress)
     manifest["steps"]["train_s"] = round(time.perf_counter() - t0, 1)
 
     # 3. evaluation of everything, 4. the report

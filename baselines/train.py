@@ -630,9 +630,10 @@ def case_optima(cases, cache_dir=None) -> dict[str, float]:
     """J* (J + terminal penalty of the optimum) of every case.
 
     The shipped optimum of ``optimal.optima`` where there is one (test terrains, paper cases:
-    no solver run), else :func:`baselines.evaluate.optimal_solution`, cached on disk.
+    no solver run), else :func:`baselines.solutions.optimal_solution`, cached on disk.
     """
-    from baselines.evaluate import make_env, optimal_solution
+    from baselines.evaluate import make_env
+    from baselines.solutions import optimal_solution
 
     optima = {}
     for label, kwargs in cases:

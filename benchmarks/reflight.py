@@ -63,7 +63,8 @@ def _fly(label, optimum, policy_kwargs):
 def _smooth(labels, cache, interval_s):
     """Re-fly the smooth optimum of each label with the demonstrations' expert."""
     from baselines.demos import decision_env_kwargs, expert
-    from baselines.evaluate import case_of, optimal_solution
+    from baselines.evaluate import case_of
+    from baselines.solutions import optimal_solution
 
     errors = []
     for label in labels:

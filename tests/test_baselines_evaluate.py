@@ -114,10 +114,11 @@ def test_an_arrival_that_misses_the_terminal_conditions_is_priced_with_its_penal
 
 def test_the_experts_optimum_is_the_evaluations_smooth_optimum_in_one_cache(tmp_path, monkeypatch):
     # baselines.demos.terrain_solution (the demonstrations' and DAgger's expert) solves through
-    # baselines.evaluate.optimal_solution: one smooth optimum per terrain, one cache layout
+    # baselines.solutions.optimal_solution, as the evaluation does: one smooth optimum per
+    # terrain, one cache layout
     import numpy as np
 
-    from baselines import demos
+    from baselines import demos, solutions
     from baselines import evaluate as ev
     from baselines.cli import UserError
     from optimal import optima
@@ -129,20 +130,20 @@ def test_the_experts_optimum_is_the_evaluations_smooth_optimum_in_one_cache(tmp_
         calls.append((scenario.terrain.name, float(cm.phi), float(cm.length_scale_ft), chattering))
         return solved
 
-    monkeypatch.setattr(ev, "_solve", fake_solve)
-    monkeypatch.setattr(ev, "_SOLUTIONS", {})
+    monkeypatch.setattr(solutions, "_solve", fake_solve)
+    monkeypatch.setattr(solutions, "_SOLUTIONS", {})
     expert = demos.terrain_solution("train", 7, tmp_path)
     terrain = ev.case_of("train-0007").terrain()
     assert calls == [(terrain.name, 0.5, 30.0, False)]
     env = ev.case_of("train-0007").env()
     key = ev.solution_key(env)
     assert sorted(p.name for p in tmp_path.iterdir()) == [f"smooth-{key}.json", f"smooth-{key}.npz"]
-    monkeypatch.setattr(ev, "_SOLUTIONS", {})  # a new process: read back from the disk
+    monkeypatch.setattr(solutions, "_SOLUTIONS", {})  # a new process: read back from the disk
     again = ev.optimal_solution(env, tmp_path, chattering=False)
     assert len(calls) == 1
     np.testing.assert_array_equal(again.node_deviation_ft, expert.node_deviation_ft)
 
     failed = dataclasses.replace(solved, success=False, message="no luck")
-    monkeypatch.setattr(ev, "_solve", lambda *args: failed)
+    monkeypatch.setattr(solutions, "_solve", lambda *args: failed)
     with pytest.raises(UserError, match="train-0008: .*no luck"):
         demos.terrain_solution("train", 8, tmp_path)
