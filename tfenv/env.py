@@ -199,6 +199,9 @@ class TerrainFollowEnv(gym.Env):
     | terrain_generator           | TerrainGenerator    | None       | generator of random_terrain; None: default    |
     | render_mode                 | str, None           | None       | "rgb_array" or "human"                        |
 
+    All but ``render_mode`` are the fields of :class:`tfenv.episode.EnvConfig`, where their
+    defaults and checks live (the vector environment takes the same, checked the same way).
+
     ``info`` at every step: ``x_ft``, ``altitude_ft``, ``speed_fps``, ``mach``,
     ``flight_path_deg``, ``alpha_deg`` (flown in the decision's last physics step), ``throttle``,
     ``time_s``, ``reference_altitude_ft`` (F),
