@@ -131,31 +131,14 @@ def terrain_solution(split: str, index: int, cache_dir=None):
 
 def fly_optimum(split: str, index: int, solution, env_kwargs: dict) -> dict:
     """One optimal flight as a Minari episode buffer (a dict of its fields)."""
+    from baselines.rollout import rollout
+
     env = make_demo_env(split, index, env_kwargs)
-    policy = expert(solution, env, _interval(env_kwargs))
-    obs, info = env.reset(seed=index)
-    observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
-    infos = {key: [info[key]] for key in _INFO_KEYS}
-    while True:
-        action, _ = policy.predict(obs)
-        obs, reward, terminated, truncated, info = env.step(action)
-        observations.append(obs)
-        actions.append(np.asarray(action, dtype=np.float32))
-        rewards.append(float(reward))
-        terminations.append(bool(terminated))
-        truncations.append(bool(truncated))
-        for key in _INFO_KEYS:
-            infos[key].append(info[key])
-        if terminated or truncated:
-            break
+    flight = rollout(env, expert(solution, env, _interval(env_kwargs)), seed=index, record=True)
     env.close()
-    arrays = {key: np.asarray(values, dtype=np.float64) for key, values in infos.items()}
-    arrays["terrain_index"] = np.full(len(observations), index, dtype=np.int64)
-    return {"observations": np.asarray(observations, dtype=np.float32),
-            "actions": np.asarray(actions, dtype=np.float32),
-            "rewards": np.asarray(rewards), "terminations": np.asarray(terminations),
-            "truncations": np.asarray(truncations), "infos": arrays,
-            "event": info.get("event", "truncated")}
+    arrays = {key: np.asarray(flight.arrays[key], dtype=np.float64) for key in _INFO_KEYS}
+    arrays["terrain_index"] = np.full(flight.steps + 1, index, dtype=np.int64)
+    return {**flight.transitions, "infos": arrays, "event": flight.event}
 
 
 def _solve_and_fly(job):

@@ -1,4 +1,9 @@
-"""Roll a policy out in a terrain-following environment and keep the whole trajectory."""
+"""Roll a policy out in a terrain-following environment and keep the whole trajectory.
+
+:func:`rollout` is the one episode loop of the package (``tfbench fly``, the re-flights of the
+optimum, the demonstrations, the benchmarks); :func:`baselines.batch_rollout.fly_batch` flies many
+episodes at once in the batched environment and returns the same :class:`Trajectory`.
+"""
 
 from __future__ import annotations
 
@@ -23,6 +28,10 @@ class Trajectory:
     event: str
     terminal_penalty: float
     steps: int
+    #: With ``rollout(..., record=True)``: ``observations`` (steps + 1, obs) float32 (the first
+    #: the reset's), ``actions`` (steps, 2) float32, ``rewards``, ``terminations`` and
+    #: ``truncations`` (steps,), as Minari stores an episode; else None.
+    transitions: dict[str, np.ndarray] | None = None
 
     def __getitem__(self, key: str) -> np.ndarray:
         return self.arrays[key]
@@ -58,10 +67,16 @@ class Trajectory:
 
 
 def rollout(env, policy, seed: int | None = None, options: dict | None = None,
-            deterministic: bool = True) -> Trajectory:
-    """Fly one episode of ``env`` with ``policy`` (anything with SB3's ``predict``)."""
+            deterministic: bool = True, record: bool = False) -> Trajectory:
+    """Fly one episode of ``env`` with ``policy`` (anything with SB3's ``predict``).
+
+    ``record``: keep the observations, actions, rewards and flags too
+    (:attr:`Trajectory.transitions`).
+    """
     obs, info = env.reset(seed=seed, options=options)
     records = {key: [info[key]] for key in _INFO_KEYS}
+    steps_log = {"observations": [obs], "actions": [], "rewards": [], "terminations": [],
+                 "truncations": []} if record else None
     total = 0.0
     steps = 0
     while True:
@@ -71,6 +86,11 @@ def rollout(env, policy, seed: int | None = None, options: dict | None = None,
         steps += 1
         for key in _INFO_KEYS:
             records[key].append(info[key])
+        if steps_log is not None:
+            for key, value in (("observations", obs), ("actions", np.asarray(action, np.float32)),
+                               ("rewards", float(reward)), ("terminations", bool(terminated)),
+                               ("truncations", bool(truncated))):
+                steps_log[key].append(value)
         if terminated or truncated:
             break
     # The reset info reports the neutral action; the controls flown from t = 0 are the first step's.
@@ -82,4 +102,7 @@ def rollout(env, policy, seed: int | None = None, options: dict | None = None,
         event=info.get("event", "truncated"),
         terminal_penalty=float(info.get("terminal_penalty", 0.0)),
         steps=steps,
+        transitions=None if steps_log is None else {
+            key: np.asarray(values, dtype=np.float32 if key in ("observations", "actions") else None)
+            for key, values in steps_log.items()},
     )

@@ -147,3 +147,29 @@ def test_the_experts_optimum_is_the_evaluations_smooth_optimum_in_one_cache(tmp_
     monkeypatch.setattr(solutions, "_solve", lambda *args: failed)
     with pytest.raises(UserError, match="train-0008: .*no luck"):
         demos.terrain_solution("train", 8, tmp_path)
+
+
+def test_rollout_records_the_transitions_it_flew():
+    # the one episode loop (baselines.rollout): record=True keeps what a dataset stores, and the
+    # recorded steps replay to the same flight
+    import gymnasium as gym
+    import numpy as np
+
+    from baselines.classical import ClassicalController
+    from baselines.rollout import rollout
+
+    env = gym.make("TerrainFollow-v0", scenario="paper-3")
+    plain = rollout(env, ClassicalController(), seed=0)
+    flight = rollout(env, ClassicalController(), seed=0, record=True)
+    assert plain.transitions is None and flight.steps == plain.steps
+    t = flight.transitions
+    assert t["observations"].shape == (flight.steps + 1, env.observation_space.shape[0])
+    assert t["actions"].shape == (flight.steps, 2) and t["actions"].dtype == np.float32
+    assert t["rewards"].sum() == pytest.approx(flight.episode_return, rel=1e-12)
+    assert t["terminations"][-1] and not t["terminations"][:-1].any() and not t["truncations"].any()
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(obs, t["observations"][0])
+    for k, action in enumerate(t["actions"]):
+        obs, reward, *_ = env.step(action)
+        assert reward == t["rewards"][k]
+    np.testing.assert_array_equal(obs, t["observations"][-1])
