@@ -166,7 +166,9 @@ def iqm_intervals(ok_records, reps: int = REPS, seed: int = 0, task_bootstrap: b
     Tasks are the scenarios, runs the seeds. ``task_bootstrap`` also resamples the tasks (the
     test terrains are a sample of the generator's distribution): the interval then covers seeds
     x terrains and exists for a single seed too; without it a policy needs two seeds. Uses
-    rliable when it imports; otherwise the same estimators (Agarwal et al. 2021). Returns
+    rliable when it imports; otherwise the same estimators (Agarwal et al. 2021). Each policy's
+    bootstrap draws from a stream of its own (seeded by ``seed``), so its interval depends on
+    its scores only, not on which other policies are in the table. Returns
     ``(iqm, intervals, profiles, taus, backend)`` or None when no policy qualifies.
     """
     matrices = score_matrices(ok_records, 1 if task_bootstrap else 2)
@@ -178,11 +180,22 @@ def iqm_intervals(ok_records, reps: int = REPS, seed: int = 0, task_bootstrap: b
         from rliable import metrics as rmetrics
     except Exception:  # absent, or broken by its dependencies
         return _own_intervals(matrices, reps, seed, task_bootstrap, taus)
-    with warnings.catch_warnings():  # arch's notice that it will drop RandomState
-        warnings.simplefilter("ignore", FutureWarning)
-        iqm, intervals = rly.get_interval_estimates(
-            matrices, lambda x: np.array([rmetrics.aggregate_iqm(x)]), reps=reps,
-            task_bootstrap=task_bootstrap, random_state=np.random.RandomState(seed))
+    iqm, intervals = {}, {}
+    # rliable's StratifiedBootstrap draws its resamples from NumPy's global stream
+    # (update_indices calls np.random.choice; random_state only seeds arch's own draws): seed
+    # that stream per policy and give the caller's back
+    saved = np.random.get_state()  # noqa: NPY002 (rliable uses the legacy global stream)
+    try:
+        with warnings.catch_warnings():  # arch's notice that it will drop RandomState
+            warnings.simplefilter("ignore", FutureWarning)
+            for policy, m in matrices.items():  # one stream per policy: its interval is its own
+                np.random.seed(seed)  # noqa: NPY002
+                i, c = rly.get_interval_estimates(
+                    {policy: m}, lambda x: np.array([rmetrics.aggregate_iqm(x)]), reps=reps,
+                    task_bootstrap=task_bootstrap, random_state=np.random.RandomState(seed))
+                iqm[policy], intervals[policy] = i[policy], c[policy]
+    finally:
+        np.random.set_state(saved)  # noqa: NPY002
     return iqm, intervals, _profiles(matrices, taus), taus, "rliable"
 
 
@@ -194,9 +207,9 @@ def _profiles(matrices, taus):
 
 
 def _own_intervals(matrices, reps, seed, task_bootstrap, taus):
-    rng = np.random.default_rng(seed)
     iqm, intervals = {}, {}
     for policy, m in matrices.items():
+        rng = np.random.default_rng(seed)  # one stream per policy, as above
         runs, tasks = m.shape
         boot = np.empty(reps)
         for b in range(reps):

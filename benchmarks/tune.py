@@ -5,6 +5,8 @@
 
     nice -n 5 python benchmarks/tune.py --algo ppo --aid residual --trials 16 --timesteps 300000 \
         --storage sqlite:///runs/tune/residual.db --out runs/tune/residual
+    python benchmarks/tune.py --algo ppo --aid dagger --trials 16 --timesteps 1 --evals 1 \
+        --storage sqlite:///runs/tune/dagger.db --out runs/tune/dagger
 
 Each trial trains one seed on ``TerrainFollowRandom-v0``'s train split (``tfbench train``'s
 settings: the batched env, random starts per terrain, the validation end of the split held
@@ -119,12 +121,44 @@ def sample_residual(trial) -> dict:
     }
 
 
+def sample_dagger(trial) -> dict:
+    """DAgger's settings (``--aid dagger``): no RL steps, the policy is the imitation's.
+
+    The decision interval, the data (demonstration terrains, iterations, flights per
+    iteration), the fitting (BC and refit epochs) and the network; PPO's own keys do not act.
+    """
+    return {
+        "decision_interval_s": trial.suggest_categorical("decision_interval_s", (0.3, 0.5, 0.7, 1.0)),
+        "net": trial.suggest_categorical("net", ("small", "medium", "large")),
+        "demo_terrains": trial.suggest_categorical("demo_terrains", (16, 32)),
+        "bc_optimal_epochs": trial.suggest_categorical("bc_optimal_epochs", (20, 50, 100)),
+        "dagger_iterations": trial.suggest_categorical("dagger_iterations", (4, 6, 10, 16)),
+        "dagger_episodes": trial.suggest_categorical("dagger_episodes", (8, 16, 32)),
+        "dagger_epochs": trial.suggest_categorical("dagger_epochs", (10, 30, 50)),
+    }
+
+
+def _dagger_params(values: dict) -> dict:
+    params = load_hyperparams("ppo", DEFAULT_ENV_ID, "dagger")
+    params.pop("n_timesteps", None)
+    params["env_kwargs"] = {**(params.get("env_kwargs") or {}),
+                            "decision_interval_s": float(values["decision_interval_s"])}
+    net = NETS[values["net"]]
+    params["policy_kwargs"] = f"dict(net_arch=dict(pi={net}, vf={net}), log_std_init=-1.0)"
+    for key in ("demo_terrains", "bc_optimal_epochs", "dagger_iterations", "dagger_episodes",
+                "dagger_epochs"):
+        params[key] = int(values[key])
+    return params
+
+
 def to_params(algo: str, values: dict, max_rollout: int = 10**9, aid: str = "none") -> dict:
     """The zoo-format hyperparameters of sampled values (the shipped file's as the base).
 
     PPO's ``n_steps`` is halved until a rollout (``n_envs * n_steps``) is at most
     ``max_rollout`` transitions (the tuner: a tenth of a trial).
     """
+    if aid == "dagger":
+        return _dagger_params(values)
     params = load_hyperparams(algo, DEFAULT_ENV_ID, aid)
     params.pop("n_timesteps", None)
     v = dict(values)
@@ -179,6 +213,10 @@ SEEDS = {
          "learning_rate": 3e-4, "scale": 0.3, "clip_range": 0.2, "gae_lambda": 0.95,
          "n_envs": 32, "n_steps": 256, "batch_size": 1024, "n_epochs": 10},
     ],
+    "dagger": [  # the shipped DAgger (ppo.yml's TerrainFollowRandom-v0/dagger)
+        {"decision_interval_s": 0.5, "net": "large", "demo_terrains": 16, "bc_optimal_epochs": 50,
+         "dagger_iterations": 6, "dagger_episodes": 8, "dagger_epochs": 30},
+    ],
     "sac": [  # the shipped defaults, then the same with the entropy coefficient starting at 0.01
         {"decision_interval_s": 0.5, "one_minus_gamma": 2e-3, "net": "small", "norm_reward": True,
          "log_std_init": -1.0, "learning_rate": 7.3e-4, "n_envs": 16, "replay_ratio": 0.125,
@@ -192,12 +230,13 @@ SEEDS = {
 }
 
 
-SAMPLERS = {"ppo": sample_ppo, "sac": sample_sac, "residual": sample_residual}
+SAMPLERS = {"ppo": sample_ppo, "sac": sample_sac, "residual": sample_residual,
+            "dagger": sample_dagger}
 
 
 def _space(args) -> str:
     """The search space (and the default study and folder) of the arguments."""
-    return "residual" if args.aid == "residual" else args.algo
+    return args.aid if args.aid in ("residual", "dagger") else args.algo
 
 
 def _label(args) -> str:
@@ -342,8 +381,9 @@ def main(argv=None) -> None:
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--algo", required=True, choices=("ppo", "sac"))
-    parser.add_argument("--aid", default="none", choices=("none", "residual"),
-                        help="residual: PPO on the residual of the classical controller")
+    parser.add_argument("--aid", default="none", choices=("none", "residual", "dagger"),
+                        help="residual: PPO on the residual of the classical controller; "
+                             "dagger: DAgger on the optimum (no RL steps)")
     parser.add_argument("--trials", type=int, default=10, help="trials to run in this call")
     parser.add_argument("--timesteps", type=int, default=600_000, help="agent steps per trial")
     parser.add_argument("--evals", type=int, default=4, help="intermediate evaluations per trial")

@@ -34,6 +34,14 @@ def test_iqm_and_intervals():
     assert iqm_intervals(_fake_records()[:3]) is None  # one seed: no aggregate
 
 
+def test_a_policys_interval_does_not_depend_on_the_other_policies():
+    alone = iqm_intervals(_fake_records(), reps=200, task_bootstrap=True)[1]["ppo"]
+    other = [{**r, "policy": "sac", "score": r["score"] / 2} for r in _fake_records()]
+    for records in (other + _fake_records(), _fake_records() + other):
+        together = iqm_intervals(records, reps=200, task_bootstrap=True)[1]["ppo"]
+        assert np.array_equal(together, alone)
+
+
 def test_report_with_a_missing_run(tmp_path):
     runs = tmp_path / "runs"
     missing = runs / "ppo-none-seed0"

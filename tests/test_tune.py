@@ -15,10 +15,10 @@ import tune  # noqa: E402
 from baselines import train as train_mod  # noqa: E402
 
 
-@pytest.mark.parametrize("space", ["ppo", "sac", "residual"])
+@pytest.mark.parametrize("space", ["ppo", "sac", "residual", "dagger"])
 def test_sampled_hyperparameters_are_valid(space):
     algo = "sac" if space == "sac" else "ppo"
-    aid = "residual" if space == "residual" else "none"
+    aid = space if space in ("residual", "dagger") else "none"
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
     sample = tune.SAMPLERS[space]
     seen = set()
@@ -35,6 +35,14 @@ def test_sampled_hyperparameters_are_valid(space):
             assert kwargs["batch_size"] <= params["n_envs"] * params["n_steps"]
         else:
             assert params["gradient_steps"] >= 1 and params["train_freq"] == 1
+        if aid == "dagger":  # the imitation's keys reach the run, PPO's stay the file's
+            from baselines.imitation import _imitation_params
+
+            assert _imitation_params(params)["dagger_iterations"] == values["dagger_iterations"]
+            assert interval == values["decision_interval_s"]
+            seen.add(interval)
+            study.tell(trial, 0.0)
+            continue
         if aid == "residual":  # one residual wrapper, with the sampled authority
             residual = [e for e in params["env_wrapper"]
                         if isinstance(e, dict) and "baselines.aids.ResidualClassical" in e]
