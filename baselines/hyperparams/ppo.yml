@@ -110,19 +110,22 @@ TerrainFollowRandom-v0/bc-optimal: &ppo_imitation
   bc_optimal_epochs: 50
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-1.0)"
 
-# DAgger decides every 0.5 s, the interval Optuna chose for plain PPO: an A/B of the interval
-# alone on seeds 0 and 1 (tfbench train --aid dagger, mean J*/J on test-0000..0019) gave
-# 0.899 / 0.908 at 0.5 s against 0.743 / 0.623 at 0.1 s (the learner's Mach error at arrival,
-# median, 0.002 against 0.019: fewer decisions, less compounding of the imitation error);
-# twice the iterations and episodes at 0.1 s gave 0.755 (seed 0). docs/learning_from_the_optimum.md
+# DAgger: Optuna's best of 15 trials (benchmarks/tune.py --aid dagger; 10 validation terrains;
+# docs/results/tune/dagger-trials.md): decisions every 0.5 s, 32 demonstration terrains, BC
+# for 100 epochs, then 4 DAgger iterations of 32 flights refitted for 50 epochs: 0.929 against
+# 0.811 for the previous settings (16 terrains, 6 x 8 flights, 30 and 50 epochs). The interval
+# matters most: an A/B of it alone on seeds 0 and 1 (mean J*/J on test-0000..0019) gave
+# 0.899 / 0.908 at 0.5 s against 0.743 / 0.623 at 0.1 s. docs/learning_from_the_optimum.md
 TerrainFollowRandom-v0/dagger:
   <<: *ppo_imitation
   env_kwargs:
     max_deviation_ft: 300.0
     decision_interval_s: 0.5
-  dagger_iterations: 6
-  dagger_episodes: 8
-  dagger_epochs: 30
+  demo_terrains: 32
+  bc_optimal_epochs: 100
+  dagger_iterations: 4
+  dagger_episodes: 32
+  dagger_epochs: 50
 
 # PPO fine-tuning of the clone (bc-optimal+ft) or of the DAgger policy (dagger+ft). Against
 # the unlearning of ppo+bc (0.74 after cloning, 0.25 after PPO): the critic is pre-trained on
