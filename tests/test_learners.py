@@ -28,7 +28,9 @@ SMALL = {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 2,
          "policy_kwargs": "dict(net_arch=dict(pi=[16], vf=[16]), log_std_init=-1.0)"}
 SMALL_OFF_POLICY = {"n_envs": 2, "learning_starts": 50, "batch_size": 32, "buffer_size": 2000}
 SMALL_IMITATION = {"demo_terrains": 1, "bc_optimal_epochs": 5, "dagger_iterations": 1,
-                   "dagger_episodes": 1, "dagger_epochs": 2, "critic_epochs": 3}
+                   "dagger_episodes": 1, "dagger_epochs": 2, "critic_epochs": 3,
+                   # the dataset fixture's interval (the shipped dagger entry decides every 0.5 s)
+                   "env_kwargs": {"max_deviation_ft": 300.0, "decision_interval_s": None}}
 
 
 @pytest.fixture(scope="module")
