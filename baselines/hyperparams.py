@@ -67,9 +67,8 @@ def load_hyperparams(algo: str, env_id: str, aid: str = "none", path=None) -> di
     # the aid's wrappers, unless the entry configures the same wrapper itself (the residual's
     # authority: ppo.yml's TerrainFollowRandom-v0/residual names its ResidualClassical scale)
     own = list(params.get("env_wrapper") or [])
-    named = {next(iter(e)) if isinstance(e, dict) else e for e in own}
-    params["env_wrapper"] = own + [e for e in AIDS[aid]
-                                   if (next(iter(e)) if isinstance(e, dict) else e) not in named]
+    named = {name for name, _ in wrapper_entries(own)}
+    params["env_wrapper"] = own + [e for e in AIDS[aid] if wrapper_entries([e])[0][0] not in named]
     return params
 
 
