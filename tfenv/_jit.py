@@ -24,7 +24,8 @@ batched alpha solve) run on a threading layer other than OpenMP unless the user 
 process's OpenMP thread count to Numba's, and PyTorch reads its own thread count from that same
 setting, so a training run at ``torch.set_num_threads(1)`` went on with two OpenMP threads after
 its first optimizer solve. On two busy cores those threads spin-wait on each other: a PPO
-actor's gradient step took 137 ms instead of 4.9 ms, and the quick benchmark's DAgger runs,
+actor's gradient step took 31-33 ms instead of ~5 ms (benchmarks/torch_threads.py, two copies
+at once), and the quick benchmark's DAgger runs,
 which solve their experts' optima before fitting, took 821-831 s instead of ~95 s
 (tests/test_jit.py::test_parallel_kernels_leave_torch_threads_alone).
 """
