@@ -78,18 +78,20 @@ def _interval(env_kwargs: dict) -> float:
     return float(env_kwargs.get("decision_interval_s", PHYSICS_DT_S))
 
 
-def expert(solution, env, interval_s: float):
+def expert(solution, env, interval_s: float, speed_feedback: bool = False):
     """:class:`baselines.optimal_policy.OptimalPolicy` of ``solution`` for an agent deciding
     every ``interval_s``.
 
     Its altitude loop's bandwidth is lowered for long holds, omega = min(3, 0.6 / interval)
     rad/s: with the default 3 rad/s the held controls overshoot from 0.3 s on (train-0000
     stalls at 0.5 s and 1.0 s; 1.5 rad/s arrives at 0.5 s, 0.6 rad/s at 1.0 s).
+    ``speed_feedback``: :class:`OptimalPolicy`'s throttle correction by the speed error on long
+    holds (DAgger's ``expert_speed_feedback``).
     """
     from baselines.optimal_policy import OptimalPolicy
 
     return OptimalPolicy(solution, scenario=env.unwrapped.scenario, dt_s=interval_s,
-                         bandwidth_rad_s=min(3.0, 0.6 / interval_s))
+                         bandwidth_rad_s=min(3.0, 0.6 / interval_s), speed_feedback=speed_feedback)
 
 
 def make_demo_env(split: str, index: int, env_kwargs: dict):

@@ -51,6 +51,8 @@ IMITATION_KEYS = {
     "bc_reg_fraction": 0.5,     # fraction of the run over which it decays to 0 [-]
     "ft_log_std": -2.5,         # log_std of the policy when PPO starts from the clone [-]
     "init_run": None,           # *+ft: start from this finished bc-optimal/dagger run instead
+    "expert_speed_feedback": False,  # DAgger's labels: the expert corrects the throttle by the
+                                     # speed error (OptimalPolicy speed_feedback) [bool]
 }
 
 _ACTION_LIMIT = 0.97  # targets inside the tanh range of SAC-like actors
@@ -153,7 +155,8 @@ def _labelled_flight(learner, expert, env, beta: float, rng, seed: int):
 
 
 def dagger(model, venv, demos: dict, solutions: dict, env_kwargs: dict, iterations: int,
-           episodes: int, epochs: int, seed: int, split: str = "train", progress: bool = False) -> dict:
+           episodes: int, epochs: int, seed: int, split: str = "train", progress: bool = False,
+           speed_feedback: bool = False) -> dict:
     """DAgger iterations after BC: roll out, label with the terrain's optimum, aggregate, refit.
 
     Parameters
@@ -164,6 +167,9 @@ def dagger(model, venv, demos: dict, solutions: dict, env_kwargs: dict, iteratio
         Terrain index -> its optimal solution (the expert of that terrain).
     env_kwargs : dict
         Kwargs of ``TerrainFollow-v0`` the learner flies in (its decision interval included).
+    speed_feedback : bool
+        The expert labels with a throttle corrected by the speed error (long holds; see
+        :class:`baselines.optimal_policy.OptimalPolicy`).
 
     Returns the iteration log: per iteration the beta, the learner's arrivals, the env steps and
     the learner's action error on the new states before refitting.
@@ -183,7 +189,7 @@ def dagger(model, venv, demos: dict, solutions: dict, env_kwargs: dict, iteratio
         for k in range(episodes):
             index = terrains[(k + (it - 1) * episodes) % len(terrains)]
             env = make_demo_env(split, index, env_kwargs)
-            teacher = expert(solutions[index], env, _interval(env_kwargs))
+            teacher = expert(solutions[index], env, _interval(env_kwargs), speed_feedback)
             states, acts, event = _labelled_flight(learner, teacher, env, beta, rng, seed + k)
             env.close()
             new_obs.append(states)
@@ -418,6 +424,9 @@ def _imitation_params(params: dict) -> dict:
         if not (isinstance(merged[key], int) and merged[key] >= (1 if key == "demo_terrains" else 0)):
             raise ValueError(f"{key} must be an integer >= {1 if key == 'demo_terrains' else 0}, "
                              f"got {merged[key]!r}")
+    if not isinstance(merged["expert_speed_feedback"], bool):
+        raise ValueError(f"expert_speed_feedback must be true or false, got "
+                         f"{merged['expert_speed_feedback']!r}")
     return merged
 
 
@@ -534,5 +543,6 @@ def _clone(model, venv, aid, params, demos, imitation, seed, out, progress) -> d
                      for i in np.unique(demos["terrain_index"])}
         log["dagger"] = dagger(model, venv, demos, solutions, env_kwargs,
                                imitation["dagger_iterations"], imitation["dagger_episodes"],
-                               imitation["dagger_epochs"], seed, progress=progress)
+                               imitation["dagger_epochs"], seed, progress=progress,
+                               speed_feedback=imitation["expert_speed_feedback"])
     return log

@@ -110,13 +110,20 @@ class OptimalPolicy:
         arrival [s] (default 3 s).
     cost_model : tfenv.cost.CostModel, optional
         Whose terminal tolerances define the box; default ``CostModel()`` (TerrainFollow-v0's).
+    speed_feedback : bool
+        For holds longer than 0.1 s: correct the scheduled throttle by the speed error,
+        ``eta - (v - v_ref(x)) / (tau dvdot_eta)`` clipped to [0, 1] (dvdot_eta: the
+        acceleration of full against idle thrust), instead of flying the schedule as it is
+        (default False: the long-hold re-flight unchanged). On the solution's path v = v_ref and
+        nothing changes; off it (a DAgger learner's states) the labels teach the speed back to the
+        reference, which the schedule alone never does.
     """
 
     def __init__(self, solution, scenario: Scenario | None = None, dt_s: float = 0.1,
                  bandwidth_rad_s: float = 3.0, damping: float = 0.9,
                  speed_time_constant_s: float = 2.0, arrival_margin: float | None = None,
                  arrival_window_s: float = 3.0, cost_model: CostModel | None = None,
-                 predict_gamma: bool | None = None):
+                 predict_gamma: bool | None = None, speed_feedback: bool = False):
         if arrival_margin is not None and not 0.0 <= arrival_margin < 1.0:
             raise ValueError(f"arrival_margin must be in [0, 1), got {arrival_margin}")
         if not speed_time_constant_s > 0.0 or not arrival_window_s > 0.0:
@@ -153,6 +160,7 @@ class OptimalPolicy:
         self._tv = tv
         self._alpha = 0.0
         self.tau = float(speed_time_constant_s)
+        self.speed_feedback = bool(speed_feedback)
         cost_model = cost_model or CostModel()
         self._load_speed(solution)
         if arrival_margin is None:
@@ -298,7 +306,8 @@ class OptimalPolicy:
     def _relaxed(self, x, y, v, gamma, alpha, eta, lo, hi):
         """The step's (alpha, eta) of the relaxed control: brake or throttle on the speed error."""
         if self.dt > MAX_CHATTER_STEP_S:  # a longer hold: the smooth alpha and the schedule
-            return alpha, eta
+            return (alpha, self._throttle_feedback(y, v, gamma, alpha, eta, x)
+                    if self.speed_feedback else eta)
         if x < self._last_x - 1.0:
             self.reset()
         self._last_x = x
@@ -329,6 +338,15 @@ class OptimalPolicy:
             self._acc_high -= 1.0
             return hi, eta
         return lo, eta
+
+    def _throttle_feedback(self, y, v, gamma, alpha, eta, x):
+        """The scheduled throttle corrected by the speed error, in [0, 1] (long holds)."""
+        push = derivatives(self.ac, y, v, gamma, alpha, 1.0)[2] - \
+            derivatives(self.ac, y, v, gamma, alpha, 0.0)[2]
+        if push <= 1e-9:
+            return eta
+        error = v - self.reference_speed(x)[0]
+        return min(1.0, max(0.0, eta - error / (self.tau * push)))
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """SB3's signature: (action, state). Accepts one observation or a batch."""

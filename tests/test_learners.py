@@ -216,6 +216,15 @@ def test_bc_regularizer_decays_to_zero():
         model.set_demonstrations(np.zeros((4, 21)), np.zeros((4, 2)), coef=1.0, fraction=0.0)
 
 
+@pytest.mark.parametrize("key, value, message", [
+    ("expert_speed_feedback", "yes", r"expert_speed_feedback must be true or false, got 'yes'"),
+    ("dagger_iterations", 1.5, r"dagger_iterations must be an integer >= 0, got 1.5"),
+])
+def test_imitation_keys_are_checked(key, value, message):
+    with pytest.raises(ValueError, match=message):
+        imitation._imitation_params({key: value})
+
+
 # ---------------------------------------------------------------- through the CLI
 @pytest.mark.parametrize("aid", ["bc-optimal", "dagger", "bc-optimal+ft", "dagger+ft"])
 def test_imitation_aids_train_through_the_cli(aid, dataset_dir, tmp_path, capsys):

@@ -559,3 +559,33 @@ def test_collocation_solves_a_tiny_grid_consistently(objective, terminal):
                               gamma[-1] - math.radians(sc.final_flight_path_deg),
                               y[-1] - sc.final_altitude_ft)
     assert r["cost"] == pytest.approx(j, rel=1e-9)
+
+
+# Issue 10 (DAgger's Mach misses): at 0.5 s holds the expert flew the throttle schedule whatever
+# the speed, so a DAgger learner arriving too fast was never taught to slow down (51 % of the
+# full benchmark's DAgger arrivals outside the Mach tolerance). speed_feedback corrects the
+# throttle by the speed error; on the solution's own path it changes nothing measurable.
+def test_long_hold_speed_feedback_corrects_the_throttle_only_off_speed(smooth_solutions):
+    from baselines.demos import decision_env_kwargs, expert
+    from optimal.optima import scenario_for
+
+    r = smooth_solutions["test-0000"]
+    sc = scenario_for("test-0000")
+    env = gym.make("TerrainFollow-v0", scenario=sc.name, terrain=sc.terrain,
+                   **decision_env_kwargs(0.5))
+    plain, fed = expert(r, env, 0.5), expert(r, env, 0.5, speed_feedback=True)
+    flights = [rollout(env, p, seed=0) for p in (plain, fed)]
+    env.close()
+    assert all(f.event == "arrived" for f in flights)
+    assert abs(flights[1].episode_return / flights[0].episode_return - 1.0) < 1e-3
+    # off speed: the schedule's throttle at a state on the path at mid-flight, +-30 ft/s
+    x = 0.5 * sc.final_downrange_ft
+    z, zp, _ = fed.path(x)
+    v_ref = fed.reference_speed(x)[0]
+    gamma = float(np.arctan(zp))
+    eta_plain = [plain.controls(x, z, v_ref + dv, gamma)[1] for dv in (-30.0, 30.0)]
+    eta_fed = [fed.controls(x, z, v_ref + dv, gamma)[1] for dv in (-30.0, 30.0)]
+    assert eta_plain[0] == eta_plain[1]  # the schedule ignores the speed
+    assert eta_fed[0] >= eta_plain[0] and eta_fed[1] <= eta_plain[1]
+    assert eta_fed[0] - eta_fed[1] > 0.1
+    assert 0.0 <= min(eta_fed) and max(eta_fed) <= 1.0
