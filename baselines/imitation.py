@@ -52,10 +52,34 @@ IMITATION_KEYS = {
     "ft_log_std": -2.5,         # log_std of the policy when PPO starts from the clone [-]
     "init_run": None,           # *+ft: start from this finished bc-optimal/dagger run instead
     "expert_speed_feedback": False,  # DAgger's labels: the expert corrects the throttle by the
-                                     # speed error (OptimalPolicy speed_feedback) [bool]
+                                     # speed error (OptimalPolicy speed_feedback; or "excess") [-]
+    "bc_past_bounds": False,    # PPO's BC/DAgger targets at +-1.2 where the expert saturates [bool]
 }
 
-_ACTION_LIMIT = 0.97  # targets inside the tanh range of SAC-like actors
+#: Targets of a squashed (tanh) actor (SAC, TQC, CrossQ) stay this far inside the action box:
+#: its mean cannot reach +-1 [-].
+_ACTION_LIMIT = 0.97
+#: With ``bc_past_bounds``: targets of an unsquashed Gaussian mean (PPO) where the expert's
+#: action is at a bound are set this far past it [-]. SB3 clips PPO's action to the box, so a
+#: mean fitted past the bound flies the bound itself; fitted to 0.97 (the default) it flies a
+#: throttle of ~0.985 on the full-thrust arcs and ~0.015 on the coast. 1.2 leaves the fit's error
+#: (rms ~0.05) inside the clip. Measured (docs/learning_from_the_optimum.md): the DAgger learner
+#: then flies the bang-bang throttle exactly (97-98 % of its steps at a bound, against 2-11 %)
+#: but scores no better (3 seeds), so the default keeps the 0.97 targets.
+_PAST_BOUND = 1.2
+#: An expert action this close to a bound counts as at it (5e-4 of throttle: the 0.1 s expert's
+#: speed feedback trims full thrust to ~0.9999) [-].
+_AT_BOUND = 1e-3
+
+
+def _targets(model, actions, past_bounds: bool = False) -> np.ndarray:
+    """The regression targets of the expert's ``actions`` for ``model``'s deterministic action:
+    inside +-0.97, or (``past_bounds``, PPO only) at +-1.2 where the expert is at a bound."""
+    a = np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
+    if not past_bounds or getattr(model.policy, "actor", None) is not None:  # squashed: tanh range
+        return np.clip(a, -_ACTION_LIMIT, _ACTION_LIMIT)
+    bound = 1.0 - _AT_BOUND
+    return np.where(a >= bound, _PAST_BOUND, np.where(a <= -bound, -_PAST_BOUND, a)).astype(np.float32)
 
 
 # ---------------------------------------------------------------- the policy's action
@@ -94,8 +118,9 @@ def _normalized(venv, obs):
 
 
 def fit_actions(model, venv, obs, actions, epochs: int, seed: int, batch_size: int = 256,
-                learning_rate: float = 1e-3) -> float:
-    """Fit the policy's deterministic action to ``actions`` at raw observations ``obs`` (MSE).
+                learning_rate: float = 1e-3, past_bounds: bool = False) -> float:
+    """Fit the policy's deterministic action to ``actions`` at raw observations ``obs`` (MSE;
+    targets of :func:`_targets`).
 
     Only the actor's parameters change (PPO: all but the value head). Returns the last
     minibatch loss.
@@ -103,7 +128,7 @@ def fit_actions(model, venv, obs, actions, epochs: int, seed: int, batch_size: i
     import torch
 
     x = torch.as_tensor(_normalized(venv, obs))
-    y = torch.as_tensor(np.clip(np.asarray(actions, dtype=np.float32), -_ACTION_LIMIT, _ACTION_LIMIT))
+    y = torch.as_tensor(_targets(model, actions, past_bounds))
     optimizer = torch.optim.Adam(_actor_parameters(model), lr=learning_rate)
     generator = torch.Generator().manual_seed(seed)
     loss = torch.tensor(0.0)
@@ -123,13 +148,13 @@ def fit_actions(model, venv, obs, actions, epochs: int, seed: int, batch_size: i
 
 
 def action_error(model, venv, obs, actions) -> float:
-    """Mean squared error of the deterministic action against ``actions`` (clipped targets)."""
+    """Mean squared error of the flown deterministic action (clipped to the box) against ``actions``."""
     import torch
 
     model.policy.set_training_mode(False)
     with torch.no_grad():
         predicted = _mean_action(model, torch.as_tensor(_normalized(venv, obs))).numpy()
-    target = np.clip(np.asarray(actions, dtype=np.float32), -_ACTION_LIMIT, _ACTION_LIMIT)
+    target = np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
     return float(np.mean((np.clip(predicted, -1, 1) - target) ** 2))
 
 
@@ -156,7 +181,7 @@ def _labelled_flight(learner, expert, env, beta: float, rng, seed: int):
 
 def dagger(model, venv, demos: dict, solutions: dict, env_kwargs: dict, iterations: int,
            episodes: int, epochs: int, seed: int, split: str = "train", progress: bool = False,
-           speed_feedback: bool = False) -> dict:
+           speed_feedback: bool = False, past_bounds: bool = False) -> dict:
     """DAgger iterations after BC: roll out, label with the terrain's optimum, aggregate, refit.
 
     Parameters
@@ -170,6 +195,8 @@ def dagger(model, venv, demos: dict, solutions: dict, env_kwargs: dict, iteratio
     speed_feedback : bool
         The expert labels with a throttle corrected by the speed error (long holds; see
         :class:`baselines.optimal_policy.OptimalPolicy`).
+    past_bounds : bool
+        Refit with PPO's targets past the action bounds (:func:`_targets`).
 
     Returns the iteration log: per iteration the beta, the learner's arrivals, the env steps and
     the learner's action error on the new states before refitting.
@@ -199,7 +226,8 @@ def dagger(model, venv, demos: dict, solutions: dict, env_kwargs: dict, iteratio
         error = action_error(model, venv, new_obs, new_labels)
         obs.append(new_obs)
         labels.append(new_labels)
-        loss = fit_actions(model, venv, np.concatenate(obs), np.concatenate(labels), epochs, seed + it)
+        loss = fit_actions(model, venv, np.concatenate(obs), np.concatenate(labels), epochs, seed + it,
+                           past_bounds=past_bounds)
         log.append({"iteration": it, "beta": beta, "arrived": int(arrived), "episodes": episodes,
                     "env_steps": int(len(new_obs)), "action_error_before": error, "bc_loss": loss,
                     "aggregate": int(sum(len(o) for o in obs))})
@@ -382,8 +410,7 @@ class RegularizedPPO(PPO):
         if not 0 < fraction <= 1:
             raise ValueError(f"bc_reg_fraction must be in (0, 1], got {fraction!r}")
         self._bc_x = torch.as_tensor(np.asarray(obs_normalized, dtype=np.float32))
-        self._bc_y = torch.as_tensor(np.clip(np.asarray(actions, dtype=np.float32),
-                                             -_ACTION_LIMIT, _ACTION_LIMIT))
+        self._bc_y = torch.as_tensor(_targets(self, actions))
         self.bc_reg_coef, self.bc_reg_fraction = float(coef), float(fraction)
 
     def _excluded_save_params(self) -> list[str]:
@@ -424,9 +451,11 @@ def _imitation_params(params: dict) -> dict:
         if not (isinstance(merged[key], int) and merged[key] >= (1 if key == "demo_terrains" else 0)):
             raise ValueError(f"{key} must be an integer >= {1 if key == 'demo_terrains' else 0}, "
                              f"got {merged[key]!r}")
-    if not isinstance(merged["expert_speed_feedback"], bool):
-        raise ValueError(f"expert_speed_feedback must be true or false, got "
+    if not (isinstance(merged["expert_speed_feedback"], bool) or merged["expert_speed_feedback"] == "excess"):
+        raise ValueError(f"expert_speed_feedback must be true, false or 'excess', got "
                          f"{merged['expert_speed_feedback']!r}")
+    if not isinstance(merged["bc_past_bounds"], bool):
+        raise ValueError(f"bc_past_bounds must be true or false, got {merged['bc_past_bounds']!r}")
     return merged
 
 
@@ -533,7 +562,8 @@ def _clone(model, venv, aid, params, demos, imitation, seed, out, progress) -> d
     log = {"demo_transitions": int(len(demos["obs"])),
            "action_error_initial": action_error(model, venv, demos["obs"], demos["actions"])}
     log["bc_loss"] = fit_actions(model, venv, demos["obs"], demos["actions"],
-                                 imitation["bc_optimal_epochs"], seed)
+                                 imitation["bc_optimal_epochs"], seed,
+                                 past_bounds=imitation["bc_past_bounds"])
     log["action_error_bc"] = action_error(model, venv, demos["obs"], demos["actions"])
     if aid.startswith("dagger"):
         env_kwargs = dict(params.get("env_kwargs") or {})
@@ -544,5 +574,6 @@ def _clone(model, venv, aid, params, demos, imitation, seed, out, progress) -> d
         log["dagger"] = dagger(model, venv, demos, solutions, env_kwargs,
                                imitation["dagger_iterations"], imitation["dagger_episodes"],
                                imitation["dagger_epochs"], seed, progress=progress,
-                               speed_feedback=imitation["expert_speed_feedback"])
+                               speed_feedback=imitation["expert_speed_feedback"],
+                               past_bounds=imitation["bc_past_bounds"])
     return log

@@ -110,13 +110,16 @@ class OptimalPolicy:
         arrival [s] (default 3 s).
     cost_model : tfenv.cost.CostModel, optional
         Whose terminal tolerances define the box; default ``CostModel()`` (TerrainFollow-v0's).
-    speed_feedback : bool
+    speed_feedback : bool or "excess"
         For holds longer than 0.1 s: correct the scheduled throttle by the speed error,
         ``eta - (v - v_ref(x)) / (tau dvdot_eta)`` clipped to [0, 1] (dvdot_eta: the
-        acceleration of full against idle thrust), instead of flying the schedule as it is
-        (default False: the long-hold re-flight unchanged). On the solution's path v = v_ref and
-        nothing changes; off it (a DAgger learner's states) the labels teach the speed back to the
-        reference, which the schedule alone never does.
+        acceleration of full against idle thrust; ``"excess"``: only an excess, lowering it),
+        instead of flying the schedule as it is (default False: the long-hold re-flight
+        unchanged). On the solution's path v = v_ref and nothing changes; off it (a DAgger
+        learner's states) the labels steer the speed back to the reference, which the schedule
+        alone never does. As DAgger's expert it did not help (docs/learning_from_the_optimum.md):
+        on the coast, where the throttle is already idle, an excess cannot be corrected, so the
+        two-sided feedback only adds thrust.
     """
 
     def __init__(self, solution, scenario: Scenario | None = None, dt_s: float = 0.1,
@@ -160,7 +163,7 @@ class OptimalPolicy:
         self._tv = tv
         self._alpha = 0.0
         self.tau = float(speed_time_constant_s)
-        self.speed_feedback = bool(speed_feedback)
+        self.speed_feedback = speed_feedback if speed_feedback == "excess" else bool(speed_feedback)
         cost_model = cost_model or CostModel()
         self._load_speed(solution)
         if arrival_margin is None:
@@ -346,6 +349,8 @@ class OptimalPolicy:
         if push <= 1e-9:
             return eta
         error = v - self.reference_speed(x)[0]
+        if self.speed_feedback == "excess":
+            error = max(error, 0.0)
         return min(1.0, max(0.0, eta - error / (self.tau * push)))
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):

@@ -157,6 +157,26 @@ def test_bc_reduces_the_action_error_on_the_demos(dataset_dir):
     assert after < 0.25 * before
 
 
+def test_bc_flies_the_expert_s_saturated_controls_exactly(dataset_dir):
+    # Issue 10: BC targets are clipped to +-0.97 (a tanh actor's range), so a PPO clone flies a
+    # throttle of ~0.985 / ~0.015 where the optimum's bang-bang schedule is 1 / 0;
+    # bc_past_bounds fits PPO's mean past the bounds (measured: no better score, off by default).
+    arrays = demos_mod.demo_arrays(demos_mod.load_demos(dataset_dir))
+    model, venv = _ppo()
+    imitation.set_obs_stats(venv, arrays["obs"])
+    imitation.fit_actions(model, venv, arrays["obs"], arrays["actions"], epochs=100, seed=0,
+                          past_bounds=True)
+    flown, _ = model.predict(imitation._normalized(venv, arrays["obs"]), deterministic=True)
+    expert_eta = arrays["actions"][:, 1]
+    for bound in (-1.0, 1.0):
+        at_bound = np.abs(expert_eta - bound) <= imitation._AT_BOUND
+        assert at_bound.sum() > 20, "the demonstration has bang-bang throttle arcs"
+        assert np.mean(flown[at_bound, 1] == bound) > 0.75  # ~0 with the old 0.97 targets
+    inside = np.abs(expert_eta) < 1.0 - imitation._AT_BOUND
+    assert np.all(imitation._targets(model, arrays["actions"], True)[inside, 1] == expert_eta[inside])
+    assert np.abs(imitation._targets(model, arrays["actions"])).max() <= imitation._ACTION_LIMIT
+
+
 def test_dagger_aggregates_expert_labels(dataset_dir, monkeypatch):
     from baselines.optimal_policy import OptimalPolicy
 
@@ -217,7 +237,8 @@ def test_bc_regularizer_decays_to_zero():
 
 
 @pytest.mark.parametrize("key, value, message", [
-    ("expert_speed_feedback", "yes", r"expert_speed_feedback must be true or false, got 'yes'"),
+    ("expert_speed_feedback", "yes", r"expert_speed_feedback must be true, false or 'excess', got 'yes'"),
+    ("bc_past_bounds", 1, r"bc_past_bounds must be true or false, got 1"),
     ("dagger_iterations", 1.5, r"dagger_iterations must be an integer >= 0, got 1.5"),
 ])
 def test_imitation_keys_are_checked(key, value, message):
