@@ -78,7 +78,7 @@ def _interval(env_kwargs: dict) -> float:
     return float(env_kwargs.get("decision_interval_s", PHYSICS_DT_S))
 
 
-def expert(solution, env, interval_s: float, speed_feedback: bool = False):
+def expert(solution, env, interval_s: float, speed_feedback: bool | str = False):
     """:class:`baselines.optimal_policy.OptimalPolicy` of ``solution`` for an agent deciding
     every ``interval_s``.
 

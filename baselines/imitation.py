@@ -181,7 +181,7 @@ def _labelled_flight(learner, expert, env, beta: float, rng, seed: int):
 
 def dagger(model, venv, demos: dict, solutions: dict, env_kwargs: dict, iterations: int,
            episodes: int, epochs: int, seed: int, split: str = "train", progress: bool = False,
-           speed_feedback: bool = False, past_bounds: bool = False) -> dict:
+           speed_feedback: bool | str = False, past_bounds: bool = False) -> dict:
     """DAgger iterations after BC: roll out, label with the terrain's optimum, aggregate, refit.
 
     Parameters
@@ -192,7 +192,7 @@ def dagger(model, venv, demos: dict, solutions: dict, env_kwargs: dict, iteratio
         Terrain index -> its optimal solution (the expert of that terrain).
     env_kwargs : dict
         Kwargs of ``TerrainFollow-v0`` the learner flies in (its decision interval included).
-    speed_feedback : bool
+    speed_feedback : bool or "excess"
         The expert labels with a throttle corrected by the speed error (long holds; see
         :class:`baselines.optimal_policy.OptimalPolicy`).
     past_bounds : bool

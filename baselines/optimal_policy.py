@@ -126,7 +126,9 @@ class OptimalPolicy:
                  bandwidth_rad_s: float = 3.0, damping: float = 0.9,
                  speed_time_constant_s: float = 2.0, arrival_margin: float | None = None,
                  arrival_window_s: float = 3.0, cost_model: CostModel | None = None,
-                 predict_gamma: bool | None = None, speed_feedback: bool = False):
+                 predict_gamma: bool | None = None, speed_feedback: bool | str = False):
+        if speed_feedback not in (False, True, "excess"):
+            raise ValueError(f"speed_feedback must be True, False or 'excess', got {speed_feedback!r}")
         if arrival_margin is not None and not 0.0 <= arrival_margin < 1.0:
             raise ValueError(f"arrival_margin must be in [0, 1), got {arrival_margin}")
         if not speed_time_constant_s > 0.0 or not arrival_window_s > 0.0:
@@ -163,7 +165,7 @@ class OptimalPolicy:
         self._tv = tv
         self._alpha = 0.0
         self.tau = float(speed_time_constant_s)
-        self.speed_feedback = speed_feedback if speed_feedback == "excess" else bool(speed_feedback)
+        self.speed_feedback = speed_feedback
         cost_model = cost_model or CostModel()
         self._load_speed(solution)
         if arrival_margin is None:
@@ -309,18 +311,16 @@ class OptimalPolicy:
     def _relaxed(self, x, y, v, gamma, alpha, eta, lo, hi):
         """The step's (alpha, eta) of the relaxed control: brake or throttle on the speed error."""
         if self.dt > MAX_CHATTER_STEP_S:  # a longer hold: the smooth alpha and the schedule
-            return (alpha, self._throttle_feedback(y, v, gamma, alpha, eta, x)
-                    if self.speed_feedback else eta)
+            if not self.speed_feedback:
+                return alpha, eta
+            return alpha, self._speed_trim(y, v, gamma, alpha, eta, self.reference_speed(x)[0],
+                                           excess_only=self.speed_feedback == "excess")
         if x < self._last_x - 1.0:
             self.reset()
         self._last_x = x
         v_ref, b_ref = self.reference_speed(x)
         if eta > 1e-6 and b_ref <= 0.0:  # a powered arc: the schedule's throttle, less if fast
-            if v > v_ref:
-                push = derivatives(self.ac, y, v, gamma, alpha, 1.0)[2] - \
-                    derivatives(self.ac, y, v, gamma, alpha, 0.0)[2]
-                eta = max(0.0, eta - (v - v_ref) / (self.tau * push)) if push > 1e-9 else eta
-            return alpha, eta
+            return alpha, self._speed_trim(y, v, gamma, alpha, eta, v_ref, excess_only=True)
         w, lo_m, hi_m, vdot_mix = chattering_mix(self.ac, y, v, gamma, eta, alpha)
         vdot = derivatives(self.ac, y, v, gamma, alpha, eta)[2]
         authority = vdot - vdot_mix  # deceleration of a full brake [ft/s^2]
@@ -342,15 +342,17 @@ class OptimalPolicy:
             return hi, eta
         return lo, eta
 
-    def _throttle_feedback(self, y, v, gamma, alpha, eta, x):
-        """The scheduled throttle corrected by the speed error, in [0, 1] (long holds)."""
+    def _speed_trim(self, y, v, gamma, alpha, eta, v_ref, excess_only: bool):
+        """``eta`` corrected by the speed error over tau, in [0, 1]: ``eta - (v - v_ref) /
+        (tau dvdot_eta)``, dvdot_eta the acceleration of full against idle thrust (``excess_only``:
+        only a speed above v_ref, lowering the throttle)."""
+        error = max(v - v_ref, 0.0) if excess_only else v - v_ref
+        if error == 0.0:
+            return eta
         push = derivatives(self.ac, y, v, gamma, alpha, 1.0)[2] - \
             derivatives(self.ac, y, v, gamma, alpha, 0.0)[2]
         if push <= 1e-9:
             return eta
-        error = v - self.reference_speed(x)[0]
-        if self.speed_feedback == "excess":
-            error = max(error, 0.0)
         return min(1.0, max(0.0, eta - error / (self.tau * push)))
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):

@@ -1,12 +1,16 @@
 """The README's two-track leaderboard from a `tfbench run` (or `tfbench evaluate`) output directory.
 
     python benchmarks/results_table.py benchmark-full
+    python benchmarks/results_table.py benchmark-full --flights     # and how the policies fly
 
 Reads ``DIR/metrics.json`` (and ``DIR/run.json`` where there is one) and prints the report's
 leaderboard as markdown, best first: per policy its decision interval, the IQM of J*/(J + terminal
 penalty) on the test track with rliable's 95% stratified-bootstrap CI over seeds x terrains, the
 success rate, the ground strikes, the worst test terrain and the IQM on the paper cases (the same
-estimators as the report). Not a test.
+estimators as the report). ``--flights`` adds a table of the test-track flights per policy:
+the range of the per-seed mean scores (all test terrains, and the first ``--first`` of them, the
+issue-10 check's), the median flight time, and the share of arrivals outside each terminal
+tolerance of :class:`tfenv.cost.CostModel`. Not a test.
 """
 
 from __future__ import annotations
@@ -16,8 +20,11 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from baselines.errors import UserError
 from baselines.report import leaderboard, leaderboard_markdown, load_records, scores
+from tfenv.cost import CostModel
 
 
 def table(out: Path) -> str:
@@ -32,10 +39,48 @@ def table(out: Path) -> str:
             "seeds per policy.\n\n" + leaderboard_markdown(rows))
 
 
+def _span(values) -> str:
+    return f"{min(values):.3f}-{max(values):.3f}" if values else "-"
+
+
+def _seed_means(rows, seeds) -> list[float]:
+    return [float(np.mean([r["normalized_score"] for r in rows if r["seed"] == s])) for s in seeds]
+
+
+def flights(out: Path, first: int = 10) -> str:
+    """Per policy, how its test-track flights went (markdown; the records of ``out/metrics.json``)."""
+    records = [r for r in load_records(out / "metrics.json")
+               if r.get("track") == "test" and r.get("status") == "ok"]
+    tol = CostModel()
+    limits = {"final_mach_error": tol.terminal_tolerance_mach,
+              "final_flight_path_error_deg": tol.terminal_tolerance_gamma_deg,
+              "final_altitude_error_ft": tol.terminal_tolerance_altitude_ft}
+    lines = [f"| policy | seeds | per-seed mean | per-seed mean, first {first} terrains | median flight "
+             "time [s] | arrivals outside Mach / gamma / altitude tolerance |", "|---|---|---|---|---|---|"]
+    for policy in sorted({r["policy"] for r in records}):
+        mine = [r for r in records if r["policy"] == policy]
+        seeds = sorted({r["seed"] for r in mine})
+        heads = set(sorted({r["scenario"] for r in mine})[:first])
+        means = _seed_means(mine, seeds)
+        firsts = _seed_means([r for r in mine if r["scenario"] in heads], seeds)
+        arrived = [r for r in mine if r.get("arrived")]
+        times = [r["time_of_flight_s"] for r in arrived if r.get("time_of_flight_s") is not None]
+        outside = " / ".join(
+            f"{np.mean([abs(r[k]) > lim for r in arrived if r.get(k) is not None]):.1%}"
+            if any(r.get(k) is not None for r in arrived) else "-" for k, lim in limits.items())
+        median = f"{np.median(times):.1f}" if times else "-"
+        lines.append(f"| {policy} | {len(seeds)} | {_span(means)} | {_span(firsts)} | {median} | {outside} |")
+    return "\n".join(lines)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path, help="the --out directory of tfbench run or evaluate")
+    parser.add_argument("--flights", action="store_true", help="also the table of the test flights")
+    parser.add_argument("--first", type=int, default=10, help="terrains of the first-terrains column")
     args = parser.parse_args()
+    if args.first < 1:
+        parser.error(f"--first must be an integer >= 1, got {args.first}")
     try:
         manifest_path = args.out / "run.json"
         if manifest_path.exists():
@@ -44,6 +89,8 @@ def main() -> int:
             print(f"budget {manifest.get('budget')} on {manifest.get('machine')}; "
                   f"wall time per step [s] {steps}\n")
         print(table(args.out))
+        if args.flights:
+            print("\nTest-track flights:\n\n" + flights(args.out, args.first))
     except (UserError, ValueError) as exc:
         print(f"results_table: error: {exc}", file=sys.stderr)
         return 2

@@ -219,3 +219,24 @@ def test_results_table_prints_the_two_track_leaderboard(tmp_path):
     assert lines[0].startswith("| policy | decision interval | test-split IQM")
     assert lines[1].startswith("| classical") and lines[2].startswith("| ppo")
     assert "budget quick" in text
+
+
+def test_results_table_flights_summarize_the_test_flights(tmp_path):
+    import subprocess
+    import sys
+
+    records = _synthetic({"ppo": 0.9}, n_test=12)
+    for r in records:  # seed s arrives 0.01 * s Mach fast, flies 60 + s seconds
+        r.update(time_of_flight_s=60.0 + r["seed"], final_mach_error=0.01 * r["seed"],
+                 final_flight_path_error_deg=0.0, final_altitude_error_ft=0.0)
+    write_records(records, tmp_path / "metrics.json")
+    text = subprocess.run([sys.executable, "benchmarks/results_table.py", str(tmp_path), "--flights",
+                           "--first", "4"], capture_output=True, text=True, check=True).stdout
+    row = next(line for line in text.splitlines() if line.startswith("| ppo | 3 |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    # test scores 0.85 - 0.01 i - 0.005 s: seed means over 12 terrains 0.795 / 0.790 / 0.785,
+    # over the first 4 0.835 / 0.830 / 0.825; Mach errors 0, 0.01, 0.02: only seed 2 outside
+    assert cells[2:] == ["0.785-0.795", "0.825-0.835", "61.0", "33.3% / 0.0% / 0.0%"]
+    bad = subprocess.run([sys.executable, "benchmarks/results_table.py", str(tmp_path), "--first", "0"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "--first must be an integer >= 1, got 0" in bad.stderr
