@@ -589,3 +589,5 @@ def test_long_hold_speed_feedback_corrects_the_throttle_only_off_speed(smooth_so
     assert eta_fed[0] >= eta_plain[0] and eta_fed[1] <= eta_plain[1]
     assert eta_fed[0] - eta_fed[1] > 0.1
     assert 0.0 <= min(eta_fed) and max(eta_fed) <= 1.0
+    with pytest.raises(ValueError, match=r"speed_feedback must be True, False or 'excess', got 'yes'"):
+        OptimalPolicy(r, scenario=sc, dt_s=0.5, speed_feedback="yes")
