@@ -16,7 +16,9 @@
 - Off-policy fine-tuning (SAC, TQC, CrossQ): :func:`seed_replay_buffer` puts the optimal
   flights into the replay buffer (they stay there: the buffer is larger than the run), and
   :func:`pretrain_q` fits the critics on them with the cloned actor frozen, before the first
-  environment step; learning then starts at once from the clone (no random warm-up).
+  environment step; learning then starts at once from the clone (no random warm-up), and
+  every update is followed by as many BC steps of the actor on the demonstrations, weighted as
+  PPO's (:func:`regularized`: the actor constraint against SAC wrecking the clone).
 
 Aids (``tfbench train --aid``): ``bc-optimal`` and ``dagger`` (imitation only, no RL steps),
 ``bc-optimal+ft`` and ``dagger+ft`` (fine-tuning from the clone: PPO, SAC, TQC or CrossQ). Their
@@ -31,7 +33,7 @@ import numpy as np
 from stable_baselines3 import PPO
 
 __all__ = ["fit_actions", "action_error", "dagger", "pretrain_critic", "value_loss",
-           "RegularizedPPO", "IMITATION_KEYS", "IMITATION_AIDS", "FINETUNE_AIDS",
+           "RegularizedPPO", "regularized", "IMITATION_KEYS", "IMITATION_AIDS", "FINETUNE_AIDS",
            "set_obs_stats", "discounted_returns", "imitate", "seed_replay_buffer", "pretrain_q"]
 
 #: Aids that only imitate (the run is the cloned policy) and aids that fine-tune it with PPO.
@@ -387,14 +389,13 @@ def _finetune_off_policy(model, venv, demos: dict, imitation: dict) -> dict:
     return log
 
 
-# ---------------------------------------------------------------- PPO with a BC regularizer
-class RegularizedPPO(PPO):
-    """PPO plus a decaying behaviour-cloning term toward the demonstrations.
+# ---------------------------------------------------------------- BC regularizers
+class _BCRegularizer:
+    """A decaying behaviour-cloning term toward the demonstrations, for a mixin's ``train``.
 
-    After every PPO update, one epoch of minibatch steps of ``coef * MSE(mean(s), a*)`` on the
-    demonstrations, with ``coef = bc_reg_coef * max(0, 1 - progress / bc_reg_fraction)``.
-    :meth:`set_demonstrations` gives it the (normalized) states and actions; they are not saved
-    with the model (a saved model is an ordinary PPO model).
+    ``coef = bc_reg_coef * max(0, 1 - progress / bc_reg_fraction)``; :meth:`set_demonstrations`
+    gives it the (normalized) states and actions, which are not saved with the model (a saved
+    model is an ordinary model of the algorithm).
     """
 
     bc_reg_coef = 0.0
@@ -420,6 +421,29 @@ class RegularizedPPO(PPO):
         progress = 1.0 - self._current_progress_remaining
         return self.bc_reg_coef * max(0.0, 1.0 - progress / self.bc_reg_fraction)
 
+    def _bc_step(self, idx, coef: float, parameters, optimizer, max_grad_norm=None):
+        import torch
+
+        loss = coef * torch.mean((_mean_action(self, self._bc_x[idx]) - self._bc_y[idx]) ** 2)
+        optimizer.zero_grad()
+        loss.backward()
+        if max_grad_norm is not None:
+            torch.nn.utils.clip_grad_norm_(parameters, max_grad_norm)
+        optimizer.step()
+        return loss
+
+    def _log_bc(self, coef: float, loss) -> None:
+        self.logger.record("train/bc_reg_coef", coef)
+        self.logger.record("train/bc_reg_loss", float(loss.item()))
+
+
+class RegularizedPPO(_BCRegularizer, PPO):
+    """PPO plus a decaying behaviour-cloning term toward the demonstrations.
+
+    After every PPO update, one epoch of minibatch steps of ``coef * MSE(mean(s), a*)`` on the
+    demonstrations (:class:`_BCRegularizer`).
+    """
+
     def train(self) -> None:
         import torch
 
@@ -431,16 +455,49 @@ class RegularizedPPO(PPO):
         order = torch.randperm(len(self._bc_x))
         loss = torch.tensor(0.0)
         for start in range(0, len(order), self.batch_size):
-            idx = order[start:start + self.batch_size]
-            mean = self.policy.get_distribution(self._bc_x[idx]).distribution.mean
-            loss = coef * torch.mean((mean - self._bc_y[idx]) ** 2)
-            self.policy.optimizer.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
-            self.policy.optimizer.step()
+            loss = self._bc_step(order[start:start + self.batch_size], coef,
+                                 self.policy.parameters(), self.policy.optimizer, self.max_grad_norm)
         self.policy.set_training_mode(False)
-        self.logger.record("train/bc_reg_coef", coef)
-        self.logger.record("train/bc_reg_loss", float(loss.item()))
+        self._log_bc(coef, loss)
+
+
+class _RegularizedOffPolicy(_BCRegularizer):
+    """SAC, TQC or CrossQ plus a decaying behaviour-cloning term on the actor.
+
+    After every update of ``gradient_steps`` steps, as many actor steps of ``coef * MSE(a(s),
+    a*)`` (the squashed deterministic action) on minibatches of the demonstrations, with the
+    actor's own optimizer: the actor stays near the clone where the critics extrapolate beyond
+    the demonstrations (the constraint of TD3+BC, Fujimoto & Gu 2021, as alternating steps).
+    """
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        import torch
+
+        super().train(gradient_steps, batch_size)
+        coef = self.bc_coefficient()
+        if self._bc_x is None or coef <= 0:
+            return
+        self.actor.set_training_mode(True)
+        loss = torch.tensor(0.0)
+        for _ in range(gradient_steps):
+            idx = torch.randint(len(self._bc_x), (min(batch_size, len(self._bc_x)),))
+            loss = self._bc_step(idx, coef, self.actor.parameters(), self.actor.optimizer)
+        self.actor.set_training_mode(False)
+        self._log_bc(coef, loss)
+
+
+_REGULARIZED: dict[type, type] = {}
+
+
+def regularized(cls: type) -> type:
+    """``cls`` with the BC regularizer: :class:`RegularizedPPO` for PPO, else a subclass of the
+    off-policy ``cls`` (SAC, TQC, CrossQ) with :class:`_RegularizedOffPolicy` mixed in."""
+    if issubclass(cls, PPO):
+        return RegularizedPPO
+    if cls not in _REGULARIZED:
+        _REGULARIZED[cls] = type(f"Regularized{cls.__name__}", (_RegularizedOffPolicy, cls),
+                                 {"__module__": __name__})
+    return _REGULARIZED[cls]
 
 
 # ---------------------------------------------------------------- the aids
@@ -479,7 +536,8 @@ def imitate(model, venv, aid: str, params: dict, seed: int, out, progress: bool 
     """Run an imitation aid on a fresh model in place; return its log (for the run's state).
 
     ``bc-optimal``/``dagger``: BC on the demonstrations (then DAgger); ``*+ft``: the same, then
-    the critic pre-trained and the BC regularizer of :class:`RegularizedPPO` attached; with
+    the critic(s) pre-trained and the BC regularizer attached (a model of :func:`regularized`'s
+    class); with
     ``init_run`` the clone is that finished run's policy (same network) instead of a new one.
     """
     from baselines.demos import demo_arrays
@@ -494,7 +552,10 @@ def imitate(model, venv, aid: str, params: dict, seed: int, out, progress: bool 
         log = _clone(model, venv, aid, params, demos, imitation, seed, out, progress)
     if finetune and not isinstance(model, PPO):
         log["off_policy"] = _finetune_off_policy(model, venv, demos, imitation)
-    elif finetune:
+    if finetune and isinstance(model, _BCRegularizer):
+        model.set_demonstrations(_normalized(venv, demos["obs"]), demos["actions"],
+                                 float(imitation["bc_reg_coef"]), float(imitation["bc_reg_fraction"]))
+    if finetune and isinstance(model, PPO):
         if hasattr(venv, "obs_rms"):
             venv.obs_rms.count = 1e9  # frozen at the demonstrations' statistics
         import torch
@@ -503,8 +564,6 @@ def imitate(model, venv, aid: str, params: dict, seed: int, out, progress: bool 
             model.policy.log_std.fill_(float(imitation["ft_log_std"]))
         log["critic"] = pretrain_critic(model, venv, demos, float(model.gamma),
                                         imitation["critic_epochs"], seed)
-        model.set_demonstrations(_normalized(venv, demos["obs"]), demos["actions"],
-                                 float(imitation["bc_reg_coef"]), float(imitation["bc_reg_fraction"]))
     return log
 
 

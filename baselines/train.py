@@ -236,8 +236,8 @@ def _resume_model(settings: TrainSettings, params: dict):
     try:
         model = load_model(settings.algo, ckpt / "model.zip", cls=_run_algo_class(settings),
                            env=venv, tensorboard_log=str(run_dir / "tb"))
-        if settings.aid in FINETUNE_AIDS and settings.algo == "ppo":
-            _reattach_demonstrations(model, venv, params, settings)  # off-policy: in the buffer
+        if settings.aid in FINETUNE_AIDS:
+            _reattach_demonstrations(model, venv, params, settings)
         if (ckpt / "replay_buffer.pkl").exists():
             model.load_replay_buffer(ckpt / "replay_buffer.pkl")
     except BaseException:
@@ -247,12 +247,12 @@ def _resume_model(settings: TrainSettings, params: dict):
 
 
 def _run_algo_class(settings: TrainSettings):
-    """The SB3 class of a run: the algorithm's, or PPO with the BC regularizer for fine-tuning."""
+    """The SB3 class of a run: the algorithm's, with the BC regularizer for fine-tuning."""
     from baselines.algos import algo_class
-    from baselines.imitation import FINETUNE_AIDS, RegularizedPPO
+    from baselines.imitation import FINETUNE_AIDS, regularized
 
-    if settings.aid in FINETUNE_AIDS and settings.algo == "ppo":
-        return RegularizedPPO
+    if settings.aid in FINETUNE_AIDS:
+        return regularized(algo_class(settings.algo))
     return algo_class(settings.algo)
 
 

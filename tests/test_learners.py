@@ -49,13 +49,13 @@ def _small_file(tmp_path: Path, algo: str, extra: dict) -> Path:
     return path
 
 
-def _ppo(seed: int = 0):
+def _ppo(seed: int = 0, cls=None):
     import gymnasium as gym
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     venv = VecNormalize(DummyVecEnv([lambda: gym.make("TerrainFollow-v0")]), gamma=0.99)
-    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, seed=seed, device="cpu",
+    model = (cls or PPO)("MlpPolicy", venv, n_steps=64, batch_size=64, seed=seed, device="cpu",
                 policy_kwargs={"net_arch": {"pi": [32], "vf": [32]}})
     return model, venv
 
@@ -223,8 +223,7 @@ def test_discounted_returns_restart_at_each_episode():
 
 
 def test_bc_regularizer_decays_to_zero():
-    model, venv = _ppo()
-    model.__class__ = imitation.RegularizedPPO
+    model, venv = _ppo(cls=imitation.RegularizedPPO)
     model.set_demonstrations(np.zeros((4, 21)), np.zeros((4, 2)), coef=2.0, fraction=0.5)
     model._current_progress_remaining = 1.0
     assert model.bc_coefficient() == pytest.approx(2.0)
@@ -331,6 +330,50 @@ def test_pretrain_q_moves_the_critic_and_not_the_actor(dataset_dir):
         assert torch.equal(v, actor[k]), k
     assert torch.equal(model.log_ent_coef.detach(), alpha)
     assert any(not torch.equal(v, critic[k]) for k, v in model.critic.state_dict().items())
+
+
+def test_the_off_policy_bc_regularizer_holds_the_actor_near_the_demonstrations(dataset_dir):
+    """RegularizedSAC: with coef 0 it is SAC bit for bit; with coef > 0 the actor ends nearer the
+    demonstrations' actions than plain SAC's after the same updates."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    arrays = demos_mod.demo_arrays(demos_mod.load_demos(dataset_dir))
+
+    def trained(coef):
+        venv = VecNormalize(DummyVecEnv([lambda: gym.make("TerrainFollow-v0")]), gamma=0.99)
+        model = imitation.regularized(SAC)(
+            "MlpPolicy", venv, batch_size=32, buffer_size=5000, seed=0, device="cpu",
+            learning_rate=3e-3, policy_kwargs={"net_arch": [16]}, ent_coef="auto_0.01")
+        imitation.set_obs_stats(venv, arrays["obs"])
+        imitation.seed_replay_buffer(model, arrays)
+        model.set_demonstrations(imitation._normalized(venv, arrays["obs"]), arrays["actions"],
+                                 coef=coef, fraction=1.0)
+        model.set_logger(configure(None, []))
+        torch.manual_seed(0)
+        model.train(gradient_steps=60, batch_size=32)
+        return model, venv
+
+    plain_model, plain_venv = trained(0.0)
+    reference = SAC("MlpPolicy", plain_venv, batch_size=32, buffer_size=5000, seed=0,
+                    device="cpu", learning_rate=3e-3, policy_kwargs={"net_arch": [16]},
+                    ent_coef="auto_0.01")
+    imitation.seed_replay_buffer(reference, arrays)
+    reference.set_logger(configure(None, []))
+    torch.manual_seed(0)
+    reference.train(gradient_steps=60, batch_size=32)
+    for k, v in reference.actor.state_dict().items():
+        assert torch.equal(v, plain_model.actor.state_dict()[k]), k
+    held_model, held_venv = trained(20.0)
+    assert "train/bc_reg_loss" in held_model.logger.name_to_value
+    held = imitation.action_error(held_model, held_venv, arrays["obs"], arrays["actions"])
+    plain = imitation.action_error(plain_model, plain_venv, arrays["obs"], arrays["actions"])
+    assert held < 0.5 * plain
+    with pytest.raises(ValueError, match="bc_reg_coef"):
+        held_model.set_demonstrations(arrays["obs"][:4], arrays["actions"][:4], coef=-1.0, fraction=1.0)
 
 
 @pytest.mark.parametrize("algo", ["tqc", "crossq"])

@@ -418,3 +418,18 @@ def test_torch_threads_reach_torch(tmp_path, monkeypatch):
     with pytest.raises(Reached) as caught:
         main(["train", "--algo", "ppo", "--out", str(tmp_path), "--torch-threads", "3"])
     assert caught.value.args == (3,)
+
+
+def test_the_documented_sac_probes_are_the_default_with_their_changes():
+    """docs/results/sac-probes: each file is sac.yml's default entry with only the listed keys changed."""
+    root = Path(__file__).resolve().parents[1] / "docs" / "results" / "sac-probes"
+    probes = json.loads((root / "probes.json").read_text())
+    default = yaml.safe_load((hyperparams.HYPERPARAMS_DIR / "sac.yml").read_text())
+    default = default["TerrainFollowRandom-v0"]
+    assert sorted(p.stem for p in root.glob("*.yml")) == sorted(probes)
+    for name, changes in probes.items():
+        path = root / f"{name}.yml"
+        params = load_hyperparams("sac", "TerrainFollowRandom-v0", path=path)
+        hyperparams.algo_kwargs(params, "sac")  # every key is SAC's or ours
+        entry = yaml.safe_load(path.read_text())["TerrainFollowRandom-v0"]
+        assert entry == {**default, **changes}, name
