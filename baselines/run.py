@@ -55,12 +55,14 @@ BUDGETS = {
                     eval_freq=250_000, checkpoint_freq=250_000),
     # The benchmark of the README's leaderboard: 5 seeds of plain PPO (6M steps: its learning
     # curves still rose at 3M, 0.883 IQM there; the check of the shipped defaults is at
-    # 3M), SAC (100k), the residual PPO and PPO by DAgger on the optimum, on the 100 shipped
-    # test terrains. An imitation aid's steps are those of its demonstrations and DAgger
-    # flights, whatever is set. TQC and CrossQ (100k steps: ~17 min a run on one core, too
-    # long for 5 seeds here) and the fine-tuning aids train with `tfbench train`.
+    # 3M), SAC (300k at 0.5 s decisions: ~13 min a run on one core, two at a time; its
+    # validation scores still rose from 100k to 300k), the residual PPO and PPO by DAgger on
+    # the optimum, on the 100 shipped test terrains. An imitation aid's steps are those of its
+    # demonstrations and DAgger flights, whatever is set. TQC and CrossQ (100k steps: ~17 min
+    # a run on one core, too long for 5 seeds here) and the fine-tuning aids train with
+    # `tfbench train`.
     "full": Budget(seeds=(0, 1, 2, 3, 4),
-                   runs=(("ppo", "none", 6_000_000), ("sac", "none", 100_000),
+                   runs=(("ppo", "none", 6_000_000), ("sac", "none", 300_000),
                          ("ppo", "residual", 300_000), ("ppo", "dagger", 100_000)),
                    eval_freq=500_000, checkpoint_freq=500_000),
 }

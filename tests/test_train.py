@@ -420,16 +420,19 @@ def test_torch_threads_reach_torch(tmp_path, monkeypatch):
     assert caught.value.args == (3,)
 
 
-def test_the_documented_sac_probes_are_the_default_with_their_changes():
-    """docs/results/sac-probes: each file is sac.yml's default entry with only the listed keys changed."""
+def test_the_documented_sac_probes_are_the_old_default_with_their_changes():
+    """docs/results/sac-probes: each file is default.yml (sac.yml's default entry before the
+    probes) with only the listed keys changed, and sac.yml's default is the lr3e4_05 probe."""
     root = Path(__file__).resolve().parents[1] / "docs" / "results" / "sac-probes"
     probes = json.loads((root / "probes.json").read_text())
-    default = yaml.safe_load((hyperparams.HYPERPARAMS_DIR / "sac.yml").read_text())
-    default = default["TerrainFollowRandom-v0"]
+    old = yaml.safe_load((root / "default.yml").read_text())["TerrainFollowRandom-v0"]
     assert sorted(p.stem for p in root.glob("*.yml")) == sorted(probes)
     for name, changes in probes.items():
         path = root / f"{name}.yml"
         params = load_hyperparams("sac", "TerrainFollowRandom-v0", path=path)
         hyperparams.algo_kwargs(params, "sac")  # every key is SAC's or ours
         entry = yaml.safe_load(path.read_text())["TerrainFollowRandom-v0"]
-        assert entry == {**default, **changes}, name
+        assert entry == {**old, **changes}, name
+    shipped = yaml.safe_load((hyperparams.HYPERPARAMS_DIR / "sac.yml").read_text())
+    winner = yaml.safe_load((root / "lr3e4_05.yml").read_text())["TerrainFollowRandom-v0"]
+    assert shipped["TerrainFollowRandom-v0"] == {**winner, "n_timesteps": 3e5}

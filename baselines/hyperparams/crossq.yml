@@ -11,6 +11,8 @@ TerrainFollowRandom-v0: &crossq_defaults
   # SAC's searched protocol settings (sac.yml: 0.2 s decisions, gamma 0.9973, the entropy
   # coefficient from 0.0086, 4 envs, one gradient step per 4 transitions); the algorithm's own
   # keys below are sb3-contrib's defaults. Not searched on their own (docs/baselines.md).
+  # These are sac.yml's settings before the probes of 2026-12-20, with which TQC and CrossQ
+  # were measured; SAC's new 0.5 s / gamma 0.999 / lr 3e-4 is untried on them.
   n_timesteps: !!float 1e5
   policy: 'MlpPolicy'
   n_envs: 4

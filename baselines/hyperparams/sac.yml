@@ -1,30 +1,35 @@
 # SAC on TerrainFollowRandom-v0 (the train split), in rl-baselines3-zoo's format:
 #   python -m rl_zoo3.train --algo sac --env TerrainFollowRandom-v0 --gym-packages tfenv \
 #       --conf-file baselines/hyperparams/sac.yml
-# Throughput: 16 envs, two gradient steps per 16 transitions (a replay ratio of 1/8) and 64x64
-# networks keep SAC near 1,400 steps/s on one CPU core of a busy 2-core machine (the gradient
-# steps cost it all; docs/baselines.md). A 1M buffer keeps the early crashes.
+# Throughput: 4 envs, one gradient step per 4 transitions and 128x128 networks: 100k steps in
+# ~250 s on one CPU core of the busy 2-core machine, evaluations included (the gradient steps
+# cost nearly all of it; docs/baselines.md). A 1M buffer keeps the early crashes.
 # Training-only aids as in ppo.yml; "TerrainFollowRandom-v0/<aid>" keys hold `--aid` variants.
 TerrainFollowRandom-v0: &sac_defaults
-  # The winner of benchmarks/tune.py's SAC search (trial 6 of 14, 60k steps per trial, on the
-  # held-out validation terrains; docs/baselines.md): decisions every 0.2 s, gamma 0.9973 (a
-  # ~73 s horizon), the entropy coefficient starting at 0.0086 instead of SB3's 1.0 (which
-  # outweighs a normalized reward of ~0.06 per decision: the search's first two trials differ
-  # only there, 0.021 vs 0.108), 4 envs with one gradient step per 4 transitions.
-  n_timesteps: !!float 1e5
+  # The search's winner (trial 6 of benchmarks/tune.py's SAC search, 60k steps per trial, on the
+  # held-out validation terrains; docs/baselines.md) with PPO's horizon and SB3's learning rate,
+  # after the probes of 2026-12-20 (docs/results/sac-probes, one seed each, 100k steps, mean
+  # J*/(J + penalty) on the 10 validation terrains): the search's 0.2 s / gamma 0.9973 / lr 6e-5
+  # scored 0.101 (0.396 only at 500k); lr 3e-4 0.153; decisions every 0.5 s with gamma 0.999 (a
+  # ~500 s horizon: the whole flight) and lr 3e-4 0.406. SAC takes off between 50k and 100k
+  # steps, which the search's 60k-step trials could not see. The entropy coefficient starts at
+  # 0.0086 instead of SB3's 1.0 (which outweighs a normalized reward of ~0.06 per decision: the
+  # search's first two trials differ only there, 0.021 vs 0.108); 4 envs with one gradient step
+  # per 4 transitions.
+  n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
   n_envs: 4
-  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.9973}"
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.999}"
   env_kwargs:
     max_deviation_ft: 300.0
-    decision_interval_s: 0.2
+    decision_interval_s: 0.5
   env_wrapper:
     - baselines.aids.RandomStarts
-  learning_rate: !!float 6e-5
+  learning_rate: !!float 3e-4
   buffer_size: 1000000
   batch_size: 256
   learning_starts: 5000
-  gamma: 0.9973
+  gamma: 0.999
   tau: 0.02
   train_freq: 1
   gradient_steps: 1
