@@ -2,6 +2,7 @@
 
     python benchmarks/results_table.py benchmark-full
     python benchmarks/results_table.py benchmark-full --flights     # and how the policies fly
+    python benchmarks/results_table.py eval-ref eval-runs --robust   # the robustness tracks
 
 Reads ``DIR/metrics.json`` (and ``DIR/run.json`` where there is one) and prints the report's
 leaderboard as markdown, best first: per policy its decision interval, the IQM of J*/(J + terminal
@@ -10,7 +11,11 @@ success rate, the ground strikes, the worst test terrain and the IQM on the pape
 estimators as the report). ``--flights`` adds a table of the test-track flights per policy:
 the range of the per-seed mean scores (all test terrains, and the first ``--first`` of them, the
 issue-10 check's), the median flight time, and the share of arrivals outside each terminal
-tolerance of :class:`tfenv.cost.CostModel`. Not a test.
+tolerance of :class:`tfenv.cost.CostModel`. ``--robust`` prints the robustness tracks instead
+(docs/disturbances.md): per policy and track the IQM with the same interval where a policy has
+two or more seeds (one seed: the IQM over the terrains alone), and the success rate. Several
+directories are read as one set of records (the reference policies of one evaluation beside the
+training runs of another). Not a test.
 """
 
 from __future__ import annotations
@@ -25,13 +30,24 @@ import numpy as np
 from baselines.common.errors import UserError
 from baselines.reporting.leaderboard import leaderboard, leaderboard_markdown
 from baselines.reporting.report import load_records
-from baselines.reporting.statistics import scores
+from baselines.reporting.statistics import iqm_intervals, on_track, policy_estimate, policy_order, scores
+from baselines.scoring.metrics import interquartile_mean
+from baselines.scoring.robust import ROBUST_TRACKS
 from tfenv.cost import CostModel
 
+#: The columns of ``--robust``: still air (the test track), then every robustness track.
+ROBUST_COLUMNS = ("test",) + tuple(ROBUST_TRACKS)
 
-def table(out: Path) -> str:
+
+def _records(outs) -> list[dict]:
+    """The records of ``metrics.json`` of every directory of ``outs`` (one Path or several)."""
+    outs = [outs] if isinstance(outs, Path) else list(outs)
+    return [r for out in outs for r in load_records(out / "metrics.json")]
+
+
+def table(out) -> str:
     """The leaderboard of ``out/metrics.json`` with a line naming the score and the tracks."""
-    records = load_records(out / "metrics.json")
+    records = _records(out)
     score_name, ok = scores(records)
     rows, _ = leaderboard(ok)
     tracks = {t: len({r["scenario"] for r in ok if r.get("track") == t}) for t in ("test", "paper")}
@@ -49,9 +65,57 @@ def _seed_means(rows, seeds) -> list[float]:
     return [float(np.mean([r["normalized_score"] for r in rows if r["seed"] == s])) for s in seeds]
 
 
-def flights(out: Path, first: int = 10) -> str:
+def robust(out) -> str:
+    """The robustness tracks per policy (markdown): IQM [95% CI] and success rate per column of
+    :data:`ROBUST_COLUMNS`, the still-air test track restricted to the robustness tracks' terrains.
+
+    Raises
+    ------
+    UserError
+        No record of a robustness track.
+    """
+    _, ok = scores(_records(out))
+    robust_ok = [r for r in ok if r.get("track") in ROBUST_TRACKS]
+    if not robust_ok:
+        raise UserError("no record of a robustness track; run tfbench evaluate --tracks "
+                        + ",".join(ROBUST_TRACKS))
+    terrains = {r["scenario"] for r in robust_ok}
+    columns = [t for t in ROBUST_COLUMNS if any(r.get("track") == t for r in ok)]
+    policies = policy_order({r["policy"] for r in robust_ok})
+    cells: dict[tuple[str, str], str] = {}
+    for track in columns:
+        mine = [r for r in on_track(ok, track) if r["scenario"] in terrains]
+        estimates = iqm_intervals(mine)
+        for policy in policies:
+            flights = [r for r in mine if r["policy"] == policy and r.get("score") is not None]
+            if not flights:
+                continue
+            iqm, ci = policy_estimate(estimates, policy)
+            success = np.mean([bool(r.get("success")) for r in flights])
+            if iqm is None:  # one seed: the IQM over the terrains
+                iqm = interquartile_mean(np.array([r["score"] for r in flights], dtype=float))
+                cells[policy, track] = f"{iqm:.3f} ({success:.0%})"
+            else:
+                cells[policy, track] = f"{iqm:.3f} [{ci[0]:.3f}, {ci[1]:.3f}] ({success:.0%})"
+    seeds = {p: len({r["seed"] for r in robust_ok if r["policy"] == p}) for p in policies}
+    interval = {p: next(r.get("decision_interval_s") for r in robust_ok if r["policy"] == p)
+                for p in policies}
+    lines = [f"IQM of J*/(J + terminal penalty) [95% stratified-bootstrap CI over seeds x terrains "
+             f"where a policy has 2 or more seeds] (success rate); {len(terrains)} test terrains, "
+             "J* the hindsight optimum of each realization on gusts and mismatch, the nominal one "
+             "elsewhere; the delay is 2 of the policy's own decisions.", "",
+             "| policy | seeds | decision interval | " + " | ".join(columns) + " |",
+             "|---|---|---|" + "---|" * len(columns)]
+    for p in policies:
+        dt = f"{interval[p]:g} s" if interval[p] is not None else "-"
+        lines.append(f"| {p} | {seeds[p]} | {dt} | "
+                     + " | ".join(cells.get((p, t), "-") for t in columns) + " |")
+    return "\n".join(lines)
+
+
+def flights(out, first: int = 10) -> str:
     """Per policy, how its test-track flights went (markdown; the records of ``out/metrics.json``)."""
-    records = [r for r in load_records(out / "metrics.json")
+    records = [r for r in _records(out)
                if r.get("track") == "test" and r.get("status") == "ok"]
     tol = CostModel()
     limits = {"final_mach_error": tol.terminal_tolerance_mach,
@@ -77,14 +141,21 @@ def flights(out: Path, first: int = 10) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("out", type=Path, help="the --out directory of tfbench run or evaluate")
+    parser.add_argument("out", type=Path, nargs="+",
+                        help="the --out directory of tfbench run or evaluate (several: their "
+                             "records together)")
     parser.add_argument("--flights", action="store_true", help="also the table of the test flights")
+    parser.add_argument("--robust", action="store_true",
+                        help="the robustness tracks instead of the leaderboard")
     parser.add_argument("--first", type=int, default=10, help="terrains of the first-terrains column")
     args = parser.parse_args()
     if args.first < 1:
         parser.error(f"--first must be an integer >= 1, got {args.first}")
     try:
-        manifest_path = args.out / "run.json"
+        if args.robust:
+            print(robust(args.out))
+            return 0
+        manifest_path = args.out[0] / "run.json"
         if manifest_path.exists():
             manifest = json.loads(manifest_path.read_text())
             steps = manifest.get("steps", {})

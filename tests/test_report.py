@@ -262,3 +262,48 @@ def test_results_table_flights_summarize_the_test_flights(tmp_path):
     bad = subprocess.run([sys.executable, "benchmarks/results_table.py", str(tmp_path), "--first", "0"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "--first must be an integer >= 1, got 0" in bad.stderr
+
+
+def test_results_table_robust_reads_several_directories_with_intervals_for_seeded_rows(tmp_path):
+    import subprocess
+    import sys
+
+    from baselines.scoring.robust import ROBUST_TRACKS
+
+    learned = [dict(r, track=track) for r in _synthetic({"ppo": 0.9}) if r["track"] == "test"
+               for track in ("test", "gusts-severe", "delay")]
+    for r in learned:  # the delay costs ppo 0.2 of every score and its arrivals
+        if r["track"] == "delay":
+            r.update(normalized_score=r["normalized_score"] - 0.2, success=False)
+    reference = [dict(r, track=track) for r in _synthetic({"classical": 0.95}, seeds=(0,))
+                 if r["track"] == "test" for track in ("test", "gusts-severe", "delay")]
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "ref").mkdir()
+    write_records(learned, tmp_path / "runs" / "metrics.json")
+    write_records(reference, tmp_path / "ref" / "metrics.json")
+    text = subprocess.run([sys.executable, "benchmarks/results_table.py", str(tmp_path / "ref"),
+                           str(tmp_path / "runs"), "--robust"],
+                          capture_output=True, text=True, check=True).stdout
+    header = next(line for line in text.splitlines() if line.startswith("| policy"))
+    assert header == "| policy | seeds | decision interval | test | gusts-severe | delay |"
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")]
+            for line in text.splitlines() if line.startswith("| ") and "policy" not in line}
+    assert list(rows) == ["classical", "ppo"]  # the references first
+    classical, ppo = rows["classical"], rows["ppo"]
+    assert classical[1] == "1" and "[" not in classical[3]  # one seed: no interval
+    # classical's test scores: 0.90 - 0.01 i over 8 terrains; IQM of the middle half 0.865
+    assert classical[3] == "0.865 (100%)"
+    # ppo's: 0.85 - 0.01 i - 0.005 s, symmetric about their IQM 0.810; seeded: an interval
+    assert ppo[1] == "3" and ppo[3].startswith("0.810 [") and ppo[3].endswith("(100%)")
+    lo, hi = (float(v) for v in ppo[3].split("[")[1].split("]")[0].split(","))
+    assert lo < 0.81 < hi
+    assert ppo[5].startswith("0.610 [") and ppo[5].endswith("(0%)")  # the delay's 0.2 and misses
+    assert set(ROBUST_TRACKS) >= {"gusts-severe", "delay"}
+    bad = subprocess.run([sys.executable, "benchmarks/results_table.py", str(tmp_path / "ref"),
+                          "--robust"], capture_output=True, text=True)
+    assert bad.returncode == 0  # the reference alone is a table too
+    (tmp_path / "none").mkdir()
+    write_records([r for r in reference if r["track"] == "test"], tmp_path / "none" / "metrics.json")
+    empty = subprocess.run([sys.executable, "benchmarks/results_table.py", str(tmp_path / "none"),
+                            "--robust"], capture_output=True, text=True)
+    assert empty.returncode == 2 and "no record of a robustness track" in empty.stderr
