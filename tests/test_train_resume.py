@@ -123,3 +123,42 @@ def test_steps_rounded_up_to_whole_rollouts_are_said_and_recorded_once(tmp_path,
     assert json.loads((run_dir / "settings.json").read_text())["settings"]["timesteps"] == 128
     assert yaml.safe_load((run_dir / "args.yml").read_text())["timesteps"] == 128
     assert json.loads((run_dir / "done.json").read_text())["steps"] == 128
+
+
+def test_a_crash_while_writing_a_checkpoint_leaves_the_previous_one_whole(tmp_path, monkeypatch):
+    """The old write_checkpoint deleted state.json first: a crash in the middle of the next
+    write left no checkpoint, and the run could only start again from step 0."""
+    settings = _killed_after_first_checkpoint(tmp_path, monkeypatch)
+    ckpt = settings.run_dir / "checkpoint"
+    before = {p.name: p.read_bytes() for p in ckpt.iterdir()}
+    assert json.loads(before["state.json"])["steps"] == 128
+
+    def die_while_saving(directory, model):
+        (Path(directory) / "model.zip").write_bytes(b"half a model")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(callbacks, "save_model", die_while_saving)
+    with pytest.raises(KeyboardInterrupt):
+        callbacks.write_checkpoint(ckpt, model=None, state={"steps": 256})
+    assert {p.name: p.read_bytes() for p in ckpt.iterdir()} == before  # untouched
+    monkeypatch.undo()
+    train(settings)  # resumes from step 128 (the staging left over is removed)
+    assert json.loads((settings.run_dir / "done.json").read_text())["steps"] == 256
+    assert not (settings.run_dir / "checkpoint.new").exists()
+
+
+def test_a_checkpoint_left_between_the_two_renames_is_put_back(tmp_path, monkeypatch, capsys):
+    settings = _killed_after_first_checkpoint(tmp_path, monkeypatch)
+    run_dir = settings.run_dir
+    # the crash after "checkpoint -> checkpoint.old", before "checkpoint.new -> checkpoint"
+    (run_dir / "checkpoint").rename(run_dir / "checkpoint.old")
+    (run_dir / "checkpoint.new").mkdir()
+    (run_dir / "checkpoint.new" / "model.zip").write_bytes(b"incomplete: no state.json")
+    assert callbacks.recover_checkpoint(run_dir / "checkpoint")
+    assert json.loads((run_dir / "checkpoint" / "state.json").read_text())["steps"] == 128
+    assert not (run_dir / "checkpoint.old").exists() and not (run_dir / "checkpoint.new").exists()
+    assert not callbacks.recover_checkpoint(run_dir / "checkpoint")  # nothing to do
+    (run_dir / "checkpoint").rename(run_dir / "checkpoint.old")  # the same, through --resume
+    train(settings)
+    assert "put back the checkpoint" in capsys.readouterr().out
+    assert json.loads((run_dir / "done.json").read_text())["steps"] == 256

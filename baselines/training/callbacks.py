@@ -2,14 +2,16 @@
 
 :class:`RunCallback` evaluates the policy every ``eval_freq`` steps on the curve's cases
 (:mod:`baselines.training.curve`), writes a checkpoint every ``checkpoint_freq`` steps
-(:func:`write_checkpoint`: atomic parts, ``state.json`` last) and ``progress.json`` about once a
-second.
+(:func:`write_checkpoint`: atomic parts, ``state.json`` last, swapped in whole) and
+``progress.json`` about once a second.
 """
 
 from __future__ import annotations
 
 import io
 import math
+import os
+import shutil
 import time
 from pathlib import Path
 
@@ -23,7 +25,7 @@ from baselines.training.hyperparams import agent_env_kwargs
 from baselines.training.loading import flown_policy
 from baselines.training.rundir import save_model, write_bytes, write_progress
 
-__all__ = ["RunCallback", "write_checkpoint"]
+__all__ = ["RunCallback", "write_checkpoint", "recover_checkpoint"]
 
 
 class RunCallback(BaseCallback):
@@ -98,18 +100,60 @@ class RunCallback(BaseCallback):
 
 
 def write_checkpoint(directory: Path, model, state: dict) -> None:
-    """Model, normalization statistics, replay buffer, then ``state.json`` (the commit mark)."""
-    directory.mkdir(parents=True, exist_ok=True)
-    state_path = directory / "state.json"
-    # Invalidate the previous checkpoint before overwriting its parts.
-    if state_path.exists():
-        state_path.unlink()
-    save_model(directory, model)
+    """Model, normalization statistics, replay buffer, then ``state.json`` (the commit mark),
+    written beside the previous checkpoint and swapped in only once complete.
+
+    The parts go to ``<directory>.new``; then the previous checkpoint is renamed to
+    ``<directory>.old``, the new one to ``directory``, and the old one removed. A crash at any
+    point leaves a complete checkpoint: the previous one until the new one is whole, and between
+    the two renames ``<directory>.old``, which :func:`recover_checkpoint` puts back.
+    """
+    directory = Path(directory)
+    staging, old = _siblings(directory)
+    if staging.exists():  # the remains of a write that did not finish
+        shutil.rmtree(staging)
+    staging.mkdir(parents=True)
+    save_model(staging, model)
     if hasattr(model, "replay_buffer") and model.replay_buffer is not None:
         buffer = io.BytesIO()
         model.save_replay_buffer(buffer)
-        write_bytes(directory / "replay_buffer.pkl", buffer.getvalue())
-    write_json(state_path, state)
+        write_bytes(staging / "replay_buffer.pkl", buffer.getvalue())
+    write_json(staging / "state.json", state)
+    if old.exists():
+        shutil.rmtree(old)
+    if directory.exists():
+        os.replace(directory, old)
+    os.replace(staging, directory)
+    if old.exists():
+        shutil.rmtree(old)
+
+
+def _siblings(directory: Path) -> tuple[Path, Path]:
+    """(``<directory>.new``, ``<directory>.old``): the staging and the replaced checkpoint."""
+    return (directory.with_name(directory.name + ".new"),
+            directory.with_name(directory.name + ".old"))
+
+
+def recover_checkpoint(directory: Path) -> bool:
+    """Put back the checkpoint that a crash of :func:`write_checkpoint` between its two renames
+    left as ``<directory>.old`` (or, were that gone, a complete ``<directory>.new``) when
+    ``directory`` holds no ``state.json``; remove an incomplete staging directory. Returns
+    whether a checkpoint was put back."""
+    directory = Path(directory)
+    staging, old = _siblings(directory)
+    recovered = False
+    if not (directory / "state.json").exists():
+        for candidate in (old, staging):
+            if (candidate / "state.json").exists():
+                if directory.exists():
+                    shutil.rmtree(directory)
+                os.replace(candidate, directory)
+                recovered = True
+                break
+    for leftover in (staging, old):
+        if leftover.exists():
+            shutil.rmtree(leftover)
+    return recovered
 
 
 def _episodes(venv) -> int:

@@ -111,6 +111,11 @@ def prepare_run_dir(settings, total: int) -> str:
     if (run_dir / "done.json").exists():
         _check_not_extended(run_dir, saved, total)
         return "finished"
+    from baselines.training.callbacks import recover_checkpoint
+
+    if recover_checkpoint(run_dir / "checkpoint"):
+        print(f"{run_dir}: put back the checkpoint that an interrupted checkpoint write left "
+              "in checkpoint.old")
     if (run_dir / "checkpoint" / "state.json").exists():
         return "resume"
     if _checkpoint_was_written(run_dir, saved) and not settings.restart:

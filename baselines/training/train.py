@@ -214,8 +214,9 @@ def _train_locked(settings: TrainSettings, params: dict, total: int, on_eval=Non
 def _new_model(settings: TrainSettings, params: dict):
     """A new model on a new training env; ``(model, venv, state)`` of step 0."""
     run_dir = settings.run_dir
-    if run_dir.joinpath("checkpoint").exists():
-        shutil.rmtree(run_dir / "checkpoint")
+    for name in ("checkpoint", "checkpoint.new", "checkpoint.old"):
+        if run_dir.joinpath(name).exists():
+            shutil.rmtree(run_dir / name)
     state = {"steps": 0, "wall_time_s": 0.0, "curve": []}
     venv = make_train_env(settings.env_id, params, seed=settings.seed,
                           monitor_dir=run_dir / "monitor" / "from0", vec_env=settings.vec_env)
