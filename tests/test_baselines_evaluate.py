@@ -178,3 +178,36 @@ def test_rollout_records_the_transitions_it_flew():
         obs, reward, *_ = env.step(action)
         assert reward == t["rewards"][k]
     np.testing.assert_array_equal(obs, t["observations"][-1])
+
+
+def test_an_expert_terminal_margin_solves_the_experts_optimum_over_a_tightened_box(tmp_path, monkeypatch):
+    # DAgger's expert_terminal_margin: the expert's optimum is priced with the env's terminal
+    # tolerances times 1 - margin, and stored under a key of its own beside the plain expert's
+    from baselines.training import demos
+    from baselines.training.imitation import imitation_params
+    from optimal import optima, store
+    from tfenv.cost import CostModel
+
+    solved = optima.shipped_optimum("test-0000")
+    seen = []
+
+    def fake_solve(scenario, phi=None, length_scale_ft=None, cost_model=None):
+        seen.append(cost_model)
+        return solved
+
+    monkeypatch.setattr(store, "solve_smooth_optimum", fake_solve)
+    monkeypatch.setattr(store, "_MEMORY", {})
+    demos.terrain_solution("train", 7, tmp_path)
+    demos.terrain_solution("train", 7, tmp_path, terminal_margin=0.5)
+    env_box = CostModel()
+    assert seen[0] == env_box
+    assert seen[1].terminal_tolerance_mach == pytest.approx(0.5 * env_box.terminal_tolerance_mach)
+    assert seen[1].terminal_tolerance_gamma_deg == pytest.approx(0.5 * env_box.terminal_tolerance_gamma_deg)
+    assert seen[1].terminal_tolerance_altitude_ft == pytest.approx(
+        0.5 * env_box.terminal_tolerance_altitude_ft)
+    assert seen[1].phi == env_box.phi and seen[1].terminal_weight == env_box.terminal_weight
+    assert len(list(tmp_path.glob("train-0007.smooth.*.npz"))) == 2  # two keys
+    assert imitation_params({})["expert_terminal_margin"] == 0.0
+    for bad in (1.0, -0.1, "half", True):
+        with pytest.raises(ValueError, match="expert_terminal_margin must be a number in \\[0, 1\\)"):
+            imitation_params({"expert_terminal_margin": bad})

@@ -55,7 +55,7 @@ from tfenv.observation import decode
 from tfenv.scenarios import Scenario, get_scenario
 
 __all__ = ["MPCPolicy", "DEFAULT_EVERY", "SOLVE_OPTIONS", "DEFAULT_FINAL_FT", "ACCEPTED_STATUS",
-           "STATISTICS"]
+           "STATISTICS", "tightened_cost_model"]
 
 #: Decisions between two re-solves (default ``every``; 2 s at the 0.1 s decision interval)
 #: [-]: docs/baselines.md, "Model-predictive control", measures the choice.
@@ -114,8 +114,9 @@ def brake_shortfall_fps(plan, x_ft: float) -> float:
     return BRAKE_SHORTFALL * float(np.sum(np.maximum(-np.diff(v), 0.0)[braking]))
 
 
-def _tightened(cost_model: CostModel, margin: float) -> CostModel:
-    """The cost model whose terminal tolerances are ``1 - margin`` of ``cost_model``'s."""
+def tightened_cost_model(cost_model: CostModel, margin: float) -> CostModel:
+    """The cost model whose terminal tolerances are ``1 - margin`` of ``cost_model``'s: the
+    plans of MPC and the DAgger expert of ``expert_terminal_margin`` aim that far inside the box."""
     return dataclasses.replace(cost_model, **{name: (1.0 - margin) * getattr(cost_model, name)
                                               for name in _TOLERANCES})
 
@@ -187,7 +188,7 @@ class MPCPolicy:
             if value is not None and not isinstance(value, dict):
                 raise ValueError(f"{name} must be a dict of keyword arguments, got {value!r}")
         self.cost_model = cost_model
-        self.plan_cost_model = _tightened(cost_model, self.terminal_margin)
+        self.plan_cost_model = tightened_cost_model(cost_model, self.terminal_margin)
         self.solve_options = dict(SOLVE_OPTIONS if solve_options is None else solve_options)
         self.tracker_options = dict(tracker_options or {})
         self.solution = solution

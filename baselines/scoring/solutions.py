@@ -35,7 +35,7 @@ def solution_key(env, chattering: bool = True) -> str:
     return key(base.scenario, base.cost_model, _kind(chattering))
 
 
-def optimum(env, cache_dir=None, chattering: bool = True, flown: bool = False):
+def optimum(env, cache_dir=None, chattering: bool = True, flown: bool = False, cost_model=None):
     """``(result, source)``: the optimum of ``env``'s scenario and cost model, from the store.
 
     ``source`` is ``shipped``, ``cached`` or ``solved`` (:data:`optimal.store.SOURCES`);
@@ -43,6 +43,8 @@ def optimum(env, cache_dir=None, chattering: bool = True, flown: bool = False):
     optimum of the scenario as flown since the last reset (``env.unwrapped.flown_scenario``:
     the realized gust field and aircraft), the hindsight optimum of a disturbed flight
     (docs/disturbances.md), cached in ``cache_dir`` under the realized scenario's key.
+    ``cost_model``: price the arrival with this :class:`tfenv.cost.CostModel` instead of the
+    env's (an expert aiming inside the box; the store keys it apart).
 
     Raises
     ------
@@ -51,7 +53,8 @@ def optimum(env, cache_dir=None, chattering: bool = True, flown: bool = False):
     """
     base = env.unwrapped
     scenario = base.flown_scenario if flown else base.scenario
-    result, source = _store().solution(scenario, base.cost_model, _kind(chattering), cache_dir)
+    pricing = base.cost_model if cost_model is None else cost_model
+    result, source = _store().solution(scenario, pricing, _kind(chattering), cache_dir)
     if not getattr(result, "success", True):
         from optimal.cases import case_label
 
@@ -61,6 +64,6 @@ def optimum(env, cache_dir=None, chattering: bool = True, flown: bool = False):
     return result, source
 
 
-def optimal_solution(env, cache_dir=None, chattering: bool = True):
+def optimal_solution(env, cache_dir=None, chattering: bool = True, cost_model=None):
     """The optimum of ``env`` (:func:`optimum` without its source)."""
-    return optimum(env, cache_dir, chattering)[0]
+    return optimum(env, cache_dir, chattering, cost_model=cost_model)[0]

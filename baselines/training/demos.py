@@ -103,7 +103,7 @@ def make_demo_env(split: str, index: int, env_kwargs: dict):
                         f"(decision_interval_s): {exc}") from None
 
 
-def terrain_solution(split: str, index: int, cache_dir=None):
+def terrain_solution(split: str, index: int, cache_dir=None, terminal_margin: float = 0.0):
     """The expert's optimum of terrain ``index`` of ``split`` (paper-1 start, env phi and ell).
 
     The smooth optimum over the environment's terminal set (``chattering=False``): the
@@ -113,21 +113,37 @@ def terrain_solution(split: str, index: int, cache_dir=None):
     and cached by :func:`baselines.scoring.solutions.optimal_solution` (the one store,
     ``cache_dir/<terrain>.smooth.<key>``, as the evaluation caches it).
 
+    ``terminal_margin`` in [0, 1): the optimum over the environment's box with its terminal
+    tolerances times ``1 - terminal_margin`` (:func:`baselines.policies.mpc.tightened_cost_model`),
+    so that the expert arrives that far inside the box the learner is scored on (DAgger's
+    ``expert_terminal_margin``; 0: the box itself, whose faces the optimum arrives on).
+
     Raises
     ------
     UserError
         The optimizer failed on that terrain.
     """
+    from baselines.policies.mpc import tightened_cost_model
     from baselines.scoring.solutions import optimal_solution
 
     terrain = terrain_id(split, index)
+    margin = _check_margin(terminal_margin)
     env = make_demo_env(split, index, {})
     try:
-        return optimal_solution(env, cache_dir, chattering=False)
+        pricing = tightened_cost_model(env.unwrapped.cost_model, margin) if margin else None
+        return optimal_solution(env, cache_dir, chattering=False, cost_model=pricing)
     except UserError as exc:
         raise UserError(f"{terrain}: {exc}") from None
     finally:
         env.close()
+
+
+def _check_margin(terminal_margin) -> float:
+    """``terminal_margin`` as a float in [0, 1), or a ValueError naming it."""
+    if isinstance(terminal_margin, bool) or not isinstance(terminal_margin, (int, float, np.number)) \
+            or not 0.0 <= float(terminal_margin) < 1.0:
+        raise ValueError(f"expert_terminal_margin must be a number in [0, 1), got {terminal_margin!r}")
+    return float(terminal_margin)
 
 
 def fly_optimum(split: str, index: int, solution, env_kwargs: dict) -> dict:
@@ -143,17 +159,18 @@ def fly_optimum(split: str, index: int, solution, env_kwargs: dict) -> dict:
 
 
 def _solve_and_fly(job):
-    split, index, cache_dir, env_kwargs = job
-    solution = terrain_solution(split, index, cache_dir)
+    split, index, cache_dir, env_kwargs, margin = job
+    solution = terrain_solution(split, index, cache_dir, margin)
     episode = fly_optimum(split, index, solution, env_kwargs)
     episode["optimal_cost"] = float(getattr(solution, "priced_cost", solution.cost))  # J* as priced
     return episode
 
 
-def _episodes(split, indices, cache_dir, env_kwargs, jobs: int, progress: bool):
+def _episodes(split, indices, cache_dir, env_kwargs, jobs: int, progress: bool, margin: float = 0.0):
     from tqdm.auto import tqdm
 
-    work = [(split, i, None if cache_dir is None else str(cache_dir), env_kwargs) for i in indices]
+    work = [(split, i, None if cache_dir is None else str(cache_dir), env_kwargs, margin)
+            for i in indices]
     bar = dict(total=len(work), desc="optimal flights", unit="terrain",
                disable=not progress or None)
     if jobs <= 1:
@@ -165,8 +182,12 @@ def _episodes(split, indices, cache_dir, env_kwargs, jobs: int, progress: bool):
 
 
 def write_demos(split: str, n: int, out, decision_interval_s=None, jobs: int = 1,
-                cache_dir=None, overwrite: bool = False, progress: bool = True) -> Path:
+                cache_dir=None, overwrite: bool = False, progress: bool = True,
+                terminal_margin: float = 0.0) -> Path:
     """Solve (or reuse) the optima of terrains 0..n-1 of ``split``, fly them, write the dataset.
+
+    ``terminal_margin``: the expert's optimum aims that share of each terminal tolerance inside
+    the box (:func:`terrain_solution`; recorded in the dataset's metadata).
 
     Returns the dataset's directory ``out/<dataset_id(split)>``. The dataset is built beside it
     and moved in place at the end, so an interrupted call leaves no half dataset.
@@ -192,13 +213,14 @@ def write_demos(split: str, n: int, out, decision_interval_s=None, jobs: int = 1
                          f"got {n!r}")
     if not (isinstance(jobs, (int, np.integer)) and jobs >= 1):
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
+    margin = _check_margin(terminal_margin)
     env_kwargs = decision_env_kwargs(decision_interval_s)
     out = Path(out).resolve()  # Minari joins a relative datasets path onto itself
     final = out / dataset_id(split)
     if final.exists() and not overwrite:
         raise UserError(f"{final} already holds a dataset; give another --out or --overwrite")
     cache_dir = Path(cache_dir) if cache_dir is not None else out / "optima-cache"
-    episodes = _episodes(split, range(n), cache_dir, env_kwargs, jobs, progress)
+    episodes = _episodes(split, range(n), cache_dir, env_kwargs, jobs, progress, margin)
     failed = [f"{terrain_id(split, i)} ({e['event']})" for i, e in enumerate(episodes)
               if e["event"] != "arrived"]
     if failed:
@@ -232,7 +254,8 @@ def write_demos(split: str, n: int, out, decision_interval_s=None, jobs: int = 1
             "terrain_ids": [terrain_id(split, i) for i in range(n)],
             "optimal_costs": [e["optimal_cost"] for e in episodes],
             "expert": "smooth optimum over the env's terminal set (optimal.solve chattering=False), "
-                      "flown by baselines.policies.optimal.OptimalPolicy"})
+                      "flown by baselines.policies.optimal.OptimalPolicy",
+            "expert_terminal_margin": margin})
     if final.exists() and not overwrite:  # another process built the same dataset meanwhile
         shutil.rmtree(building, ignore_errors=True)
         return final

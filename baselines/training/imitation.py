@@ -40,6 +40,8 @@ IMITATION_KEYS = {
     "expert_speed_feedback": False,  # DAgger's labels: the expert corrects the throttle by the
                                      # speed error (OptimalPolicy speed_feedback; or "excess") [-]
     "bc_past_bounds": False,    # PPO's BC/DAgger targets at +-1.2 where the expert saturates [bool]
+    "expert_terminal_margin": 0.0,  # the expert's optimum aims this share of each terminal
+                                    # tolerance inside the box (demonstrations and DAgger) [-]
 }
 
 
@@ -61,6 +63,9 @@ def imitation_params(params: dict) -> dict:
     if not (isinstance(merged["expert_speed_feedback"], bool) or merged["expert_speed_feedback"] == "excess"):
         raise ValueError(f"expert_speed_feedback must be true, false or 'excess', got "
                          f"{merged['expert_speed_feedback']!r}")
+    from baselines.training.demos import _check_margin
+
+    merged["expert_terminal_margin"] = _check_margin(merged["expert_terminal_margin"])
     if not isinstance(merged["bc_past_bounds"], bool):
         raise ValueError(f"bc_past_bounds must be true or false, got {merged['bc_past_bounds']!r}")
     return merged
@@ -76,10 +81,13 @@ def demonstrations(params: dict, out, progress: bool = False):
     if imitation["demos"]:
         return load_demos(imitation["demos"], decision_interval_s(params.get("env_kwargs")))
     seconds = decision_interval_s(decision_env_kwargs(interval))
-    root = Path(out) / f"demos-{imitation['demo_terrains']}x{seconds:g}s"
+    margin = imitation["expert_terminal_margin"]
+    root = Path(out) / (f"demos-{imitation['demo_terrains']}x{seconds:g}s"
+                        + (f"-margin{margin:g}" if margin else ""))
     if not (root / dataset_id("train")).exists():
         write_demos("train", imitation["demo_terrains"], root, interval,
-                    cache_dir=Path(out) / "optima-cache", progress=progress)
+                    cache_dir=Path(out) / "optima-cache", progress=progress,
+                    terminal_margin=margin)
     return load_demos(root, seconds)
 
 
@@ -182,7 +190,8 @@ def _clone(model, venv, aid, params, demos, imitation, seed, out, progress) -> d
         env_kwargs = dict(params.get("env_kwargs") or {})
         env_kwargs.update(decision_env_kwargs(env_kwargs.pop("decision_interval_s", None)))
         cache = Path(out) / "optima-cache"
-        solutions = {int(i): terrain_solution("train", int(i), cache)
+        solutions = {int(i): terrain_solution("train", int(i), cache,
+                                              imitation["expert_terminal_margin"])
                      for i in np.unique(demos["terrain_index"])}
         log["dagger"] = dagger(model, venv, demos, solutions, env_kwargs,
                                imitation["dagger_iterations"], imitation["dagger_episodes"],
