@@ -40,8 +40,13 @@ def hyperparams(out: Path, overrides: dict) -> Path:
     return path
 
 
-def tfbench(*args: str) -> None:
-    subprocess.run([sys.executable, "-m", "baselines.cli", *args], check=True, cwd=ROOT)
+def tfbench(*args: str, accept=(0,)) -> int:
+    """Run ``tfbench ARGS``; a return code outside ``accept`` raises CalledProcessError."""
+    command = [sys.executable, "-m", "baselines.cli", *args]
+    code = subprocess.run(command, cwd=ROOT).returncode
+    if code not in accept:
+        raise subprocess.CalledProcessError(code, command)
+    return code
 
 
 def main(argv=None) -> int:
@@ -68,9 +73,13 @@ def main(argv=None) -> int:
                     "--out", str(runs), "--hyperparams", str(params), "--vec-env", args.vec_env,
                     "--timesteps", str(args.ft_timesteps), "--eval-freq", "0",
                     "--checkpoint-freq", "0")
-    tfbench("evaluate", "--policies", "classical", "--runs", str(runs), "--scenarios", "test",
-            "--n-test", str(args.n_test), "--out", str(out / "evaluation"),
-            "--cache", str(out / "test-optima"))
+    # exit 1: some episodes did not fly or scored above the yardstick (evaluate names them); the
+    # metrics of the others are written, so the table is printed all the same
+    if tfbench("evaluate", "--policies", "classical", "--runs", str(runs), "--tracks", "test",
+               "--n-test", str(args.n_test), "--out", str(out / "evaluation"),
+               "--cache", str(out / "test-optima"), accept=(0, 1)) == 1:
+        print("learning_from_optimum: tfbench evaluate exited 1 (see its messages above); the "
+              "table below holds the episodes that flew", file=sys.stderr)
     records = json.loads((out / "evaluation" / "metrics.json").read_text())
     print(f"\n{'policy':24s} {'seed':>4s} {'mean J*/(J+pen)':>16s} {'arrived':>8s}")
     for label in dict.fromkeys(r["policy"] for r in records):
