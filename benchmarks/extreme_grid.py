@@ -1,0 +1,97 @@
+"""Does the yardstick's node grid converge beyond the flyability bounds? A ladder of grids.
+
+For each extreme test terrain, one ``optimal.solve`` (TF, the environment's terminal set and
+cost, paper-1 start) per number of node subdivisions in ``--subdivisions``, each warm-started
+from the last successful level; per level it prints the verdict, J + P_f [s], the
+re-simulation's largest altitude gap [ft] and J of the re-simulated flight [s] (the controls
+flown open loop through tfenv's integrator: ``verification["resim_cost"]``), and the solve's
+wall time. ``--resim-gap-ft`` loosens the judge's re-simulation tolerance (default 3 ft, that of
+:class:`optimal.checks.Tolerances`): at fine grids the plans ride the g-limits, and an open-loop
+re-flight of such a plan drifts by a few feet while its J agrees. One JSON object per line goes
+to ``--out`` (appended; a terrain whose whole ladder is there is skipped, one left halfway is
+solved again from its first level).
+
+    python benchmarks/extreme_grid.py --terrains 0-9 --subdivisions 6,8,12,16 --out grid.jsonl
+
+Not a test: a measurement of the yardstick (docs/optimal.md, "Beyond the flyability bounds").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from optimal.checks import Tolerances
+from optimal.multistart import SOLVE_OPTIONS, cost_model_of, priced_cost
+from optimal.solver import solve
+from optimal.store import scenario_for
+
+
+def parse_range(text: str) -> list[int]:
+    """``"0-9"`` or ``"0,2,5"`` (or both, comma-separated) -> the indices."""
+    out: list[int] = []
+    for part in text.split(","):
+        lo, _, hi = part.partition("-")
+        out += list(range(int(lo), int(hi or lo) + 1))
+    return out
+
+
+def ladder(terrain: str, subdivisions, tolerances: Tolerances):
+    """Yield one record per level of ``subdivisions`` on ``terrain``."""
+    scenario = scenario_for(terrain)
+    pricing = cost_model_of()
+    previous = None
+    for n in subdivisions:
+        start = time.perf_counter()
+        result = solve(scenario, "tf", initial=previous, node_subdivisions=n, phi=pricing.phi,
+                       length_scale_ft=pricing.length_scale_ft, cost_model=pricing,
+                       tolerances=tolerances, **SOLVE_OPTIONS)
+        verification = getattr(result, "verification", None) or {}
+        yield {"terrain": terrain, "subdivisions": n, "warm": previous is not None,
+               "success": bool(result.success), "priced_cost_s": priced_cost(result),
+               "resim_gap_ft": verification.get("max_altitude_gap_ft"),
+               "resim_cost_s": verification.get("resim_cost"),
+               "wall_s": round(time.perf_counter() - start, 1), "message": result.message}
+        if result.success:
+            previous = result
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--terrains", default="0-9", help="extreme test terrain indices")
+    parser.add_argument("--subdivisions", default="6,8,12,16")
+    parser.add_argument("--resim-gap-ft", type=float, default=Tolerances().resim_altitude_gap_ft)
+    parser.add_argument("--out", type=Path, required=True, help="JSON lines, appended")
+    args = parser.parse_args(argv)
+    levels = [int(v) for v in args.subdivisions.split(",")]
+    if any(v < 1 for v in levels):
+        parser.error(f"--subdivisions must be integers >= 1, got {args.subdivisions}")
+    if not args.resim_gap_ft > 0:
+        parser.error(f"--resim-gap-ft must be > 0, got {args.resim_gap_ft}")
+    done = set()
+    if args.out.exists():
+        for line in args.out.read_text().splitlines():
+            record = json.loads(line)
+            done.add((record["terrain"], record["subdivisions"]))
+    tolerances = Tolerances(resim_altitude_gap_ft=args.resim_gap_ft)
+    for index in parse_range(args.terrains):
+        terrain = f"extreme-test-{index:04d}"
+        if all((terrain, n) in done for n in levels):
+            continue
+        for record in ladder(terrain, levels, tolerances):
+            with args.out.open("a") as f:
+                f.write(json.dumps(record) + "\n")
+            gap = record["resim_gap_ft"]
+            print(f"{terrain} n={record['subdivisions']:>2d} {'ok ' if record['success'] else 'no '}"
+                  f"J+P_f {record['priced_cost_s']:8.3f} s  resim gap "
+                  f"{'-' if gap is None else f'{gap:.2f}'} ft  resim J "
+                  f"{record['resim_cost_s'] if record['resim_cost_s'] is not None else '-'}  "
+                  f"{record['wall_s']:.0f} s  {record['message'][:70]}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
