@@ -7,6 +7,9 @@
         --storage sqlite:///runs/tune/residual.db --out runs/tune/residual
     python benchmarks/tune.py --algo ppo --aid dagger --trials 16 --timesteps 1 --evals 1 \
         --storage sqlite:///runs/tune/dagger.db --out runs/tune/dagger
+    python benchmarks/tune.py --algo ppo --aid dagger --space arrival --trials 10 --timesteps 1 \
+        --evals 1 --validation 10 --storage sqlite:///runs/tune/dagger-arrival.db \
+        --out runs/tune/dagger-arrival
 
 Each trial trains one seed on ``TerrainFollowRandom-v0``'s train split (``tfbench train``'s
 settings: the batched env, random starts per terrain, the validation end of the split held
@@ -139,6 +142,20 @@ def sample_dagger(trial) -> dict:
     }
 
 
+def sample_dagger_arrival(trial) -> dict:
+    """DAgger's arrival (``--aid dagger --space arrival``): the share of each terminal tolerance
+    that the expert's optimum aims inside the box (``expert_terminal_margin``), on top of the
+    shipped DAgger entry."""
+    return {"expert_terminal_margin": trial.suggest_float("expert_terminal_margin", 0.0, 0.95)}
+
+
+def _dagger_arrival_params(values: dict) -> dict:
+    params = load_hyperparams("ppo", DEFAULT_ENV_ID, "dagger")
+    params.pop("n_timesteps", None)
+    params["expert_terminal_margin"] = float(values["expert_terminal_margin"])
+    return params
+
+
 def _dagger_params(values: dict) -> dict:
     params = load_hyperparams("ppo", DEFAULT_ENV_ID, "dagger")
     params.pop("n_timesteps", None)
@@ -152,12 +169,15 @@ def _dagger_params(values: dict) -> dict:
     return params
 
 
-def to_params(algo: str, values: dict, max_rollout: int = 10**9, aid: str = "none") -> dict:
+def to_params(algo: str, values: dict, max_rollout: int = 10**9, aid: str = "none",
+              space: str | None = None) -> dict:
     """The zoo-format hyperparameters of sampled values (the shipped file's as the base).
 
     PPO's ``n_steps`` is halved until a rollout (``n_envs * n_steps``) is at most
     ``max_rollout`` transitions (the tuner: a tenth of a trial).
     """
+    if space == "dagger-arrival":
+        return _dagger_arrival_params(values)
     if aid == "dagger":
         return _dagger_params(values)
     params = load_hyperparams(algo, DEFAULT_ENV_ID, aid)
@@ -218,6 +238,9 @@ SEEDS = {
         {"decision_interval_s": 0.5, "net": "large", "demo_terrains": 16, "bc_optimal_epochs": 50,
          "dagger_iterations": 6, "dagger_episodes": 8, "dagger_epochs": 30},
     ],
+    "dagger-arrival": [  # the shipped DAgger (the expert arrives on the box's faces), then 0.8
+        {"expert_terminal_margin": 0.0}, {"expert_terminal_margin": 0.8},
+    ],
     "sac": [  # the shipped defaults, then the same with the entropy coefficient starting at 0.01
         {"decision_interval_s": 0.5, "one_minus_gamma": 2e-3, "net": "small", "norm_reward": True,
          "log_std_init": -1.0, "learning_rate": 7.3e-4, "n_envs": 16, "replay_ratio": 0.125,
@@ -232,11 +255,13 @@ SEEDS = {
 
 
 SAMPLERS = {"ppo": sample_ppo, "sac": sample_sac, "residual": sample_residual,
-            "dagger": sample_dagger}
+            "dagger": sample_dagger, "dagger-arrival": sample_dagger_arrival}
 
 
 def _space(args) -> str:
     """The search space (and the default study and folder) of the arguments."""
+    if args.aid == "dagger" and getattr(args, "space", "full") == "arrival":
+        return "dagger-arrival"
     return args.aid if args.aid in ("residual", "dagger") else args.algo
 
 
@@ -269,7 +294,7 @@ def make_objective(args):
     def objective(trial):
         values = sample(trial)
         params = to_params(args.algo, values, max_rollout=max(512, args.timesteps // 10),
-                           aid=args.aid)
+                           aid=args.aid, space=_space(args))
         trial.set_user_attr("params", params)
         name = f"trial-{trial.number:03d}"
         run_dir = Path(args.out) / "runs" / name
@@ -388,6 +413,9 @@ def main(argv=None) -> None:
     parser.add_argument("--aid", default="none", choices=("none", "residual", "dagger"),
                         help="residual: PPO on the residual of the classical controller; "
                              "dagger: DAgger on the optimum (no RL steps)")
+    parser.add_argument("--space", default="full", choices=("full", "arrival"),
+                        help="--aid dagger only: full (DAgger's own settings) or arrival (the "
+                             "expert's terminal margin on the shipped entry)")
     parser.add_argument("--trials", type=int, default=10, help="trials to run in this call")
     parser.add_argument("--timesteps", type=int, default=600_000, help="agent steps per trial")
     parser.add_argument("--evals", type=int, default=4, help="intermediate evaluations per trial")
@@ -404,6 +432,8 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     if args.aid != "none" and args.algo != "ppo":
         parser.error(f"--aid {args.aid} is searched for ppo only")
+    if args.space != "full" and args.aid != "dagger":
+        parser.error(f"--space {args.space} is a space of --aid dagger, got --aid {args.aid}")
     for name, low in (("trials", 0), ("timesteps", 1), ("evals", 1)):
         if getattr(args, name) < low:
             parser.error(f"--{name} must be >= {low}, got {getattr(args, name)}")

@@ -60,4 +60,29 @@ def test_seed_trials_are_points_of_the_space():
         for values in seeds:
             trial = optuna.trial.FixedTrial(values)
             sampled = tune.SAMPLERS[space](trial)
+            if space == "dagger-arrival":
+                assert sampled == values
+                continue
             assert sampled["decision_interval_s"] == values.get("decision_interval_s", 0.1)
+
+
+def test_the_arrival_space_searches_the_expert_margin_on_the_shipped_dagger_entry():
+    from baselines.training.imitation import imitation_params
+
+    shipped = hyperparams.load_hyperparams("ppo", tune.DEFAULT_ENV_ID, "dagger")
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    margins = set()
+    for _ in range(6):
+        trial = study.ask()
+        values = tune.SAMPLERS["dagger-arrival"](trial)
+        params = tune.to_params("ppo", values, aid="dagger", space="dagger-arrival")
+        margin = imitation_params(params)["expert_terminal_margin"]
+        assert 0.0 <= margin <= 0.95 and margin == values["expert_terminal_margin"]
+        margins.add(margin)
+        rest = {k: v for k, v in params.items() if k != "expert_terminal_margin"}
+        assert rest == {k: v for k, v in shipped.items() if k != "n_timesteps"}
+        study.tell(trial, 0.0)
+    assert len(margins) == 6
+    args = tune.argparse.Namespace(aid="dagger", space="arrival", algo="ppo")
+    assert tune._space(args) == "dagger-arrival"
+    assert tune._space(tune.argparse.Namespace(aid="dagger", space="full", algo="ppo")) == "dagger"
