@@ -116,6 +116,11 @@ TerrainFollowRandom-v0/bc-optimal: &ppo_imitation
 # 0.811 for the previous settings (16 terrains, 6 x 8 flights, 30 and 50 epochs). The interval
 # matters most: an A/B of it alone on seeds 0 and 1 (mean J*/J on test-0000..0019) gave
 # 0.899 / 0.908 at 0.5 s against 0.743 / 0.623 at 0.1 s. docs/learning_from_the_optimum.md
+# expert_terminal_margin: the expert's optimum aims this share of each terminal tolerance inside
+# the box (its arrival on the box's faces put the learner's errors outside): Optuna's best of 10
+# trials of it alone (benchmarks/tune.py --aid dagger --space arrival; 10 validation terrains,
+# docs/results/tune/dagger-arrival-trials.md), 0.956 against 0.929 at 0; on the 100 test
+# terrains, 5 seeds: 0.953 [0.951, 0.955] IQM, 71 % success (docs/results/dagger).
 TerrainFollowRandom-v0/dagger:
   <<: *ppo_imitation
   env_kwargs:
@@ -126,6 +131,7 @@ TerrainFollowRandom-v0/dagger:
   dagger_iterations: 4
   dagger_episodes: 32
   dagger_epochs: 50
+  expert_terminal_margin: 0.9288725085410241
 
 # PPO fine-tuning of the clone (bc-optimal+ft) or of the DAgger policy (dagger+ft). Against
 # the unlearning of ppo+bc (0.74 after cloning, 0.25 after PPO): the critic is pre-trained on
