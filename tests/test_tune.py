@@ -80,7 +80,8 @@ def test_the_arrival_space_searches_the_expert_margin_on_the_shipped_dagger_entr
         assert 0.0 <= margin <= 0.95 and margin == values["expert_terminal_margin"]
         margins.add(margin)
         rest = {k: v for k, v in params.items() if k != "expert_terminal_margin"}
-        assert rest == {k: v for k, v in shipped.items() if k != "n_timesteps"}
+        assert rest == {k: v for k, v in shipped.items()
+                        if k not in ("n_timesteps", "expert_terminal_margin")}
         study.tell(trial, 0.0)
     assert len(margins) == 6
     args = tune.argparse.Namespace(aid="dagger", space="arrival", algo="ppo")
