@@ -24,10 +24,12 @@ import sys
 import time
 from pathlib import Path
 
+from baselines.scoring.tracks import EXTREME
 from optimal.checks import Tolerances
 from optimal.multistart import SOLVE_OPTIONS, cost_model_of, priced_cost
 from optimal.solver import solve
 from optimal.store import scenario_for
+from tfenv.generator import terrain_id
 
 
 def parse_range(text: str) -> list[int]:
@@ -78,7 +80,7 @@ def main(argv=None) -> int:
             done.add((record["terrain"], record["subdivisions"]))
     tolerances = Tolerances(resim_altitude_gap_ft=args.resim_gap_ft)
     for index in parse_range(args.terrains):
-        terrain = f"extreme-test-{index:04d}"
+        terrain = f"{EXTREME}-{terrain_id('test', index)}"
         if all((terrain, n) in done for n in levels):
             continue
         for record in ladder(terrain, levels, tolerances):

@@ -39,7 +39,8 @@ from tfenv.settings import decision_interval_s as interval_of  # the parameter's
 from tfenv.settings import env_default
 
 __all__ = ["write_demos", "load_demos", "demo_arrays", "fly_optimum", "expert", "DemoMismatchError",
-           "dataset_id", "decision_env_kwargs", "PHYSICS_DT_S", "terrain_solution"]
+           "dataset_id", "decision_env_kwargs", "PHYSICS_DT_S", "terrain_solution",
+           "check_terminal_margin"]
 
 #: The env's physics step [s] (TerrainFollowEnv's default ``dt``): decision intervals are
 #: whole multiples of it.
@@ -127,7 +128,7 @@ def terrain_solution(split: str, index: int, cache_dir=None, terminal_margin: fl
     from baselines.scoring.solutions import optimal_solution
 
     terrain = terrain_id(split, index)
-    margin = _check_margin(terminal_margin)
+    margin = check_terminal_margin(terminal_margin)
     env = make_demo_env(split, index, {})
     try:
         pricing = tightened_cost_model(env.unwrapped.cost_model, margin) if margin else None
@@ -138,7 +139,7 @@ def terrain_solution(split: str, index: int, cache_dir=None, terminal_margin: fl
         env.close()
 
 
-def _check_margin(terminal_margin) -> float:
+def check_terminal_margin(terminal_margin) -> float:
     """``terminal_margin`` as a float in [0, 1), or a ValueError naming it."""
     if isinstance(terminal_margin, bool) or not isinstance(terminal_margin, (int, float, np.number)) \
             or not 0.0 <= float(terminal_margin) < 1.0:
@@ -213,7 +214,7 @@ def write_demos(split: str, n: int, out, decision_interval_s=None, jobs: int = 1
                          f"got {n!r}")
     if not (isinstance(jobs, (int, np.integer)) and jobs >= 1):
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
-    margin = _check_margin(terminal_margin)
+    margin = check_terminal_margin(terminal_margin)
     env_kwargs = decision_env_kwargs(decision_interval_s)
     out = Path(out).resolve()  # Minari joins a relative datasets path onto itself
     final = out / dataset_id(split)

@@ -63,9 +63,9 @@ def imitation_params(params: dict) -> dict:
     if not (isinstance(merged["expert_speed_feedback"], bool) or merged["expert_speed_feedback"] == "excess"):
         raise ValueError(f"expert_speed_feedback must be true, false or 'excess', got "
                          f"{merged['expert_speed_feedback']!r}")
-    from baselines.training.demos import _check_margin
+    from baselines.training.demos import check_terminal_margin
 
-    merged["expert_terminal_margin"] = _check_margin(merged["expert_terminal_margin"])
+    merged["expert_terminal_margin"] = check_terminal_margin(merged["expert_terminal_margin"])
     if not isinstance(merged["bc_past_bounds"], bool):
         raise ValueError(f"bc_past_bounds must be true or false, got {merged['bc_past_bounds']!r}")
     return merged

@@ -115,7 +115,7 @@ def prepare_run_dir(settings, total: int) -> str:
 
     if recover_checkpoint(run_dir / "checkpoint"):
         print(f"{run_dir}: put back the checkpoint that an interrupted checkpoint write left "
-              "in checkpoint.old")
+              "beside checkpoint/")
     if (run_dir / "checkpoint" / "state.json").exists():
         return "resume"
     if _checkpoint_was_written(run_dir, saved) and not settings.restart:
