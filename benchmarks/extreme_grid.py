@@ -12,6 +12,10 @@ to ``--out`` (appended; a terrain whose whole ladder is there is skipped, one le
 solved again from its first level).
 
     python benchmarks/extreme_grid.py --terrains 0-9 --subdivisions 6,8,12,16 --out grid.jsonl
+    python benchmarks/extreme_grid.py --terrains 2 --subdivisions 6,8,12 --step-ft 50 --out grid.jsonl
+
+``--step-ft`` is the NLP's RK4 step along x, where alpha's g-limits are held (the judge checks
+them on the 25 ft output grid).
 
 Not a test: a measurement of the yardstick (docs/optimal.md, "Beyond the flyability bounds").
 """
@@ -41,8 +45,9 @@ def parse_range(text: str) -> list[int]:
     return out
 
 
-def ladder(terrain: str, subdivisions, tolerances: Tolerances):
-    """Yield one record per level of ``subdivisions`` on ``terrain``."""
+def ladder(terrain: str, subdivisions, tolerances: Tolerances, step_ft: float = 200.0):
+    """Yield one record per level of ``subdivisions`` on ``terrain`` (``step_ft``: the NLP's
+    RK4 step, where alpha's g-limits are held)."""
     scenario = scenario_for(terrain)
     pricing = cost_model_of()
     previous = None
@@ -50,9 +55,9 @@ def ladder(terrain: str, subdivisions, tolerances: Tolerances):
         start = time.perf_counter()
         result = solve(scenario, "tf", initial=previous, node_subdivisions=n, phi=pricing.phi,
                        length_scale_ft=pricing.length_scale_ft, cost_model=pricing,
-                       tolerances=tolerances, **SOLVE_OPTIONS)
+                       tolerances=tolerances, step_ft=step_ft, **SOLVE_OPTIONS)
         verification = getattr(result, "verification", None) or {}
-        yield {"terrain": terrain, "subdivisions": n, "warm": previous is not None,
+        yield {"terrain": terrain, "subdivisions": n, "step_ft": step_ft, "warm": previous is not None,
                "success": bool(result.success), "priced_cost_s": priced_cost(result),
                "resim_gap_ft": verification.get("max_altitude_gap_ft"),
                "resim_cost_s": verification.get("resim_cost"),
@@ -66,24 +71,30 @@ def main(argv=None) -> int:
     parser.add_argument("--terrains", default="0-9", help="extreme test terrain indices")
     parser.add_argument("--subdivisions", default="6,8,12,16")
     parser.add_argument("--resim-gap-ft", type=float, default=Tolerances().resim_altitude_gap_ft)
+    parser.add_argument("--step-ft", type=float, default=200.0,
+                        help="the NLP's RK4 step along x [ft], where the g-limits are held "
+                             "(optimal.solve's step_ft; default 200)")
     parser.add_argument("--out", type=Path, required=True, help="JSON lines, appended")
     args = parser.parse_args(argv)
     levels = [int(v) for v in args.subdivisions.split(",")]
     if any(v < 1 for v in levels):
         parser.error(f"--subdivisions must be integers >= 1, got {args.subdivisions}")
+    if not args.step_ft > 0:
+        parser.error(f"--step-ft must be > 0, got {args.step_ft}")
     if not args.resim_gap_ft > 0:
         parser.error(f"--resim-gap-ft must be > 0, got {args.resim_gap_ft}")
     done = set()
     if args.out.exists():
         for line in args.out.read_text().splitlines():
             record = json.loads(line)
-            done.add((record["terrain"], record["subdivisions"]))
+            if record.get("step_ft", 200.0) == args.step_ft:
+                done.add((record["terrain"], record["subdivisions"]))
     tolerances = Tolerances(resim_altitude_gap_ft=args.resim_gap_ft)
     for index in parse_range(args.terrains):
         terrain = f"{EXTREME}-{terrain_id('test', index)}"
         if all((terrain, n) in done for n in levels):
             continue
-        for record in ladder(terrain, levels, tolerances):
+        for record in ladder(terrain, levels, tolerances, args.step_ft):
             with args.out.open("a") as f:
                 f.write(json.dumps(record) + "\n")
             gap = record["resim_gap_ft"]

@@ -201,6 +201,36 @@ def test_dagger_aggregates_expert_labels(dataset_dir, monkeypatch):
     assert not np.allclose(learner_actions, labels, atol=1e-3)  # the learner's states, relabelled
 
 
+def test_a_re_solving_dagger_expert_labels_the_optimum_from_the_learner_s_state(dataset_dir, monkeypatch):
+    # expert_resolve_every k: the labels come from an MPCPolicy that re-solves the smooth optimum
+    # from the learner's own state every k decisions, not from the terrain's fixed plan.
+    from baselines.policies.mpc import MPCPolicy
+    from baselines.policies.optimal import OptimalPolicy
+
+    arrays = demos_mod.demo_arrays(demos_mod.load_demos(dataset_dir))
+    solution = demos_mod.terrain_solution("train", 0, dataset_dir.parent / "optima-cache")
+    model, venv = _ppo()
+    cloning.set_obs_stats(venv, arrays["obs"])
+    seen = []
+    flight = cloning._labelled_flight
+    monkeypatch.setattr(cloning, "_labelled_flight",
+                        lambda *a, **k: seen.append((a[1], flight(*a, **k))) or seen[-1][1])
+    log = cloning.dagger(model, venv, arrays, {0: solution}, {"max_deviation_ft": 300.0},
+                         iterations=1, episodes=1, epochs=1, seed=0, resolve_every=10,
+                         terminal_margin=0.5)
+    teacher, (states, labels, _) = seen[0]
+    assert isinstance(teacher, MPCPolicy) and teacher.every == 10 and teacher.terminal_margin == 0.5
+    row = log["iterations"][0]
+    assert row["expert_resolves"] == teacher.statistics()["resolves"] >= len(states) // 10 - 1 > 0
+    assert row["expert_failures"] == teacher.statistics()["failures"]
+    env = demos_mod.make_demo_env("train", 0, {})
+    fixed = OptimalPolicy(solution, scenario=env.unwrapped.scenario)
+    fixed_labels = np.array([fixed.predict(s)[0] for s in states])
+    assert np.abs(labels - fixed_labels).max() > 1e-3  # re-solved plans, not the terrain's one
+    with pytest.raises(ValueError, match="takes no speed_feedback"):
+        demos_mod.expert(solution, env, 0.1, speed_feedback=True, resolve_every=2)
+
+
 def test_critic_pretraining_lowers_the_value_loss(dataset_dir):
     arrays = demos_mod.demo_arrays(demos_mod.load_demos(dataset_dir))
     model, venv = _ppo()
@@ -239,10 +269,17 @@ def test_bc_regularizer_decays_to_zero():
     ("expert_speed_feedback", "yes", r"expert_speed_feedback must be true, false or 'excess', got 'yes'"),
     ("bc_past_bounds", 1, r"bc_past_bounds must be true or false, got 1"),
     ("dagger_iterations", 1.5, r"dagger_iterations must be an integer >= 0, got 1.5"),
+    ("expert_resolve_every", -1, r"expert_resolve_every must be an integer >= 0, got -1"),
 ])
 def test_imitation_keys_are_checked(key, value, message):
     with pytest.raises(ValueError, match=message):
         imitation.imitation_params({key: value})
+
+
+def test_a_re_solving_expert_and_speed_feedback_are_refused_together():
+    with pytest.raises(ValueError, match="expert_resolve_every and expert_speed_feedback are two experts"):
+        imitation.imitation_params({"expert_resolve_every": 2, "expert_speed_feedback": "excess"})
+    assert imitation.imitation_params({})["expert_resolve_every"] == 0
 
 
 # ---------------------------------------------------------------- through the CLI

@@ -158,7 +158,8 @@ def _labelled_flight(learner, expert, env, beta: float, rng, seed: int):
 
 def dagger(model, venv, demos: dict, solutions: dict, env_kwargs: dict, iterations: int,
            episodes: int, epochs: int, seed: int, split: str = "train", progress: bool = False,
-           speed_feedback: bool | str = False, past_bounds: bool = False) -> dict:
+           speed_feedback: bool | str = False, past_bounds: bool = False, resolve_every: int = 0,
+           terminal_margin: float = 0.0) -> dict:
     """DAgger iterations after BC: roll out, label with the terrain's optimum, aggregate, refit.
 
     Parameters
@@ -174,6 +175,10 @@ def dagger(model, venv, demos: dict, solutions: dict, env_kwargs: dict, iteratio
         :class:`baselines.policies.optimal.OptimalPolicy`).
     past_bounds : bool
         Refit with PPO's targets past the action bounds (:func:`bc_targets`).
+    resolve_every, terminal_margin : int, float
+        The expert re-solves the optimum from the learner's state every ``resolve_every``
+        decisions (0: it tracks the terrain's optimum), over the box tightened by
+        ``terminal_margin`` (:func:`baselines.training.demos.expert`).
 
     Returns the iteration log: per iteration the beta, the learner's arrivals, the env steps and
     the learner's action error on the new states before refitting.
@@ -191,12 +196,18 @@ def dagger(model, venv, demos: dict, solutions: dict, env_kwargs: dict, iteratio
         beta = 0.5 ** it
         learner = _learner(model, venv)
         new_obs, new_labels, arrived = [], [], 0
+        resolves = failures = 0
         for k in range(episodes):
             index = terrains[(k + (it - 1) * episodes) % len(terrains)]
             env = make_demo_env(split, index, env_kwargs)
-            teacher = expert(solutions[index], env, decision_interval_s(env_kwargs), speed_feedback)
+            teacher = expert(solutions[index], env, decision_interval_s(env_kwargs), speed_feedback,
+                             resolve_every=resolve_every, terminal_margin=terminal_margin)
             states, acts, event = _labelled_flight(learner, teacher, env, beta, rng, seed + k)
             env.close()
+            if hasattr(teacher, "statistics"):  # a re-solving expert: its solves and failures
+                stats = teacher.statistics()
+                resolves += stats["resolves"]
+                failures += stats["failures"]
             new_obs.append(states)
             new_labels.append(acts)
             arrived += event == "arrived"
@@ -208,5 +219,6 @@ def dagger(model, venv, demos: dict, solutions: dict, env_kwargs: dict, iteratio
                            past_bounds=past_bounds)
         log.append({"iteration": it, "beta": beta, "arrived": int(arrived), "episodes": episodes,
                     "env_steps": int(len(new_obs)), "action_error_before": error, "bc_loss": loss,
-                    "aggregate": int(sum(len(o) for o in obs))})
+                    "aggregate": int(sum(len(o) for o in obs)),
+                    "expert_resolves": int(resolves), "expert_failures": int(failures)})
     return {"iterations": log, "dagger_env_steps": int(sum(row["env_steps"] for row in log))}

@@ -78,20 +78,40 @@ def decision_env_kwargs(decision_interval_s) -> dict:
     return {"decision_interval_s": round(k) * PHYSICS_DT_S}
 
 
-def expert(solution, env, interval_s: float, speed_feedback: bool | str = False):
-    """:class:`baselines.policies.optimal.OptimalPolicy` of ``solution`` for an agent deciding
-    every ``interval_s``.
+def expert(solution, env, interval_s: float, speed_feedback: bool | str = False,
+           resolve_every: int = 0, terminal_margin: float = 0.0):
+    """The expert of ``solution`` for an agent deciding every ``interval_s``.
 
-    Its altitude loop's bandwidth is lowered for long holds, omega = min(3, 0.6 / interval)
-    rad/s: with the default 3 rad/s the held controls overshoot from 0.3 s on (train-0000
-    stalls at 0.5 s and 1.0 s; 1.5 rad/s arrives at 0.5 s, 0.6 rad/s at 1.0 s).
-    ``speed_feedback``: :class:`OptimalPolicy`'s throttle correction by the speed error on long
-    holds (DAgger's ``expert_speed_feedback``).
+    ``resolve_every`` 0: :class:`baselines.policies.optimal.OptimalPolicy` of ``solution``, the
+    terrain's optimum tracked from whatever state the agent is in. Its altitude loop's bandwidth
+    is lowered for long holds, omega = min(3, 0.6 / interval) rad/s: with the default 3 rad/s the
+    held controls overshoot from 0.3 s on (train-0000 stalls at 0.5 s and 1.0 s; 1.5 rad/s
+    arrives at 0.5 s, 0.6 rad/s at 1.0 s). ``speed_feedback``: :class:`OptimalPolicy`'s throttle
+    correction by the speed error on long holds (DAgger's ``expert_speed_feedback``).
+
+    ``resolve_every`` k >= 1: :class:`baselines.policies.mpc.MPCPolicy` starting from
+    ``solution`` and re-solving the smooth optimum of the rest of the flight from the agent's
+    own state every k decisions (DAgger's canonical expert: the optimal action from the state
+    the learner reached; ``expert_resolve_every``), its plans over the box tightened by
+    ``terminal_margin`` and tracked with the same bandwidth. An MPCPolicy is stateful: one per
+    flight, shown every observation of it.
     """
     from baselines.policies.optimal import OptimalPolicy
 
+    bandwidth = min(3.0, 0.6 / interval_s)
+    if resolve_every:
+        if speed_feedback:
+            raise ValueError("a re-solving expert (resolve_every >= 1) takes no speed_feedback, "
+                             f"got {speed_feedback!r}")
+        from baselines.policies.mpc import SOLVE_OPTIONS, MPCPolicy
+
+        return MPCPolicy(solution, scenario=env.unwrapped.scenario, every=resolve_every,
+                         dt_s=interval_s, cost_model=env.unwrapped.cost_model,
+                         solve_options={**SOLVE_OPTIONS, "chattering": False},
+                         terminal_margin=terminal_margin,
+                         tracker_options={"bandwidth_rad_s": bandwidth})
     return OptimalPolicy(solution, scenario=env.unwrapped.scenario, dt_s=interval_s,
-                         bandwidth_rad_s=min(3.0, 0.6 / interval_s), speed_feedback=speed_feedback)
+                         bandwidth_rad_s=bandwidth, speed_feedback=speed_feedback)
 
 
 def make_demo_env(split: str, index: int, env_kwargs: dict):

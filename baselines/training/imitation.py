@@ -42,6 +42,9 @@ IMITATION_KEYS = {
     "bc_past_bounds": False,    # PPO's BC/DAgger targets at +-1.2 where the expert saturates [bool]
     "expert_terminal_margin": 0.0,  # the expert's optimum aims this share of each terminal
                                     # tolerance inside the box (demonstrations and DAgger) [-]
+    "expert_resolve_every": 0,  # DAgger's labels: 0, the terrain's optimum tracked from the
+                                # learner's state; k >= 1, re-solved from it every k decisions
+                                # (baselines.policies.mpc.MPCPolicy, the smooth optimum) [-]
 }
 
 
@@ -56,7 +59,7 @@ def imitation_params(params: dict) -> dict:
     """
     merged = {k: params.get(k, v) for k, v in IMITATION_KEYS.items()}
     for key in ("demo_terrains", "bc_optimal_epochs", "dagger_iterations", "dagger_episodes",
-                "dagger_epochs", "critic_epochs"):
+                "dagger_epochs", "critic_epochs", "expert_resolve_every"):
         if not (isinstance(merged[key], int) and merged[key] >= (1 if key == "demo_terrains" else 0)):
             raise ValueError(f"{key} must be an integer >= {1 if key == 'demo_terrains' else 0}, "
                              f"got {merged[key]!r}")
@@ -66,6 +69,10 @@ def imitation_params(params: dict) -> dict:
     from baselines.training.demos import check_terminal_margin
 
     merged["expert_terminal_margin"] = check_terminal_margin(merged["expert_terminal_margin"])
+    if merged["expert_resolve_every"] and merged["expert_speed_feedback"]:
+        raise ValueError("expert_resolve_every and expert_speed_feedback are two experts: set one, "
+                         f"got expert_resolve_every={merged['expert_resolve_every']!r} and "
+                         f"expert_speed_feedback={merged['expert_speed_feedback']!r}")
     if not isinstance(merged["bc_past_bounds"], bool):
         raise ValueError(f"bc_past_bounds must be true or false, got {merged['bc_past_bounds']!r}")
     return merged
@@ -197,5 +204,7 @@ def _clone(model, venv, aid, params, demos, imitation, seed, out, progress) -> d
                                imitation["dagger_iterations"], imitation["dagger_episodes"],
                                imitation["dagger_epochs"], seed, progress=progress,
                                speed_feedback=imitation["expert_speed_feedback"],
-                               past_bounds=imitation["bc_past_bounds"])
+                               past_bounds=imitation["bc_past_bounds"],
+                               resolve_every=imitation["expert_resolve_every"],
+                               terminal_margin=imitation["expert_terminal_margin"])
     return log
