@@ -132,6 +132,10 @@ TerrainFollowRandom-v0/dagger:
   dagger_episodes: 32
   dagger_epochs: 50
   expert_terminal_margin: 0.9288725085410241
+  # 0: the labels track the terrain's optimum from the learner's state; k >= 1 re-solves it from
+  # there every k decisions (MPCPolicy): 0.83 at k = 2, 0.94 with bc_past_bounds, 2 seeds, 100
+  # test terrains, against 0.953 (docs/learning_from_the_optimum.md)
+  expert_resolve_every: 0
 
 # PPO fine-tuning of the clone (bc-optimal+ft) or of the DAgger policy (dagger+ft). Against
 # the unlearning of ppo+bc (0.74 after cloning, 0.25 after PPO): the critic is pre-trained on
