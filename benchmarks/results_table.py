@@ -2,6 +2,8 @@
 
     python benchmarks/results_table.py benchmark-full
     python benchmarks/results_table.py benchmark-full --flights     # and how the policies fly
+    python benchmarks/results_table.py docs/results/full docs/results/sac docs/results/dagger \
+        docs/results/mpc --targets                                   # the README's, and the targets
     python benchmarks/results_table.py eval-ref eval-runs --robust   # the robustness tracks
 
 Reads ``DIR/metrics.json`` (and ``DIR/run.json`` where there is one) and prints the report's
@@ -11,7 +13,9 @@ success rate, the ground strikes, the worst test terrain and the IQM on the pape
 estimators as the report). ``--flights`` adds a table of the test-track flights per policy:
 the range of the per-seed mean scores (all test terrains, and the first ``--first`` of them, the
 issue-10 check's), the median flight time, and the share of arrivals outside each terminal
-tolerance of :class:`tfenv.cost.CostModel`. ``--robust`` prints the robustness tracks instead
+tolerance of :class:`tfenv.cost.CostModel`. ``--gap`` splits each policy's mean cost above J*
+into flight time, deviation and terminal penalty. ``--targets`` judges the learners' targets on
+the leaderboard (:mod:`baselines.reporting.targets`). ``--robust`` prints the robustness tracks instead
 (docs/disturbances.md): per policy and track the IQM with the same interval where a policy has
 two or more seeds (one seed: the IQM over the terrains alone), and the success rate. Several
 directories are read as one set of records (the reference policies of one evaluation beside the
@@ -31,6 +35,7 @@ from baselines.common.errors import UserError
 from baselines.reporting.leaderboard import leaderboard, leaderboard_markdown
 from baselines.reporting.report import load_records
 from baselines.reporting.statistics import iqm_intervals, on_track, policy_estimate, policy_order, scores
+from baselines.reporting.targets import learner_targets, targets_markdown
 from baselines.scoring.metrics import interquartile_mean
 from baselines.scoring.robust import ROBUST_TRACKS
 from tfenv.cost import CostModel
@@ -40,9 +45,24 @@ ROBUST_COLUMNS = ("test",) + tuple(ROBUST_TRACKS)
 
 
 def _records(outs) -> list[dict]:
-    """The records of ``metrics.json`` of every directory of ``outs`` (one Path or several)."""
+    """The records of ``metrics.json`` of every directory of ``outs`` (one Path or several); a
+    policy that a later directory also holds is taken from the last one that holds it (a
+    re-measured row replaces the full run's)."""
     outs = [outs] if isinstance(outs, Path) else list(outs)
-    return [r for out in outs for r in load_records(out / "metrics.json")]
+    by_dir = [load_records(out / "metrics.json") for out in outs]
+    kept = []
+    for i, records in enumerate(by_dir):
+        later = {r["policy"] for newer in by_dir[i + 1:] for r in newer}
+        kept += [r for r in records if r["policy"] not in later]
+    return kept
+
+
+def targets(out) -> str:
+    """The learners' targets judged on the leaderboard of ``out`` (markdown:
+    :mod:`baselines.reporting.targets`)."""
+    _, ok = scores(_records(out))
+    rows, _ = leaderboard(ok)
+    return targets_markdown(learner_targets(rows, ok))
 
 
 def table(out) -> str:
@@ -139,6 +159,31 @@ def flights(out, first: int = 10) -> str:
     return "\n".join(lines)
 
 
+def gap(out) -> str:
+    """Where each policy's cost above J* goes on the test track (markdown): the mean of
+    J + P_f - J* [s] split into flight time (phi t - J*), deviation (J - phi t: the squared
+    deviation's share of J) and the terminal penalty P_f, with the IQM of J*/J, the score the
+    policy would have with no terminal penalty."""
+    records = [r for r in _records(out) if r.get("track") == "test" and r.get("status") == "ok"
+               and r.get("arrived") and r.get("optimal_cost") is not None]
+    phi = CostModel().phi
+    lines = ["| policy | seeds | J + P_f - J* [s] | flight time: phi t - J* [s] | deviation: J - phi t [s] "
+             "| terminal penalty [s] | IQM without the penalty |", "|---|---|---|---|---|---|---|"]
+    for policy in policy_order({r["policy"] for r in records}):
+        mine = [r for r in records if r["policy"] == policy and r.get("time_of_flight_s") is not None]
+        if not mine:
+            continue
+        cost = np.array([r["cost"] for r in mine], dtype=float)
+        penalty = np.array([r.get("terminal_penalty") or 0.0 for r in mine], dtype=float)
+        best = np.array([r["optimal_cost"] for r in mine], dtype=float)
+        time_cost = phi * np.array([r["time_of_flight_s"] for r in mine], dtype=float)
+        seeds = len({r["seed"] for r in mine})
+        lines.append(f"| {policy} | {seeds} | {np.mean(cost + penalty - best):.3f} | "
+                     f"{np.mean(time_cost - best):.3f} | {np.mean(cost - time_cost):.3f} | "
+                     f"{np.mean(penalty):.3f} | {interquartile_mean(best / cost):.3f} |")
+    return "\n".join(lines)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path, nargs="+",
@@ -147,6 +192,10 @@ def main() -> int:
     parser.add_argument("--flights", action="store_true", help="also the table of the test flights")
     parser.add_argument("--robust", action="store_true",
                         help="the robustness tracks instead of the leaderboard")
+    parser.add_argument("--gap", action="store_true",
+                        help="also where the cost above J* goes (flight time, deviation, penalty)")
+    parser.add_argument("--targets", action="store_true",
+                        help="also the learners' targets judged on the leaderboard")
     parser.add_argument("--first", type=int, default=10, help="terrains of the first-terrains column")
     args = parser.parse_args()
     if args.first < 1:
@@ -164,6 +213,11 @@ def main() -> int:
         print(table(args.out))
         if args.flights:
             print("\nTest-track flights:\n\n" + flights(args.out, args.first))
+        if args.gap:
+            print("\nCost above J* on the test track (arrivals, means over seeds x terrains):\n\n"
+                  + gap(args.out))
+        if args.targets:
+            print("\nLearner targets:\n\n" + targets(args.out))
     except (UserError, ValueError) as exc:
         print(f"results_table: error: {exc}", file=sys.stderr)
         return 2

@@ -307,3 +307,76 @@ def test_results_table_robust_reads_several_directories_with_intervals_for_seede
     empty = subprocess.run([sys.executable, "benchmarks/results_table.py", str(tmp_path / "none"),
                             "--robust"], capture_output=True, text=True)
     assert empty.returncode == 2 and "no record of a robustness track" in empty.stderr
+
+
+def _learned(records, run="runs/x"):
+    """The records as those of training runs (a learned policy's carry its run directory)."""
+    return [dict(r, run=f"{run}/{r['policy']}-seed{r['seed']}") for r in records]
+
+
+def test_learner_targets_are_judged_on_the_leaderboard_with_the_controller_rows_left_out():
+    from baselines.reporting.leaderboard import leaderboard
+    from baselines.reporting.statistics import scores
+    from baselines.reporting.targets import learner_targets, targets_markdown
+
+    seeds = (0, 1, 2, 3, 4)
+    reference = _synthetic({"classical": 0.90}, seeds=(0,))
+    # ppo+residual flies the controller inside: above classical, but it does not count
+    learned = _learned(_synthetic({"ppo+residual": 0.99, "ppo+dagger": 0.90, "ppo": 0.97,
+                                   "sac": 0.1}, seeds=seeds))
+    _, ok = scores(reference + learned)
+    rows, _ = leaderboard(ok, reps=300)
+    beat, ppo, sac = learner_targets(rows, ok)
+    assert beat["policy"] == "ppo" and beat["met"] and beat["why"] == ""
+    # plain PPO's test IQM: 0.92 - 0.01 i - 0.005 s over 8 terrains, 5 seeds: 0.875 < 0.93
+    assert not ppo["met"] and ppo["why"].startswith("IQM 0.875 < 0.93")
+    assert not sac["met"] and "success" in sac["why"]  # sac's low terrains strike the ground
+    assert "ground strikes" in sac["why"]
+    # with too few seeds nothing is met, whatever the numbers
+    few = _learned(_synthetic({"ppo": 0.99}, seeds=(0, 1)))
+    _, ok = scores(reference + few)
+    rows, _ = leaderboard(ok, reps=300)
+    beat = learner_targets(rows, ok)[0]
+    assert beat["policy"] == "ppo" and not beat["met"] and "2 seeds, 5 needed" in beat["why"]
+    # a learned row below classical: the interval comparison says why
+    below = _learned(_synthetic({"ppo+dagger": 0.89}, seeds=seeds))
+    _, ok = scores(reference + below)
+    rows, _ = leaderboard(ok, reps=300)
+    beat = learner_targets(rows, ok)[0]
+    assert not beat["met"] and "is not above classical's upper end" in beat["why"]
+    table = targets_markdown(learner_targets(rows, ok))
+    assert table.splitlines()[0] == "| target | row | test IQM [95% CI], success, seeds | met | why not |"
+    assert len(table.splitlines()) == 5
+
+
+def test_results_table_takes_a_policy_from_the_last_directory_that_holds_it(tmp_path):
+    import subprocess
+    import sys
+
+    (tmp_path / "full").mkdir()
+    (tmp_path / "again").mkdir()
+    write_records(_synthetic({"ppo": 0.9, "classical": 0.95}), tmp_path / "full" / "metrics.json")
+    write_records(_learned(_synthetic({"ppo": 0.6})), tmp_path / "again" / "metrics.json")
+    text = subprocess.run([sys.executable, "benchmarks/results_table.py", str(tmp_path / "full"),
+                           str(tmp_path / "again"), "--targets"],
+                          capture_output=True, text=True, check=True).stdout
+    ppo = next(line for line in text.splitlines() if line.startswith("| ppo | "))
+    # the re-measured row only (0.55 - 0.01 i - 0.005 s), not a mix with the full run's 0.85s
+    assert ppo.split("|")[3].strip().startswith("0.510 [")
+    assert "| ppo >= 0.93, success >= 95% | ppo | 0.510" in text
+
+
+def test_results_table_gap_splits_the_cost_above_the_optimum(tmp_path):
+    import subprocess
+    import sys
+
+    records = _synthetic({"ppo": 0.9}, n_test=4)
+    for r in records:  # J* 20 s; 44 s of flight (phi t = 22 s), J 25 s, a penalty of 1 s
+        r.update(optimal_cost=20.0, cost=25.0, terminal_penalty=1.0, time_of_flight_s=44.0)
+    write_records(records, tmp_path / "metrics.json")
+    text = subprocess.run([sys.executable, "benchmarks/results_table.py", str(tmp_path), "--gap"],
+                          capture_output=True, text=True, check=True).stdout
+    row = next(line for line in text.splitlines() if line.startswith("| ppo | 3 |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    # 6 s above J*: 2 s of flight time (22 - 20), 3 s of deviation (25 - 22), 1 s of penalty
+    assert cells[2:] == ["6.000", "2.000", "3.000", "1.000", "0.800"]

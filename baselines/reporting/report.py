@@ -33,6 +33,7 @@ from baselines.reporting.statistics import (
     policy_order,
     scores,
 )
+from baselines.reporting.targets import MIN_SEEDS, learner_targets, targets_markdown
 
 __all__ = ["build_report", "load_records", "EPISODE_COLUMNS"]
 
@@ -110,6 +111,11 @@ def build_report(eval_dir, out_dir=None, runs=(), title: str = "tfenv benchmark 
     gap = generalization_gap(ok, estimates)
     md = [f"# {title}", "", "## Leaderboard", "", "<!-- leaderboard -->", leaderboard_markdown(rows), "",
           reading(rows, ok, gap), ""]
+    if any(r.get("run") for r in ok):
+        md += ["## Learner targets", "", targets_markdown(learner_targets(rows, ok)), "",
+               f"Met: IQM and success on the test track with at least {MIN_SEEDS} seeds and no "
+               "ground strike (baselines.reporting.targets); docs/leaderboard.md says what was "
+               "tried for each target not met.", ""]
     md += _protocol(records, ok, score_name, notes)
     md += _defects_section(records)
     md += _details(ok, gap, estimates, score_name, fig_dir, attempt)

@@ -45,7 +45,7 @@ from baselines.training.wrappers import wrapper_entries
 from tfenv.scenarios import paper_aircraft
 from tfenv.settings import env_default
 
-__all__ = ["Aid", "AIDS", "NO_AID", "get_aid", "wrapper_aid", "RESIDUAL_SCALE", "RandomStarts",
+__all__ = ["Aid", "AIDS", "NO_AID", "get_aid", "label_aid", "wrapper_aid", "RESIDUAL_SCALE", "RandomStarts",
            "BatchRandomStarts", "ProgressShaping", "draw_starts", "next_terrain", "next_terrains",
            "ResidualClassical", "pretrain_bc"]
 
@@ -402,6 +402,10 @@ class Aid:
         the plain ``TerrainFollow-v0``).
     card_note : str
         The model card's note on flying such a run outside tfbench ('' for none).
+    controller_in_loop : bool
+        The policy flown at evaluation contains the hand-written classical controller (the
+        residual's correction is added to its action): the leaderboard's learner targets do not
+        count such a row as a learned policy beating that controller.
     """
 
     name: str
@@ -415,6 +419,7 @@ class Aid:
     pretrain: Callable | None = None
     flown: Callable | None = None
     card_note: str = ""
+    controller_in_loop: bool = False
 
     def __post_init__(self):
         if self.finetunes and self.clone is None:
@@ -459,7 +464,7 @@ _AID_LIST = (
     Aid("none", "no aid: the algorithm on the plain reward"),
     Aid("residual", "a bounded correction of the classical controller's action",
         env_wrapper=({f"{__name__}.ResidualClassical": {"scale": RESIDUAL_SCALE}},), batched=False,
-        pretrain=_zero_correction, flown=_residual_flown,
+        pretrain=_zero_correction, flown=_residual_flown, controller_in_loop=True,
         card_note="The policy is a residual on the classical controller "
                   f"(`{__name__}.ResidualClassical`): fly it with that wrapper, or through "
                   "`baselines.training.loading.load_run_policy`."),
@@ -501,6 +506,14 @@ def get_aid(name: str) -> Aid:
     if name not in AIDS:
         raise UserError(f"unknown aid {name!r}; choose one of {', '.join(AIDS)}")
     return AIDS[name]
+
+
+def label_aid(label: str) -> Aid | None:
+    """The aid of a learned policy's label (``ppo`` -> none, ``ppo+dagger+ft`` -> dagger+ft);
+    None where the part after the algorithm names no aid (a reference policy such as
+    ``optimal-smooth``, or a label of another tool)."""
+    _, plus, aid = str(label).partition("+")
+    return AIDS.get(aid if plus else "none")
 
 
 def wrapper_aid(class_name: str) -> Aid | None:
