@@ -177,9 +177,9 @@ def test_bc_flies_the_expert_s_saturated_controls_exactly(dataset_dir):
     assert np.abs(cloning.bc_targets(model, arrays["actions"])).max() <= cloning._ACTION_LIMIT
 
 
-def test_dagger_aggregates_expert_labels(dataset_dir, monkeypatch):
-    from baselines.policies.optimal import OptimalPolicy
-
+def _one_dagger_iteration(dataset_dir, monkeypatch, **kwargs):
+    """One DAgger iteration of one flight on train-0000; (demos, solution, model, venv, log,
+    [(expert, (states, labels, event)) of each labelled flight])."""
     arrays = demos_mod.demo_arrays(demos_mod.load_demos(dataset_dir))
     solution = demos_mod.terrain_solution("train", 0, dataset_dir.parent / "optima-cache")
     model, venv = _ppo()
@@ -187,10 +187,17 @@ def test_dagger_aggregates_expert_labels(dataset_dir, monkeypatch):
     seen = []
     flight = cloning._labelled_flight
     monkeypatch.setattr(cloning, "_labelled_flight",
-                        lambda *a, **k: seen.append(flight(*a, **k)) or seen[-1])
+                        lambda *a, **k: seen.append((a[1], flight(*a, **k))) or seen[-1][1])
     log = cloning.dagger(model, venv, arrays, {0: solution}, {"max_deviation_ft": 300.0},
-                         iterations=1, episodes=1, epochs=1, seed=0)
-    states, labels, _ = seen[0]
+                         iterations=1, episodes=1, epochs=1, seed=0, **kwargs)
+    return arrays, solution, model, venv, log, seen
+
+
+def test_dagger_aggregates_expert_labels(dataset_dir, monkeypatch):
+    from baselines.policies.optimal import OptimalPolicy
+
+    arrays, solution, model, venv, log, seen = _one_dagger_iteration(dataset_dir, monkeypatch)
+    _, (states, labels, _) = seen[0]
     row = log["iterations"][0]
     assert row["aggregate"] == len(arrays["obs"]) + len(states) == len(arrays["obs"]) + row["env_steps"]
     # the labels are the expert's actions at the learner's states (a fresh expert, same order)
@@ -207,17 +214,8 @@ def test_a_re_solving_dagger_expert_labels_the_optimum_from_the_learner_s_state(
     from baselines.policies.mpc import MPCPolicy
     from baselines.policies.optimal import OptimalPolicy
 
-    arrays = demos_mod.demo_arrays(demos_mod.load_demos(dataset_dir))
-    solution = demos_mod.terrain_solution("train", 0, dataset_dir.parent / "optima-cache")
-    model, venv = _ppo()
-    cloning.set_obs_stats(venv, arrays["obs"])
-    seen = []
-    flight = cloning._labelled_flight
-    monkeypatch.setattr(cloning, "_labelled_flight",
-                        lambda *a, **k: seen.append((a[1], flight(*a, **k))) or seen[-1][1])
-    log = cloning.dagger(model, venv, arrays, {0: solution}, {"max_deviation_ft": 300.0},
-                         iterations=1, episodes=1, epochs=1, seed=0, resolve_every=10,
-                         terminal_margin=0.5)
+    _, solution, _, _, log, seen = _one_dagger_iteration(dataset_dir, monkeypatch, resolve_every=10,
+                                                         terminal_margin=0.5)
     teacher, (states, labels, _) = seen[0]
     assert isinstance(teacher, MPCPolicy) and teacher.every == 10 and teacher.terminal_margin == 0.5
     row = log["iterations"][0]
