@@ -317,7 +317,7 @@ def _learned(records, run="runs/x"):
 def test_learner_targets_are_judged_on_the_leaderboard_with_the_controller_rows_left_out():
     from baselines.reporting.leaderboard import leaderboard
     from baselines.reporting.statistics import scores
-    from baselines.reporting.targets import learner_targets, targets_markdown
+    from baselines.reporting.targets import controller_rows, learner_targets, targets_markdown
 
     seeds = (0, 1, 2, 3, 4)
     reference = _synthetic({"classical": 0.90}, seeds=(0,))
@@ -328,6 +328,7 @@ def test_learner_targets_are_judged_on_the_leaderboard_with_the_controller_rows_
     rows, _ = leaderboard(ok, reps=300)
     beat, ppo, sac = learner_targets(rows, ok)
     assert beat["policy"] == "ppo" and beat["met"] and beat["why"] == ""
+    assert controller_rows(ok) == ["ppo+residual"]
     # plain PPO's test IQM: 0.92 - 0.01 i - 0.005 s over 8 terrains, 5 seeds: 0.875 < 0.93
     assert not ppo["met"] and ppo["why"].startswith("IQM 0.875 < 0.93")
     assert not sac["met"] and "success" in sac["why"]  # sac's low terrains strike the ground
@@ -380,3 +381,18 @@ def test_results_table_gap_splits_the_cost_above_the_optimum(tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     # 6 s above J*: 2 s of flight time (22 - 20), 3 s of deviation (25 - 22), 1 s of penalty
     assert cells[2:] == ["6.000", "2.000", "3.000", "1.000", "0.800"]
+
+
+def test_the_report_judges_the_learner_targets_and_names_the_rows_with_the_controller_inside(tmp_path):
+    from baselines.reporting.report import build_report
+
+    records = _synthetic({"classical": 0.95}, seeds=(0,)) + _learned(
+        _synthetic({"ppo": 0.9, "ppo+residual": 0.96}, seeds=(0, 1, 2, 3, 4)))
+    write_records(records, tmp_path / "metrics.json")
+    md = build_report(tmp_path).read_text()
+    section = md[md.index("## Learner targets"):md.index("## Protocol")]
+    assert "| ppo >= 0.93, success >= 95% | ppo | " in section and "| no |" in section
+    assert "controller inside" in section and "ppo+residual" in section.split("controller inside")[1]
+    # a report of reference policies alone has no targets to judge
+    write_records(_synthetic({"classical": 0.95}, seeds=(0,)), tmp_path / "metrics.json")
+    assert "## Learner targets" not in build_report(tmp_path).read_text()

@@ -33,7 +33,7 @@ from baselines.reporting.statistics import (
     policy_order,
     scores,
 )
-from baselines.reporting.targets import MIN_SEEDS, learner_targets, targets_markdown
+from baselines.reporting.targets import MIN_SEEDS, controller_rows, learner_targets, targets_markdown
 
 __all__ = ["build_report", "load_records", "EPISODE_COLUMNS"]
 
@@ -116,6 +116,10 @@ def build_report(eval_dir, out_dir=None, runs=(), title: str = "tfenv benchmark 
                f"Met: IQM and success on the test track with at least {MIN_SEEDS} seeds and no "
                "ground strike (baselines.reporting.targets); docs/leaderboard.md says what was "
                "tried for each target not met.", ""]
+        inside = controller_rows(ok)
+        if inside:
+            md += [f"Flown with the classical controller inside (its action plus a learned "
+                   f"correction; not counted as a learned policy above it): {', '.join(inside)}.", ""]
     md += _protocol(records, ok, score_name, notes)
     md += _defects_section(records)
     md += _details(ok, gap, estimates, score_name, fig_dir, attempt)

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from baselines.training.aids import label_aid
 
-__all__ = ["MIN_SEEDS", "PLAIN_TARGETS", "learner_targets", "targets_markdown"]
+__all__ = ["MIN_SEEDS", "PLAIN_TARGETS", "controller_rows", "learner_targets", "targets_markdown"]
 
 #: Seeds a row needs before a target counts as met [-].
 MIN_SEEDS = 5
@@ -37,6 +37,12 @@ def _learned(rows_by_policy: dict, ok) -> list[str]:
         if aid is not None and not aid.controller_in_loop and policy in rows_by_policy:
             out.append(policy)
     return out
+
+
+def controller_rows(ok) -> list[str]:
+    """Labels of the learned policies whose flown policy has the classical controller inside."""
+    learned = {r["policy"] for r in ok if r.get("run")}
+    return sorted(p for p in learned if (aid := label_aid(p)) is not None and aid.controller_in_loop)
 
 
 def _numbers(row) -> str:
