@@ -133,10 +133,11 @@ def robust(out) -> str:
     return "\n".join(lines)
 
 
-def flights(out, first: int = 10) -> str:
-    """Per policy, how its test-track flights went (markdown; the records of ``out/metrics.json``)."""
+def flights(out, first: int = 10, track: str = "test") -> str:
+    """Per policy, how its flights of ``track`` went (markdown; the records of ``out/metrics.json``)."""
     records = [r for r in _records(out)
-               if r.get("track") == "test" and r.get("status") == "ok"]
+               if r.get("track") == track and r.get("status") == "ok"
+               and r.get("normalized_score") is not None]
     tol = CostModel()
     limits = {"final_mach_error": tol.terminal_tolerance_mach,
               "final_flight_path_error_deg": tol.terminal_tolerance_gamma_deg,
@@ -159,12 +160,12 @@ def flights(out, first: int = 10) -> str:
     return "\n".join(lines)
 
 
-def gap(out) -> str:
+def gap(out, track: str = "test") -> str:
     """Where each policy's cost above J* goes on the test track (markdown): the mean of
     J + P_f - J* [s] split into flight time (phi t - J*), deviation (J - phi t: the squared
     deviation's share of J) and the terminal penalty P_f, with the IQM of J*/J, the score the
     policy would have with no terminal penalty."""
-    records = [r for r in _records(out) if r.get("track") == "test" and r.get("status") == "ok"
+    records = [r for r in _records(out) if r.get("track") == track and r.get("status") == "ok"
                and r.get("arrived") and r.get("optimal_cost") is not None]
     phi = CostModel().phi
     lines = ["| policy | seeds | J + P_f - J* [s] | flight time: phi t - J* [s] | deviation: J - phi t [s] "
@@ -196,6 +197,8 @@ def main() -> int:
                         help="also where the cost above J* goes (flight time, deviation, penalty)")
     parser.add_argument("--targets", action="store_true",
                         help="also the learners' targets judged on the leaderboard")
+    parser.add_argument("--track", default="test",
+                        help="the track of --flights and --gap (default test; extreme, train, paper)")
     parser.add_argument("--first", type=int, default=10, help="terrains of the first-terrains column")
     args = parser.parse_args()
     if args.first < 1:
@@ -212,10 +215,11 @@ def main() -> int:
                   f"wall time per step [s] {steps}\n")
         print(table(args.out))
         if args.flights:
-            print("\nTest-track flights:\n\n" + flights(args.out, args.first))
+            print(f"\n{args.track.capitalize()}-track flights:\n\n"
+                  + flights(args.out, args.first, args.track))
         if args.gap:
-            print("\nCost above J* on the test track (arrivals, means over seeds x terrains):\n\n"
-                  + gap(args.out))
+            print(f"\nCost above J* on the {args.track} track (arrivals, means over seeds x "
+                  f"terrains):\n\n" + gap(args.out, args.track))
         if args.targets:
             print("\nLearner targets:\n\n" + targets(args.out))
     except (UserError, ValueError) as exc:

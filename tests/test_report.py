@@ -396,3 +396,18 @@ def test_the_report_judges_the_learner_targets_and_names_the_rows_with_the_contr
     # a report of reference policies alone has no targets to judge
     write_records(_synthetic({"classical": 0.95}, seeds=(0,)), tmp_path / "metrics.json")
     assert "## Learner targets" not in build_report(tmp_path).read_text()
+
+
+def test_the_mpc_section_covers_every_track_it_flew_the_extreme_one_included():
+    from baselines.reporting.planning import mpc_section
+    from baselines.reporting.render import md_table
+
+    stats = {"mpc_every": 20, "mpc_resolves": 30, "mpc_cold_resolves": 1, "mpc_failures": 2,
+             "mpc_fallback_decisions": 40, "mpc_solve_s_median": 0.1, "mpc_solve_s_p95": 0.5,
+             "mpc_solve_s_max": 0.9, "mpc_solve_cpu_s_median": 0.1, "mpc_solve_cpu_s_p95": 0.4,
+             "mpc_real_time_factor": 0.2, "mpc_real_time_factor_cpu": 0.2}
+    ok = [{"policy": "mpc", "track": track, "score": 0.9, **stats} for track in ("test", "extreme")]
+    rows = [line for block in mpc_section(ok, md_table) for line in block.splitlines()
+            if line.startswith("| ")]
+    assert [r.split("|")[1].strip() for r in rows[1:]] == ["test", "extreme"]
+    assert rows[-1].split("|")[5].strip() == "30" and rows[-1].split("|")[8].strip() == "40"

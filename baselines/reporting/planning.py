@@ -30,7 +30,7 @@ def mpc_section(ok, md_table) -> list[str]:
     if not mine:
         return []
     body = []
-    for track in ("test", "paper", "train"):
+    for track in ("test", "paper", "train", "extreme"):
         rows = [r for r in mine if r.get("track") == track]
         if not rows:
             continue
