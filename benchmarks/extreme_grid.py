@@ -15,7 +15,8 @@ solved again from its first level).
     python benchmarks/extreme_grid.py --terrains 2 --subdivisions 6,8,12 --step-ft 50 --out grid.jsonl
 
 ``--step-ft`` is the NLP's RK4 step along x, where alpha's g-limits are held (the judge checks
-them on the 25 ft output grid).
+them on the 25 ft output grid). ``--reflight`` flies every plan closed loop as the ``optimal``
+policy flies J*'s plan and records that flight's J + P_f and its largest gap to the plan.
 
 Not a test: a measurement of the yardstick (docs/optimal.md, "Beyond the flyability bounds").
 """
@@ -45,9 +46,32 @@ def parse_range(text: str) -> list[int]:
     return out
 
 
-def ladder(terrain: str, subdivisions, tolerances: Tolerances, step_ft: float = 200.0):
+def reflight(terrain: str, result) -> dict:
+    """The plan flown closed loop by the ``optimal`` policy's tracking law in the environment
+    (:class:`baselines.policies.optimal.OptimalPolicy`, 0.1 s decisions): its J + P_f [s], its
+    event and its largest altitude gap to the plan [ft]."""
+    import numpy as np
+
+    from baselines.policies.optimal import OptimalPolicy
+    from baselines.rollout.episode import rollout
+    from baselines.scoring.tracks import case_of
+
+    env = case_of(terrain).env()
+    try:
+        flight = rollout(env, OptimalPolicy(result, scenario=env.unwrapped.scenario), seed=0)
+    finally:
+        env.close()
+    plan = result.arrays
+    gap = np.abs(flight["altitude_ft"] - np.interp(flight["x_ft"], plan["x_ft"], plan["altitude_ft"]))
+    return {"reflight_cost_s": float(flight.cost + flight.terminal_penalty), "reflight_event": flight.event,
+            "reflight_gap_ft": float(gap.max())}
+
+
+def ladder(terrain: str, subdivisions, tolerances: Tolerances, step_ft: float = 200.0,
+           flown: bool = False):
     """Yield one record per level of ``subdivisions`` on ``terrain`` (``step_ft``: the NLP's
-    RK4 step, where alpha's g-limits are held)."""
+    RK4 step, where alpha's g-limits are held; ``flown``: each plan also re-flown closed loop,
+    :func:`reflight`)."""
     scenario = scenario_for(terrain)
     pricing = cost_model_of()
     previous = None
@@ -61,7 +85,8 @@ def ladder(terrain: str, subdivisions, tolerances: Tolerances, step_ft: float = 
                "success": bool(result.success), "priced_cost_s": priced_cost(result),
                "resim_gap_ft": verification.get("max_altitude_gap_ft"),
                "resim_cost_s": verification.get("resim_cost"),
-               "wall_s": round(time.perf_counter() - start, 1), "message": result.message}
+               "wall_s": round(time.perf_counter() - start, 1), "message": result.message,
+               **(reflight(terrain, result) if flown and getattr(result, "arrays", None) else {})}
         if result.success:
             previous = result
 
@@ -74,6 +99,9 @@ def main(argv=None) -> int:
     parser.add_argument("--step-ft", type=float, default=200.0,
                         help="the NLP's RK4 step along x [ft], where the g-limits are held "
                              "(optimal.solve's step_ft; default 200)")
+    parser.add_argument("--reflight", action="store_true",
+                        help="also fly every plan closed loop (the optimal policy's tracking law) "
+                             "and record its J + P_f and its largest altitude gap to the plan")
     parser.add_argument("--out", type=Path, required=True, help="JSON lines, appended")
     args = parser.parse_args(argv)
     levels = [int(v) for v in args.subdivisions.split(",")]
@@ -94,7 +122,7 @@ def main(argv=None) -> int:
         terrain = f"{EXTREME}-{terrain_id('test', index)}"
         if all((terrain, n) in done for n in levels):
             continue
-        for record in ladder(terrain, levels, tolerances, args.step_ft):
+        for record in ladder(terrain, levels, tolerances, args.step_ft, args.reflight):
             with args.out.open("a") as f:
                 f.write(json.dumps(record) + "\n")
             gap = record["resim_gap_ft"]
@@ -102,7 +130,10 @@ def main(argv=None) -> int:
                   f"J+P_f {record['priced_cost_s']:8.3f} s  resim gap "
                   f"{'-' if gap is None else f'{gap:.2f}'} ft  resim J "
                   f"{record['resim_cost_s'] if record['resim_cost_s'] is not None else '-'}  "
-                  f"{record['wall_s']:.0f} s  {record['message'][:70]}", flush=True)
+                  f"{record['wall_s']:.0f} s  {record['message'][:70]}"
+                  + (f"  re-flown {record['reflight_cost_s']:.3f} s ({record['reflight_event']}, "
+                     f"{record['reflight_gap_ft']:.1f} ft)" if "reflight_cost_s" in record else ""),
+                  flush=True)
     return 0
 
 
