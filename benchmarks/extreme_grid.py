@@ -13,6 +13,8 @@ solved again from its first level).
 
     python benchmarks/extreme_grid.py --terrains 0-9 --subdivisions 6,8,12,16 --out grid.jsonl
     python benchmarks/extreme_grid.py --terrains 2 --subdivisions 6,8,12 --step-ft 50 --out grid.jsonl
+    python benchmarks/extreme_grid.py --summarize grid.jsonl --optima DIR/optima.json \
+        --metrics EVAL/metrics.json                       # the table, J* and the best flights beside
 
 ``--step-ft`` is the NLP's RK4 step along x, where alpha's g-limits are held (the judge checks
 them on the 25 ft output grid). ``--reflight`` flies every plan closed loop as the ``optimal``
@@ -91,6 +93,56 @@ def ladder(terrain: str, subdivisions, tolerances: Tolerances, step_ft: float = 
             previous = result
 
 
+def summarize(paths, optima_json: Path | None, metrics: list[Path], level: int) -> str:
+    """Markdown: per terrain of the ladder files ``paths``, J* of ``optima_json`` (the yardstick's
+    multi-start), the ladder's J + P_f at 6 and at ``level`` subdivisions with its verdict and
+    re-simulation, and the best flight of ``metrics`` (``metrics.json`` files of ``tfbench
+    evaluate``), then counts."""
+    records = {}
+    for path in paths:
+        for line in Path(path).read_text().splitlines():
+            r = json.loads(line)
+            records[r["terrain"], r["subdivisions"]] = r
+    stars = {}
+    if optima_json is not None:
+        stars = {r["terrain"]: r.get("priced_cost") for r in json.loads(optima_json.read_text())["records"]
+                 if r.get("success")}
+    best = {}
+    for path in metrics:
+        for r in json.loads(Path(path).read_text()):
+            if r.get("status") == "ok" and r.get("arrived"):
+                j = r["cost"] + (r.get("terminal_penalty") or 0.0)
+                if j < best.get(r["scenario"], (float("inf"),))[0]:
+                    best[r["scenario"]] = (j, r["policy"])
+    lines = [f"| terrain | J* [s] | 6 subdivisions [s] | {level} subdivisions [s] | verdict | "
+             "re-simulation gap [ft] | re-simulated J [s] | best flight [s] |",
+             "|---|---|---|---|---|---|---|---|"]
+    below_star = below_flight = accepted3 = accepted10 = n = 0
+    for terrain in sorted({t for t, _ in records}):
+        fine = records.get((terrain, level))
+        if fine is None:
+            continue
+        n += 1
+        coarse = records.get((terrain, 6), {})
+        star = stars.get(terrain)
+        flight = best.get(terrain)
+        gap = fine.get("resim_gap_ft")
+        verdict = "ok" if fine["success"] else fine["message"].split(":")[0][:40]
+        below_star += star is not None and fine["priced_cost_s"] < star * (1 - 1e-3)
+        below_flight += flight is not None and fine["priced_cost_s"] <= flight[0]
+        accepted3 += bool(fine["success"]) and gap is not None and gap <= 3.0
+        accepted10 += bool(fine["success"])
+        lines.append(f"| {terrain} | {'-' if star is None else f'{star:.3f}'} | "
+                     f"{coarse.get('priced_cost_s', float('nan')):.3f} | {fine['priced_cost_s']:.3f} | "
+                     f"{verdict} | {'-' if gap is None else f'{gap:.2f}'} | "
+                     f"{'-' if fine.get('resim_cost_s') is None else format(fine['resim_cost_s'], '.3f')} | "
+                     f"{'-' if flight is None else f'{flight[0]:.3f} ({flight[1]})'} |")
+    lines += ["", f"{n} terrains at {level} subdivisions: {below_star} below J* by more than 0.1 %, "
+              f"{below_flight} at or below the best flight, {accepted10} accepted by the judge as "
+              f"run, {accepted3} of them within its default 3 ft re-simulation gap."]
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--terrains", default="0-9", help="extreme test terrain indices")
@@ -102,8 +154,19 @@ def main(argv=None) -> int:
     parser.add_argument("--reflight", action="store_true",
                         help="also fly every plan closed loop (the optimal policy's tracking law) "
                              "and record its J + P_f and its largest altitude gap to the plan")
-    parser.add_argument("--out", type=Path, required=True, help="JSON lines, appended")
+    parser.add_argument("--out", type=Path, help="JSON lines, appended")
+    parser.add_argument("--summarize", type=Path, nargs="+", metavar="JSONL",
+                        help="instead of solving: the table of these ladder files")
+    parser.add_argument("--optima", type=Path, help="--summarize: optima.json of the yardstick")
+    parser.add_argument("--metrics", type=Path, nargs="*", default=[],
+                        help="--summarize: metrics.json files whose best flight is shown")
+    parser.add_argument("--level", type=int, default=12, help="--summarize: the fine level")
     args = parser.parse_args(argv)
+    if args.summarize:
+        print(summarize(args.summarize, args.optima, args.metrics, args.level))
+        return 0
+    if args.out is None:
+        parser.error("--out is required (or --summarize)")
     levels = [int(v) for v in args.subdivisions.split(",")]
     if any(v < 1 for v in levels):
         parser.error(f"--subdivisions must be integers >= 1, got {args.subdivisions}")
