@@ -118,6 +118,7 @@ def summarize(paths, optima_json: Path | None, metrics: list[Path], level: int) 
              "re-simulation gap [ft] | re-simulated J [s] | best flight [s] |",
              "|---|---|---|---|---|---|---|---|"]
     below_star = below_flight = accepted3 = accepted10 = n = 0
+    bounded = bounded_any = flown = 0
     for terrain in sorted({t for t, _ in records}):
         fine = records.get((terrain, level))
         if fine is None:
@@ -132,6 +133,11 @@ def summarize(paths, optima_json: Path | None, metrics: list[Path], level: int) 
         below_flight += flight is not None and fine["priced_cost_s"] <= flight[0]
         accepted3 += bool(fine["success"]) and gap is not None and gap <= 3.0
         accepted10 += bool(fine["success"])
+        if flight is not None and star is not None:  # does the smaller J bound the best flight?
+            flown += 1
+            bounded += min(star, fine["priced_cost_s"] if fine["success"] else star) \
+                <= flight[0] * (1 + 1e-4)
+            bounded_any += min(star, fine["priced_cost_s"]) <= flight[0] * (1 + 1e-4)
         lines.append(f"| {terrain} | {'-' if star is None else f'{star:.3f}'} | "
                      f"{coarse.get('priced_cost_s', float('nan')):.3f} | {fine['priced_cost_s']:.3f} | "
                      f"{verdict} | {'-' if gap is None else f'{gap:.2f}'} | "
@@ -139,7 +145,10 @@ def summarize(paths, optima_json: Path | None, metrics: list[Path], level: int) 
                      f"{'-' if flight is None else f'{flight[0]:.3f} ({flight[1]})'} |")
     lines += ["", f"{n} terrains at {level} subdivisions: {below_star} below J* by more than 0.1 %, "
               f"{below_flight} at or below the best flight, {accepted10} accepted by the judge as "
-              f"run, {accepted3} of them within its default 3 ft re-simulation gap."]
+              f"run, {accepted3} of them within its default 3 ft re-simulation gap. The smaller of "
+              f"J* and the accepted fine plan bounds the best flight (within 1e-4) on {bounded} of "
+              f"{flown} terrains with both; the smaller of J* and the fine plan accepted or not on "
+              f"{bounded_any}."]
     return "\n".join(lines)
 
 
