@@ -2,7 +2,8 @@
 
 Loads finished training runs (``tfbench train`` directories, e.g. the seeds of one ``--aid
 dagger`` entry), flies their mean deterministic action on the first ``--n-test`` test terrains
-in the batched env (the runs' decision interval and deviation limit, given here), and prints the
+in the batched env (with the env kwargs the evaluation flies the runs with,
+``baselines.training.hyperparams.run_env_kwargs``: the same for every run, or refused), and prints the
 IQM of J*/(J + P_f) over the terrains (0 without arrival, J* the shipped optimum), the mean and
 the success rate; with ``--each`` also every run alone, the same way.
 
@@ -20,10 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
+from baselines.common.errors import UserError
 from baselines.rollout.batch import fly_batch
 from baselines.scoring.metrics import interquartile_mean
 from baselines.scoring.optima import optimum_for, priced_cost
 from baselines.scoring.tracks import track_cases
+from baselines.training.hyperparams import run_env_kwargs
 from baselines.training.loading import load_run_policy
 
 
@@ -55,20 +58,23 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", type=Path, nargs="+", help="finished training run directories")
     parser.add_argument("--n-test", type=int, default=100, help="test terrains (default 100)")
-    parser.add_argument("--decision-interval", type=float, default=0.5,
-                        help="the runs' decision interval [s] (default 0.5, the dagger entry's)")
-    parser.add_argument("--max-deviation-ft", type=float, default=300.0,
-                        help="the runs' deviation limit [ft] (default 300)")
     parser.add_argument("--each", action="store_true", help="also every run alone")
     args = parser.parse_args(argv)
     if not 1 <= args.n_test <= 100:
         parser.error(f"--n-test must be in [1, 100], got {args.n_test}")
-    members = []
-    for run in args.runs:
-        policy = load_run_policy(run)
-        members.append(policy[0] if isinstance(policy, tuple) else policy)
-    env_kwargs = {"decision_interval_s": args.decision_interval,
-                  "max_deviation_ft": args.max_deviation_ft}
+    try:
+        kwargs = [run_env_kwargs(run) for run in args.runs]
+        if any(k != kwargs[0] for k in kwargs):
+            raise UserError("the runs are flown with different env kwargs: "
+                            + "; ".join(f"{run}: {k}" for run, k in zip(args.runs, kwargs)))
+        members = []
+        for run in args.runs:
+            policy = load_run_policy(run)
+            members.append(policy[0] if isinstance(policy, tuple) else policy)
+    except UserError as exc:
+        print(f"dagger_ensemble: error: {exc}", file=sys.stderr)
+        return 2
+    env_kwargs = kwargs[0]
     rows = [(f"mean of {len(members)}", MeanPolicy(members))]
     if args.each:
         rows += [(run.name, member) for run, member in zip(args.runs, members)]

@@ -107,9 +107,11 @@ def summarize(paths, optima_json: Path | None, metrics: list[Path], level: int) 
     if optima_json is not None:
         stars = {r["terrain"]: r.get("priced_cost") for r in json.loads(optima_json.read_text())["records"]
                  if r.get("success")}
+    from baselines.reporting.report import load_records
+
     best = {}
     for path in metrics:
-        for r in json.loads(Path(path).read_text()):
+        for r in load_records(path):
             if r.get("status") == "ok" and r.get("arrived"):
                 j = r["cost"] + (r.get("terminal_penalty") or 0.0)
                 if j < best.get(r["scenario"], (float("inf"),))[0]:
@@ -117,6 +119,7 @@ def summarize(paths, optima_json: Path | None, metrics: list[Path], level: int) 
     lines = [f"| terrain | J* [s] | 6 subdivisions [s] | {level} subdivisions [s] | verdict | "
              "re-simulation gap [ft] | re-simulated J [s] | best flight [s] |",
              "|---|---|---|---|---|---|---|---|"]
+    default_gap = Tolerances().resim_altitude_gap_ft
     below_star = below_flight = accepted3 = accepted10 = n = 0
     bounded = bounded_any = flown = 0
     for terrain in sorted({t for t, _ in records}):
@@ -131,7 +134,7 @@ def summarize(paths, optima_json: Path | None, metrics: list[Path], level: int) 
         verdict = "ok" if fine["success"] else fine["message"].split(":")[0][:40]
         below_star += star is not None and fine["priced_cost_s"] < star * (1 - 1e-3)
         below_flight += flight is not None and fine["priced_cost_s"] <= flight[0]
-        accepted3 += bool(fine["success"]) and gap is not None and gap <= 3.0
+        accepted3 += bool(fine["success"]) and gap is not None and gap <= default_gap
         accepted10 += bool(fine["success"])
         if flight is not None and star is not None:  # does the smaller J bound the best flight?
             flown += 1
@@ -145,7 +148,8 @@ def summarize(paths, optima_json: Path | None, metrics: list[Path], level: int) 
                      f"{'-' if flight is None else f'{flight[0]:.3f} ({flight[1]})'} |")
     lines += ["", f"{n} terrains at {level} subdivisions: {below_star} below J* by more than 0.1 %, "
               f"{below_flight} at or below the best flight, {accepted10} accepted by the judge as "
-              f"run, {accepted3} of them within its default 3 ft re-simulation gap. The smaller of "
+              f"run, {accepted3} of them within its default {default_gap:g} ft re-simulation gap. "
+              "The smaller of "
               f"J* and the accepted fine plan bounds the best flight (within 1e-4) on {bounded} of "
               f"{flown} terrains with both; the smaller of J* and the fine plan accepted or not on "
               f"{bounded_any}."]
@@ -172,7 +176,13 @@ def main(argv=None) -> int:
     parser.add_argument("--level", type=int, default=12, help="--summarize: the fine level")
     args = parser.parse_args(argv)
     if args.summarize:
-        print(summarize(args.summarize, args.optima, args.metrics, args.level))
+        from baselines.common.errors import UserError
+
+        try:
+            print(summarize(args.summarize, args.optima, args.metrics, args.level))
+        except (UserError, OSError, ValueError, KeyError) as exc:
+            print(f"extreme_grid: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return 2
         return 0
     if args.out is None:
         parser.error("--out is required (or --summarize)")

@@ -197,8 +197,8 @@ def main() -> int:
                         help="also where the cost above J* goes (flight time, deviation, penalty)")
     parser.add_argument("--targets", action="store_true",
                         help="also the learners' targets judged on the leaderboard")
-    parser.add_argument("--track", default="test",
-                        help="the track of --flights and --gap (default test; extreme, train, paper)")
+    parser.add_argument("--track", default="test", choices=("test", "paper", "train", "extreme"),
+                        help="the track of --flights and --gap (default test)")
     parser.add_argument("--first", type=int, default=10, help="terrains of the first-terrains column")
     args = parser.parse_args()
     if args.first < 1:

@@ -28,21 +28,21 @@ MIN_SEEDS = 5
 PLAIN_TARGETS = {"ppo": (0.93, 0.95), "sac": (0.90, 0.95)}
 
 
+def _learned_aids(ok) -> dict:
+    """The learned policies (records of a training run) by label, each with its aid."""
+    labels = {r["policy"] for r in ok if r.get("run")}
+    return {p: aid for p in labels if (aid := label_aid(p)) is not None}
+
+
 def _learned(rows_by_policy: dict, ok) -> list[str]:
-    """Labels of the learned policies (records of a training run) without the controller inside."""
-    learned = {r["policy"] for r in ok if r.get("run")}
-    out = []
-    for policy in learned:
-        aid = label_aid(policy)
-        if aid is not None and not aid.controller_in_loop and policy in rows_by_policy:
-            out.append(policy)
-    return out
+    """Labels of the learned policies on the leaderboard without the controller inside."""
+    return [p for p, aid in _learned_aids(ok).items()
+            if not aid.controller_in_loop and p in rows_by_policy]
 
 
 def controller_rows(ok) -> list[str]:
     """Labels of the learned policies whose flown policy has the classical controller inside."""
-    learned = {r["policy"] for r in ok if r.get("run")}
-    return sorted(p for p in learned if (aid := label_aid(p)) is not None and aid.controller_in_loop)
+    return sorted(p for p, aid in _learned_aids(ok).items() if aid.controller_in_loop)
 
 
 def _numbers(row) -> str:
