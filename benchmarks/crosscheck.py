@@ -2,6 +2,9 @@
 
     nice -n 15 python benchmarks/crosscheck.py --n 100 --out runs/crosscheck.json
 
+``--tier extreme`` checks the extreme tier's shipped test optima (``extreme-test-0007``) against
+their yardstick, the lower of J* and the certified flight (optimal/flights.py).
+
 For each test terrain (the shipped problem: paper-1 start, phi 0.5, ell 30 ft, the env's terminal
 set), :func:`optimal.collocation.solve_collocation` solves the same problem by trapezoidal
 collocation from its own start (z = F, a speed ramp, full throttle over 60 % of Xf: never the
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import time
 from pathlib import Path
@@ -34,6 +38,18 @@ def shipped_priced_cost(tid: str) -> float:
     from optimal.optima import DATA_DIR, MANIFEST_NAME
 
     return float(json.loads((DATA_DIR / MANIFEST_NAME).read_text())["summaries"][tid]["priced_cost"])
+
+
+def yardstick(tid: str) -> float:
+    """The score's J* of a shipped id: the lower of its shipped priced J* (where its judge
+    accepted it) and its certified flight's J + P (:mod:`optimal.flights`)."""
+    from optimal.flights import shipped_flights
+    from optimal.optima import DATA_DIR, MANIFEST_NAME
+
+    summary = json.loads((DATA_DIR / MANIFEST_NAME).read_text())["summaries"][tid]
+    j_star = float(summary["priced_cost"]) if summary["success"] else math.inf
+    flight = shipped_flights().get(tid)
+    return min(j_star, flight.priced_cost_s if flight is not None else math.inf)
 
 
 def _polish(sc, start) -> dict:
@@ -103,6 +119,10 @@ import numpy as np  # noqa: E402
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=100)
+    ap.add_argument("--tier", choices=("default", "extreme"), default="default",
+                    help="the test terrains of the default tier (test-0007) or of the extreme "
+                         "one (extreme-test-0007; checked against the yardstick: the lower of "
+                         "the shipped J* and the certified flight, optimal/flights.py)")
     ap.add_argument("--start", type=int, default=0)
     ap.add_argument("--coarse", type=int, default=60)
     ap.add_argument("--fine", type=int, default=120, help="0: no refinement, polish the coarse mesh")
@@ -121,13 +141,15 @@ def main() -> int:
         rows = {r["terrain"]: r for r in json.loads(path.read_text())["records"]
                 if r["terrain"] not in args.redo}
     command = (f"nice -n 15 python benchmarks/crosscheck.py --n {args.n} --start {args.start} "
-               f"--coarse {args.coarse} --fine {args.fine} --out {args.out}")
+               f"--coarse {args.coarse} --fine {args.fine} --tier {args.tier} --out {args.out}")
+    prefix = "" if args.tier == "default" else f"{args.tier}-"
     for i in range(args.start, args.start + args.n):
-        tid = f"test-{i:04d}"
+        tid = f"{prefix}test-{i:04d}"
         if tid in rows:
             continue
         try:
-            rows[tid] = check(tid, args.coarse, args.fine, args.maxiter, args.retry_fine)
+            rows[tid] = check(tid, args.coarse, args.fine, args.maxiter, args.retry_fine,
+                              reference=None if not prefix else yardstick(tid))
         except Exception as exc:  # recorded, never dropped
             rows[tid] = {"terrain": tid, "error": f"{type(exc).__name__}: {exc}"}
         tmp = path.with_suffix(".tmp")

@@ -1,18 +1,18 @@
-"""How far below a flown policy does the environment's own problem go? Local descent on its actions.
+"""Certified flights: local descent on a flown policy's actions, added to a flights file.
 
-Flies one policy (``optimal``: the tracker of J*'s plan, or ``mpc``) on one terrain at 0.1 s
+Flies one policy (``mpc``, or ``optimal``: the tracker of J*'s plan) on each terrain at 0.1 s
 decisions, then minimizes the flight's priced cost J + P (the sum of minus the rewards, so the
-very number a score divides) over the sequence of actions itself, by L-BFGS-B on [-1, 1]^(2K):
-each evaluation re-flies the actions through :func:`tfenv.stepper.env_step` (the environment's
-compiled step, the last action held until the flight ends), the gradient by forward differences
-re-flying only the steps after the action moved (the states before it are kept). The result is
-a flight of the environment, so its J bounds the environment's optimum from above: where it is
-below J*, J* is not the optimum of that terrain (docs/optimal.md, "Beyond the flyability
-bounds"). Prints J* , the policy's J + P and the refined one, and the iterations and wall time.
+very number a score divides) over the sequence of actions itself
+(:func:`optimal.flights.refine_actions`). The result is a flight of the environment, so its
+J + P bounds the environment's optimum from above; where it is below J*, J* is a local optimum
+(docs/optimal.md, "Certified flights"). Prints J*, the policy's J + P and the refined one; with
+``--out`` adds each refined flight that improves on the file's to that flights file (written
+atomically after every terrain: an interrupted run keeps what it finished).
 
-    python benchmarks/refine_flight.py --terrain extreme-test-0002 --policy mpc --iterations 150
+    python benchmarks/refine_flight.py --terrains extreme-test-0030,extreme-test-0097 --policy mpc \\
+        --cache DIR --out optimal/data/flights.json
 
-Not a test: a probe of the yardstick.
+Not a test: the tool that finds the yardstick's certified flights.
 """
 
 from __future__ import annotations
@@ -22,103 +22,78 @@ import sys
 import time
 
 import numpy as np
-from scipy.optimize import minimize
-
-from tfenv import stepper
-from tfenv._jit import njit
-from tfenv.dynamics import N_STATE
 
 
-@njit
-def _fly_from(ac, ta, cp, ep, low, high, obs, out, actions, k0, s, prev, cost, limit, states,
-              prevs, costs, keep):
-    """Fly ``actions`` from step k0 (state ``s``, previous action ``prev``, cost so far ``cost``)
-    until an event or ``limit`` steps, the last action held; with ``keep`` the state before each
-    step goes to ``states``/``prevs``/``costs``. Returns (J + P, steps flown)."""
-    n = actions.shape[0]
-    k = k0
-    while k < limit:
-        if keep:
-            states[k] = s
-            prevs[k] = prev
-            costs[k] = cost
-        event = stepper.env_step(ac, ta, cp, ep, s, prev, actions[min(k, n - 1)], low, high, obs,
-                                 out)
-        cost -= out[stepper.O_REWARD]
-        k += 1
-        if event != 0:
-            break
-    return cost, k
+def table(path) -> str:
+    """The flights of a flights file against the shipped J* (markdown)."""
+    from optimal.bundle import check_shipped
+    from optimal.flights import load_flights
 
-
-class Flight:
-    """The priced cost of an action sequence in one environment, and its gradient."""
-
-    def __init__(self, env, steps: int):
-        setup = env.unwrapped.episode_setup()
-        self.args = (tuple(setup.ac), tuple(setup.ta), setup.cp, setup.ep, setup.low, setup.high)
-        env.reset(seed=0)
-        self.s0 = env.unwrapped._s.copy()
-        self.obs = np.zeros_like(env.unwrapped._obs)
-        self.out = np.zeros(stepper.N_OUT)
-        self.limit = steps + 2000
-        self.states = np.zeros((self.limit, N_STATE))
-        self.prevs = np.zeros((self.limit, 2))
-        self.costs = np.zeros(self.limit)
-        self.n = steps
-
-    def cost(self, actions, keep=False):
-        return _fly_from(*self.args, self.obs, self.out, actions, 0, self.s0.copy(), np.zeros(2),
-                         0.0, self.limit, self.states, self.prevs, self.costs, keep)
-
-    def value_and_gradient(self, u, h=1e-6):
-        actions = u.reshape(self.n, 2).copy()
-        base, flown = self.cost(actions, keep=True)
-        grad = np.zeros_like(actions)
-        for k in range(min(self.n, flown)):
-            for j in range(2):
-                old = actions[k, j]
-                step = h if old + h <= 1.0 else -h
-                actions[k, j] = old + step
-                value, _ = _fly_from(*self.args, self.obs, self.out, actions, k,
-                                     self.states[k].copy(), self.prevs[k].copy(), self.costs[k],
-                                     self.limit, self.states, self.prevs, self.costs, False)
-                grad[k, j] = (value - base) / step
-                actions[k, j] = old
-        return base, grad.ravel()
+    summaries = check_shipped()["summaries"]
+    lines = ["| terrain | J* [s] | certified flight J + P [s] | J* / flight | flight's source |",
+             "|---|---|---|---|---|"]
+    for terrain, flight in sorted(load_flights(path).items()):
+        s = summaries.get(terrain)
+        if s is None:
+            j = "not shipped"
+        elif s["success"]:
+            j = f"{s['priced_cost']:.3f}"
+        else:
+            j = f"refused ({s['priced_cost']:.3f}: {s['message']})"
+        ratio = f"{s['priced_cost'] / flight.priced_cost_s:.3f}" if s and s["success"] else "-"
+        lines.append(f"| {terrain} | {j} | {flight.priced_cost_s:.3f} | {ratio} | {flight.source} |")
+    return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     from baselines.policies.mpc import MPCPolicy
     from baselines.policies.optimal import OptimalPolicy
     from baselines.rollout.batch import fly_batch
+    from optimal.flights import CertifiedFlight, fly_actions, load_flights, refine_actions, write_flights
     from optimal.store import scenario_for, solve_terrain
     from tfenv.env import TerrainFollowEnv
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--terrain", default="extreme-test-0002")
+    parser.add_argument("--terrains", "--terrain", default="extreme-test-0002",
+                        help="comma-separated terrain ids")
     parser.add_argument("--policy", default="mpc", choices=("optimal", "mpc"))
     parser.add_argument("--iterations", type=int, default=150)
     parser.add_argument("--cache", default=None, help="cache of optima (default: none)")
+    parser.add_argument("--out", default=None, help="flights file to add the refined flights to")
+    parser.add_argument("--table", default=None, metavar="FLIGHTS",
+                        help="print the table of a flights file against the shipped J* and stop")
     args = parser.parse_args(argv)
+    if args.table:
+        print(table(args.table))
+        return 0
     if args.iterations < 1:
         parser.error(f"--iterations must be >= 1, got {args.iterations}")
-    solution, _ = solve_terrain(args.terrain, args.cache)
-    scenario = scenario_for(args.terrain)
-    policy = (MPCPolicy(solution, scenario=scenario) if args.policy == "mpc"
-              else OptimalPolicy(solution, scenario=scenario, dt_s=0.1))
-    _, actions = fly_batch([scenario], [policy], {})
-    flight = Flight(TerrainFollowEnv(terrain=scenario.terrain), len(actions[0]))
-    u0 = np.asarray(actions[0], dtype=float).ravel()
-    start_cost, _ = flight.cost(u0.reshape(-1, 2))
-    start = time.perf_counter()
-    result = minimize(flight.value_and_gradient, u0, jac=True, method="L-BFGS-B",
-                      bounds=[(-1.0, 1.0)] * u0.size,
-                      options={"maxiter": args.iterations, "maxfun": 3 * args.iterations})
-    print(f"{args.terrain}: J* {solution.priced_cost:.3f} s; {args.policy} flown {start_cost:.3f} s "
-          f"(score {solution.priced_cost / start_cost:.4f}); refined {result.fun:.3f} s "
-          f"(J*/refined {solution.priced_cost / result.fun:.4f}) after {result.nit} L-BFGS-B "
-          f"iterations, {time.perf_counter() - start:.0f} s")
+    for terrain in [t.strip() for t in args.terrains.split(",") if t.strip()]:
+        solution, _ = solve_terrain(terrain, args.cache)
+        scenario = scenario_for(terrain)
+        policy = (MPCPolicy(solution, scenario=scenario) if args.policy == "mpc"
+                  else OptimalPolicy(solution, scenario=scenario, dt_s=0.1))
+        _, actions = fly_batch([scenario], [policy], {})
+        env = TerrainFollowEnv(terrain=scenario.terrain)
+        start_actions = np.asarray(actions[0], dtype=float)
+        start_cost = fly_actions(env, start_actions).cost
+        if start_cost is None:
+            print(f"{terrain}: the {args.policy} flight does not arrive; nothing to refine")
+            continue
+        t0 = time.perf_counter()
+        refined, cost, nit = refine_actions(env, start_actions, args.iterations)
+        j_star = solution.priced_cost if solution.success else float("nan")
+        print(f"{terrain}: J* {j_star:.3f} s ({'accepted' if solution.success else 'not accepted'}); "
+              f"{args.policy} flown {start_cost:.3f} s; refined {cost:.3f} s after {nit} L-BFGS-B "
+              f"iterations, {time.perf_counter() - t0:.0f} s", flush=True)
+        if args.out:
+            flights = load_flights(args.out)
+            old = flights.get(terrain)
+            if old is None or cost < old.priced_cost_s:
+                flights[terrain] = CertifiedFlight(
+                    terrain, refined, cost, f"{args.policy}'s flight refined by {nit} L-BFGS-B "
+                                            "iterations (benchmarks/refine_flight.py)")
+                write_flights(flights, args.out)
     return 0
 
 

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from baselines.common.errors import UserError
-from baselines.reporting.leaderboard import leaderboard, leaderboard_markdown
+from baselines.reporting.leaderboard import ci_text, leaderboard, leaderboard_markdown
 from baselines.reporting.report import load_records
 from baselines.reporting.statistics import iqm_intervals, on_track, policy_estimate, policy_order, scores
 from baselines.reporting.targets import learner_targets, targets_markdown
@@ -185,6 +185,53 @@ def gap(out, track: str = "test") -> str:
     return "\n".join(lines)
 
 
+def track_table(out, track: str = "extreme") -> str:
+    """One track's leaderboard (markdown): per policy its decision interval, seeds, IQM [95% CI]
+    over seeds x terrains, success, ground strikes, worst terrain and yardstick defects on
+    ``track``, beside its IQM on the test track; the yardstick's sources on that track below.
+
+    Raises
+    ------
+    UserError
+        No scored record of ``track``.
+    """
+    _, ok = scores(_records(out))
+    mine = [r for r in on_track(ok, track) if r.get("score") is not None]
+    if not mine:
+        raise UserError(f"no scored record of the {track} track; run tfbench evaluate --tracks {track}")
+    estimates = iqm_intervals(mine, task_bootstrap=True)
+    test = iqm_intervals(on_track(ok, "test"), task_bootstrap=True)
+    lines = [f"| policy | decision interval | seeds | {track}-track IQM [95% CI] | success | "
+             "ground strikes | worst terrain | yardstick defects | test-track IQM |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    rows = []
+    for policy in policy_order({r["policy"] for r in mine}):
+        flown = [r for r in mine if r["policy"] == policy]
+        iqm, ci = policy_estimate(estimates, policy)
+        if iqm is None:  # one seed: the IQM over the terrains
+            iqm = interquartile_mean(np.array([r["score"] for r in flown], dtype=float))
+        t_iqm, t_ci = policy_estimate(test, policy)
+        by: dict[str, list[float]] = {}
+        for r in flown:
+            by.setdefault(r["scenario"], []).append(r["score"])
+        worst = min(sorted(by), key=lambda k: np.mean(by[k]))
+        interval = sorted({r.get("decision_interval_s") for r in flown} - {None})
+        rows.append((iqm, f"| {policy} | {', '.join(f'{v:g} s' for v in interval) or '-'} | "
+                          f"{len({r['seed'] for r in flown})} | {ci_text(iqm, ci)} | "
+                          f"{np.mean([bool(r.get('success')) for r in flown]):.0%} | "
+                          f"{sum(bool(r.get('ground_strike')) for r in flown)}/{len(flown)} | "
+                          f"{worst} ({np.mean(by[worst]):.3f}) | "
+                          f"{sum(bool(r.get('yardstick_defect')) for r in flown)} | "
+                          f"{ci_text(t_iqm, t_ci) if t_iqm is not None else '-'} |"))
+    lines += [line for _, line in sorted(rows, key=lambda r: -r[0])]
+    sources = {}
+    for r in mine:
+        sources.setdefault(r.get("optimum_source") or "none", set()).add(r["scenario"])
+    lines += ["", f"{len({r['scenario'] for r in mine})} terrains scored; J* from: "
+              + ", ".join(f"{k} ({len(v)})" for k, v in sorted(sources.items())) + "."]
+    return "\n".join(lines)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path, nargs="+",
@@ -199,6 +246,9 @@ def main() -> int:
                         help="also the learners' targets judged on the leaderboard")
     parser.add_argument("--track", default="test", choices=("test", "paper", "train", "extreme"),
                         help="the track of --flights and --gap (default test)")
+    parser.add_argument("--track-table", action="store_true",
+                        help="also the leaderboard of --track alone (its IQM, success, strikes, "
+                             "worst terrain, yardstick defects, J*'s sources)")
     parser.add_argument("--first", type=int, default=10, help="terrains of the first-terrains column")
     args = parser.parse_args()
     if args.first < 1:
@@ -222,6 +272,8 @@ def main() -> int:
                   f"terrains):\n\n" + gap(args.out, args.track))
         if args.targets:
             print("\nLearner targets:\n\n" + targets(args.out))
+        if args.track_table:
+            print(f"\nThe {args.track} track:\n\n" + track_table(args.out, args.track))
     except (UserError, ValueError) as exc:
         print(f"results_table: error: {exc}", file=sys.stderr)
         return 2

@@ -1,14 +1,15 @@
 """The shipped optima: the store's read-only layer in ``optimal/data/``.
 
-The package ships the optima of ``test-0000`` .. ``test-0099`` and of the three paper cases
-(:data:`SHIPPED_IDS`, the environment's defaults) as ``optima.json`` (settings, the
-:func:`optimal.cases.problem_fingerprint`, each id's :func:`optimal.cases.solution_key` and
-scalar summary) and ``optima.npz`` (the exact parameters in float64, the arrays thinned to every
-:data:`ARRAY_STRIDE`-th point in float32). :func:`shipped_optimum` returns one as an
-:class:`optimal.OptimalResult` without a solver run, after checking that the installed sources
-still hash to the stored fingerprint and that the id's terrain still has the stored key;
-otherwise it raises :class:`StaleOptimaError`, which names :data:`REGENERATE_COMMAND`.
-:func:`shipped_id_of_key` is how :mod:`optimal.store` finds a shipped optimum by key.
+The package ships the optima of ``test-0000`` .. ``test-0099``, of the three paper cases and of
+``extreme-test-0000`` .. ``extreme-test-0099`` (:data:`SHIPPED_IDS`, the environment's defaults)
+as ``optima.json`` (settings, the :func:`optimal.cases.problem_fingerprint`, each id's
+:func:`optimal.cases.solution_key` and scalar summary) and ``optima.npz`` (the exact parameters
+in float64, the arrays thinned to every :data:`ARRAY_STRIDE`-th point in float32).
+:func:`shipped_optimum` returns one as an :class:`optimal.OptimalResult` without a solver run,
+after checking that the installed sources still hash to the stored fingerprint and that the id's
+terrain still has the stored key; otherwise it raises :class:`StaleOptimaError`, which names
+:data:`REGENERATE_COMMAND`. :func:`shipped_id_of_key` is how :mod:`optimal.store` finds a
+shipped optimum by key.
 """
 
 from __future__ import annotations
@@ -36,7 +37,12 @@ __all__ = ["REGENERATE_COMMAND", "SHIPPED_IDS", "StaleOptimaError", "DATA_DIR", 
 REGENERATE_COMMAND = "tfbench optima --ship"
 #: Terrains of the test split whose optima the package ships.
 SHIPPED_TEST_TERRAINS = 100
-SHIPPED_IDS = tuple(terrain_id("test", i) for i in range(SHIPPED_TEST_TERRAINS)) + PAPER_CASES
+#: Terrains of the extreme tier's test split whose optima the package ships (the ``extreme``
+#: track's; an optimum that its judge did not accept is shipped as such, with ``success``
+#: False: that terrain's yardstick is its certified flight, :mod:`optimal.flights`).
+SHIPPED_EXTREME_TERRAINS = 100
+SHIPPED_IDS = (tuple(terrain_id("test", i) for i in range(SHIPPED_TEST_TERRAINS)) + PAPER_CASES
+               + tuple(f"extreme-{terrain_id('test', i)}" for i in range(SHIPPED_EXTREME_TERRAINS)))
 DATA_DIR = Path(__file__).resolve().parent / "data"
 MANIFEST_NAME, ARRAYS_NAME = "optima.json", "optima.npz"
 #: 2: the manifest holds each id's solution key (``keys``).
@@ -57,19 +63,31 @@ def _coarse_indices(n: int) -> np.ndarray:
     return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
 
 
-def write_bundle(results: dict, directory=DATA_DIR) -> tuple[Path, Path]:
+def write_bundle(results: dict, directory=DATA_DIR, merge: bool = False) -> tuple[Path, Path]:
     """Write ``optima.json`` (fingerprint, settings, keys, scalar summaries) and ``optima.npz``.
 
     ``results`` maps ids to :class:`OptimalResult` solved with the environment's cost model;
     the exact parameters are stored as float64, the arrays every :data:`ARRAY_STRIDE`-th point
-    as float32, without :data:`DERIVED_ARRAYS`.
+    as float32, without :data:`DERIVED_ARRAYS`. ``merge=True`` keeps the ids of the bundle
+    already in ``directory`` that ``results`` does not replace, as stored (it must match the
+    installed code: :func:`check_shipped`), so a tier's optima can be added without solving the
+    others again.
     """
     directory = Path(directory)
-    arrays, summaries = {}, {}
+    arrays, summaries, keys, ids = {}, {}, {}, []
+    if merge:
+        manifest = check_shipped(directory)
+        _, stored = _bundle(str(directory))
+        ids = [t for t in manifest["ids"] if t not in results]
+        summaries = {t: manifest["summaries"][t] for t in ids}
+        keys = {t: manifest["keys"][t] for t in ids}
+        arrays = {name: value for name, value in stored.items() if name.split("/")[0] in ids}
     for terrain, result in results.items():
         summary = result.summary()
         summary.pop("piecewise_linear", None)
         summaries[terrain] = summary
+        keys[terrain] = solution_key(terrain)
+        ids.append(terrain)
         for name in PARAMETER_FIELDS:
             if name in result.parameters:
                 arrays[f"{terrain}/{name}"] = np.asarray(result.parameters[name], dtype=np.float64)
@@ -81,8 +99,8 @@ def write_bundle(results: dict, directory=DATA_DIR) -> tuple[Path, Path]:
         "format": BUNDLE_FORMAT, "problem_fingerprint": problem_fingerprint(),
         "regenerate": REGENERATE_COMMAND, "phi": CostModel.phi,
         "length_scale_ft": CostModel.length_scale_ft, "start_on_procedural_terrain": TERRAIN_START,
-        "solve_options": SOLVE_OPTIONS, "array_stride": ARRAY_STRIDE, "ids": list(results),
-        "keys": {terrain: solution_key(terrain) for terrain in results}, "summaries": summaries,
+        "solve_options": SOLVE_OPTIONS, "array_stride": ARRAY_STRIDE, "ids": ids,
+        "keys": keys, "summaries": summaries,
     }
     npz_path, json_path = directory / ARRAYS_NAME, directory / MANIFEST_NAME
     _atomic_write(str(npz_path), lambda handle: np.savez_compressed(handle, **arrays), binary=True)
@@ -131,7 +149,8 @@ def check_shipped(directory=DATA_DIR) -> dict:
 
 
 def shipped_ids(directory=DATA_DIR) -> tuple[str, ...]:
-    """The ids of the shipped optima: ``test-0000`` .. ``test-0099``, ``paper-1`` .. ``paper-3``."""
+    """The ids of the shipped optima (:data:`SHIPPED_IDS`: the test split's first 100, the paper
+    cases, the extreme tier's first 100 test terrains)."""
     return tuple(check_shipped(directory)["ids"])
 
 
@@ -170,7 +189,8 @@ def shipped_optimum(terrain: str, directory=DATA_DIR) -> OptimalResult:
     manifest = check_shipped(directory)
     if terrain not in manifest["ids"]:
         raise ValueError(f"no shipped optimum for {terrain!r}: shipped are {SHIPPED_IDS[0]} .. "
-                         f"{SHIPPED_IDS[SHIPPED_TEST_TERRAINS - 1]} and {', '.join(PAPER_CASES)}")
+                         f"{SHIPPED_IDS[SHIPPED_TEST_TERRAINS - 1]}, {', '.join(PAPER_CASES)} and "
+                         f"{SHIPPED_IDS[-SHIPPED_EXTREME_TERRAINS]} .. {SHIPPED_IDS[-1]}")
     if manifest["keys"].get(terrain) != solution_key(terrain):
         raise StaleOptimaError(f"the shipped optimum of {terrain} was solved for another scenario "
                                f"or cost (its key differs): regenerate them with `{REGENERATE_COMMAND}`")

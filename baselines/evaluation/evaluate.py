@@ -67,6 +67,8 @@ from baselines.scoring.tracks import (
     parse_tracks,
     track_cases,
 )
+from optimal.flights import SOURCE as FLIGHT_SOURCE
+from optimal.flights import certified_cost
 
 BUILTIN_POLICIES = ("optimal", "classical", "random")
 #: The smooth optimum (``chattering=False``), a reference policy beside the built-ins.
@@ -214,7 +216,12 @@ def _row_policies(entry: _Entry, scenarios, optima: dict, cases, flight: dict | 
 
 # ---------------------------------------------------------------- evaluation
 def _optima(cases, envs, cache_dir) -> dict:
-    """J* of every case: scenario -> (result, source, priced cost) or (None, error, None)."""
+    """J* of every case: scenario -> (result, source, yardstick) or (None, error, yardstick).
+
+    The yardstick is the lower of the optimum's priced J* and the J + P of the case's certified
+    flight re-flown in its environment (:func:`optimal.flights.certified_cost`; source
+    ``certified flight``), None where neither exists.
+    """
     out = {}
     for case, env in progress_bar(list(zip(cases, envs)), "optima (J*)"):
         try:
@@ -224,6 +231,10 @@ def _optima(cases, envs, cache_dir) -> dict:
             out[case.scenario] = (None, str(exc), None)
         except Exception as exc:  # reported through the records of that scenario
             out[case.scenario] = (None, f"{type(exc).__name__}: {exc}", None)
+        flown = certified_cost(env, case.scenario)
+        result, source, j_star = out[case.scenario]
+        if flown is not None and (j_star is None or flown < j_star):
+            out[case.scenario] = (result, FLIGHT_SOURCE if result is not None else source, flown)
     return out
 
 
@@ -305,9 +316,10 @@ def _one_torch_thread():
 
 
 def _optimum_fields(optimum) -> dict:
-    result, source, _ = optimum
+    result, source, j_star = optimum
     if result is None:
-        return {"optimum_source": None, "optimum_terminal": None}
+        return {"optimum_source": FLIGHT_SOURCE if j_star is not None else None,
+                "optimum_terminal": None}
     return {"optimum_source": source, "optimum_terminal": optimum_terminal(result)}
 
 
@@ -371,7 +383,7 @@ def add_parser(subparsers):
     parser.add_argument("--tracks", default=None,
                         help="comma-separated tracks: test, paper, train, extreme (the first "
                              "--n-test terrains of the extreme tier, docs/terrain.md; their optima "
-                             "are solved, 6-109 s each, and cached), and the robustness "
+                             "and certified flights are shipped), and the robustness "
                              "tracks gusts-light, gusts-moderate, gusts-severe, mismatch, noise, "
                              "delay over the first --n-test test terrains (docs/disturbances.md; "
                              "each gust or mismatch flight solves its hindsight optimum once, "
