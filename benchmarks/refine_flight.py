@@ -20,8 +20,22 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+
+def collocation_plan(scenario):
+    """``optimal.solve`` on the yardstick's options from the trapezoidal collocation's solution
+    (60 intervals, started from F): the cross-check's polish (benchmarks/crosscheck.py)."""
+    import optimal
+    from optimal.collocation import solve_collocation
+    from optimal.multistart import solve_options
+
+    start = solve_collocation(scenario, 60, 1000, initial="reference", objective="tf", phi=0.5,
+                              length_scale_ft=30.0, terminal="env")
+    return optimal.solve(scenario, "tf", phi=0.5, length_scale_ft=30.0, initial=start,
+                         **{**solve_options(scenario), "terminal": "env"})
 
 
 def table(path) -> str:
@@ -50,13 +64,18 @@ def main(argv=None) -> int:
     from baselines.policies.optimal import OptimalPolicy
     from baselines.rollout.batch import fly_batch
     from optimal.flights import CertifiedFlight, fly_actions, load_flights, refine_actions, write_flights
-    from optimal.store import scenario_for, solve_terrain
+    from optimal.multistart import cost_model_of
+    from optimal.store import scenario_for, solution
     from tfenv.env import TerrainFollowEnv
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--terrains", "--terrain", default="extreme-test-0002",
                         help="comma-separated terrain ids")
-    parser.add_argument("--policy", default="mpc", choices=("optimal", "mpc"))
+    parser.add_argument("--policy", default="mpc", choices=("optimal", "mpc", "collocation"),
+                        help="the flight to start from: mpc's, the re-flight of J*'s plan "
+                             "(optimal), or the re-flight of the plan that optimal.solve reaches "
+                             "from the collocation's solution (collocation: the cross-check's "
+                             "polish, benchmarks/crosscheck.py, where it found a lower J*)")
     parser.add_argument("--iterations", type=int, default=150)
     parser.add_argument("--cache", default=None, help="cache of optima (default: none)")
     parser.add_argument("--out", default=None, help="flights file to add the refined flights to")
@@ -69,10 +88,20 @@ def main(argv=None) -> int:
     if args.iterations < 1:
         parser.error(f"--iterations must be >= 1, got {args.iterations}")
     for terrain in [t.strip() for t in args.terrains.split(",") if t.strip()]:
-        solution, _ = solve_terrain(terrain, args.cache)
         scenario = scenario_for(terrain)
-        policy = (MPCPolicy(solution, scenario=scenario) if args.policy == "mpc"
-                  else OptimalPolicy(solution, scenario=scenario, dt_s=0.1))
+        # the optimum the evaluation flies: the shipped one first (mpc warm-starts from its
+        # arrays, so another copy of the same optimum would fly another flight)
+        optimum, _ = solution(scenario, cost_model_of(), "optimal",
+                              None if args.cache is None else Path(args.cache) / "solutions")
+        if args.policy == "collocation":
+            plan = collocation_plan(scenario)
+            if not plan.success:
+                print(f"{terrain}: the polish of the collocation was refused ({plan.message})")
+                continue
+            policy = OptimalPolicy(plan, scenario=scenario, dt_s=0.1)
+        else:
+            policy = (MPCPolicy(optimum, scenario=scenario) if args.policy == "mpc"
+                      else OptimalPolicy(optimum, scenario=scenario, dt_s=0.1))
         _, actions = fly_batch([scenario], [policy], {})
         env = TerrainFollowEnv(terrain=scenario.terrain)
         start_actions = np.asarray(actions[0], dtype=float)
@@ -82,8 +111,8 @@ def main(argv=None) -> int:
             continue
         t0 = time.perf_counter()
         refined, cost, nit = refine_actions(env, start_actions, args.iterations)
-        j_star = solution.priced_cost if solution.success else float("nan")
-        print(f"{terrain}: J* {j_star:.3f} s ({'accepted' if solution.success else 'not accepted'}); "
+        j_star = optimum.priced_cost if optimum.success else float("nan")
+        print(f"{terrain}: J* {j_star:.3f} s ({'accepted' if optimum.success else 'not accepted'}); "
               f"{args.policy} flown {start_cost:.3f} s; refined {cost:.3f} s after {nit} L-BFGS-B "
               f"iterations, {time.perf_counter() - t0:.0f} s", flush=True)
         if args.out:
@@ -92,7 +121,10 @@ def main(argv=None) -> int:
             if old is None or cost < old.priced_cost_s:
                 flights[terrain] = CertifiedFlight(
                     terrain, refined, cost, f"{args.policy}'s flight refined by {nit} L-BFGS-B "
-                                            "iterations (benchmarks/refine_flight.py)")
+                                            "iterations (benchmarks/refine_flight.py)"
+                    if args.policy != "collocation" else
+                    f"the re-flight of the collocation's polished plan refined by {nit} "
+                    "L-BFGS-B iterations (benchmarks/refine_flight.py)")
                 write_flights(flights, args.out)
     return 0
 

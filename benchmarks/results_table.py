@@ -199,7 +199,6 @@ def track_table(out, track: str = "extreme") -> str:
     mine = [r for r in on_track(ok, track) if r.get("score") is not None]
     if not mine:
         raise UserError(f"no scored record of the {track} track; run tfbench evaluate --tracks {track}")
-    estimates = iqm_intervals(mine, task_bootstrap=True)
     test = iqm_intervals(on_track(ok, "test"), task_bootstrap=True)
     lines = [f"| policy | decision interval | seeds | {track}-track IQM [95% CI] | success | "
              "ground strikes | worst terrain | yardstick defects | test-track IQM |",
@@ -207,7 +206,8 @@ def track_table(out, track: str = "extreme") -> str:
     rows = []
     for policy in policy_order({r["policy"] for r in mine}):
         flown = [r for r in mine if r["policy"] == policy]
-        iqm, ci = policy_estimate(estimates, policy)
+        # each policy's own interval: the policies need not share the scored terrains
+        iqm, ci = policy_estimate(iqm_intervals(flown, task_bootstrap=True), policy)
         if iqm is None:  # one seed: the IQM over the terrains
             iqm = interquartile_mean(np.array([r["score"] for r in flown], dtype=float))
         t_iqm, t_ci = policy_estimate(test, policy)

@@ -411,3 +411,33 @@ def test_the_mpc_section_covers_every_track_it_flew_the_extreme_one_included():
             if line.startswith("| ")]
     assert [r.split("|")[1].strip() for r in rows[1:]] == ["test", "extreme"]
     assert rows[-1].split("|")[5].strip() == "30" and rows[-1].split("|")[8].strip() == "40"
+
+
+def test_results_table_track_table_ranks_one_track_with_its_yardstick_sources(tmp_path):
+    import subprocess
+    import sys
+
+    records = _synthetic({"ppo": 0.6, "mpc": 0.95}, seeds=(0, 1), n_test=6)
+    extreme = []
+    for r in records:
+        if r["track"] == "test":
+            e = dict(r, track="extreme", scenario="extreme-" + r["scenario"],
+                     optimum_source="certified flight" if r["scenario"] == "test-0001" else "shipped")
+            if r["policy"] == "mpc" and r["scenario"] == "test-0005":
+                continue  # mpc not flown on one terrain: its own interval still comes out
+            extreme.append(e)
+    write_records(records + extreme, tmp_path / "metrics.json")
+    text = subprocess.run([sys.executable, "benchmarks/results_table.py", str(tmp_path), "--track",
+                           "extreme", "--track-table"], capture_output=True, text=True,
+                          check=True).stdout
+    table = text[text.index("The extreme track"):]
+    rows = [line for line in table.splitlines() if line.startswith("| ")]
+    assert rows[0].startswith("| policy | decision interval | seeds | extreme-track IQM [95% CI]")
+    assert rows[1].startswith("| mpc | 0.1 s | 2 | 0.") and "[" in rows[1] and "0/10" in rows[1]
+    assert rows[2].startswith("| ppo | 0.1 s | 2 | 0.") and "0/12" in rows[2]
+    assert "extreme-test-0005 (0.497)" in rows[2]  # ppo's lowest mean score
+    assert "6 terrains scored; J* from: certified flight (1), shipped (5)." in table
+    write_records(records, tmp_path / "plain" / "metrics.json")  # no extreme record
+    bad = subprocess.run([sys.executable, "benchmarks/results_table.py", str(tmp_path / "plain"),
+                          "--track", "extreme", "--track-table"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "no scored record of the extreme track" in bad.stderr

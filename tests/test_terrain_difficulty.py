@@ -100,3 +100,17 @@ def test_envs_fly_a_difficulty_split(name):
     assert vec.terrains[0] == env.unwrapped.terrain
     obs = vec.step(np.zeros((2, 2), np.float32))[0]
     assert np.isfinite(obs).all()
+
+
+def test_a_difficulty_name_stands_for_its_generator_in_both_envs():
+    # as a YAML file's env_kwargs give it (baselines/hyperparams/ppo-extreme.yml)
+    env = gym.make("TerrainFollowRandom-v0", terrain_generator="extreme", split="test")
+    env.reset(seed=1)
+    named = env.unwrapped.terrain
+    assert env.unwrapped.terrain_generator == TerrainGenerator(difficulty="extreme")
+    vec = gym.make_vec("TerrainFollowRandom-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                       terrain_generator="extreme", split="test")
+    vec.reset(seed=1)
+    assert vec.terrains[0] == named and named.name.startswith("extreme-test-")
+    with pytest.raises(ValueError, match=r"difficulty must be one of .*got 'extrem'"):
+        gym.make("TerrainFollowRandom-v0", terrain_generator="extrem")
