@@ -116,6 +116,33 @@ def check(tid: str, coarse: int, fine: int, maxiter: int, retry_fine: int = 120,
 import numpy as np  # noqa: E402
 
 
+def summary(path: Path) -> str:
+    """The terrains of a cross-check file whose collocation (polished where the judge accepted
+    the polish) lies below today's yardstick by more than :data:`GOAL` (markdown)."""
+    records = json.loads(path.read_text())["records"]
+    lines = ["| terrain | yardstick today [s] | polished collocation [s] | coarse collocation [s] | "
+             "yardstick above the polish |", "|---|---|---|---|---|"]
+    checked = below = 0
+    for r in records:
+        if "error" in r:
+            lines.append(f"| {r['terrain']} | error: {r['error']} | | | |")
+            continue
+        checked += 1
+        today = yardstick(r["terrain"]) if r["terrain"].startswith("extreme-") \
+            else shipped_priced_cost(r["terrain"])
+        pol = r["polish"]["cost"] if r["polish"]["success"] else None
+        if pol is not None and (today - pol) / pol > GOAL:
+            below += 1
+            lines.append(f"| {r['terrain']} | {today:.3f} | {pol:.3f} | {r['coarse']['cost']:.3f} | "
+                         f"{(today - pol) / pol:+.2%} |")
+        elif pol is None:
+            lines.append(f"| {r['terrain']} | {today:.3f} | refused | {r['coarse']['cost']:.3f} | - |")
+    return (f"{checked} terrains checked; on {below} an accepted polish is below today's yardstick "
+            f"by more than {GOAL:.2%}; the polish was refused on "
+            f"{sum(1 for r in records if 'error' not in r and not r['polish']['success'])}.\n\n"
+            + "\n".join(lines))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=100)
@@ -133,7 +160,13 @@ def main() -> int:
     ap.add_argument("--redo", nargs="*", default=[],
                     help="terrains to check again (their records are replaced)")
     ap.add_argument("--out", default="runs/crosscheck.json")
+    ap.add_argument("--summary", action="store_true",
+                    help="print the records of --out against today's yardstick (the extreme tier's: "
+                         "the lower of J* and the certified flight) and stop")
     args = ap.parse_args()
+    if args.summary:
+        print(summary(Path(args.out)))
+        return 0
     path = Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)
     rows = {}

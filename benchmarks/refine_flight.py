@@ -95,9 +95,9 @@ def main(argv=None) -> int:
                               None if args.cache is None else Path(args.cache) / "solutions")
         if args.policy == "collocation":
             plan = collocation_plan(scenario)
-            if not plan.success:
-                print(f"{terrain}: the polish of the collocation was refused ({plan.message})")
-                continue
+            if not plan.success:  # its flight still counts: the descent certifies the flight
+                print(f"{terrain}: the polish of the collocation was refused ({plan.message}); "
+                      "flying its plan all the same")
             policy = OptimalPolicy(plan, scenario=scenario, dt_s=0.1)
         else:
             policy = (MPCPolicy(optimum, scenario=scenario) if args.policy == "mpc"
@@ -123,7 +123,8 @@ def main(argv=None) -> int:
                     terrain, refined, cost, f"{args.policy}'s flight refined by {nit} L-BFGS-B "
                                             "iterations (benchmarks/refine_flight.py)"
                     if args.policy != "collocation" else
-                    f"the re-flight of the collocation's polished plan refined by {nit} "
+                    f"the re-flight of the collocation's polished plan"
+                    f"{'' if plan.success else ' (refused by its judge)'} refined by {nit} "
                     "L-BFGS-B iterations (benchmarks/refine_flight.py)")
                 write_flights(flights, args.out)
     return 0
