@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from baselines.common.errors import UserError
-from baselines.reporting.leaderboard import ci_text, leaderboard, leaderboard_markdown
+from baselines.reporting.leaderboard import _worst, ci_text, leaderboard, leaderboard_markdown
 from baselines.reporting.report import load_records
 from baselines.reporting.statistics import iqm_intervals, on_track, policy_estimate, policy_order, scores
 from baselines.reporting.targets import learner_targets, targets_markdown
@@ -211,16 +211,13 @@ def track_table(out, track: str = "extreme") -> str:
         if iqm is None:  # one seed: the IQM over the terrains
             iqm = interquartile_mean(np.array([r["score"] for r in flown], dtype=float))
         t_iqm, t_ci = policy_estimate(test, policy)
-        by: dict[str, list[float]] = {}
-        for r in flown:
-            by.setdefault(r["scenario"], []).append(r["score"])
-        worst = min(sorted(by), key=lambda k: np.mean(by[k]))
+        worst, worst_score = _worst(flown)
         interval = sorted({r.get("decision_interval_s") for r in flown} - {None})
         rows.append((iqm, f"| {policy} | {', '.join(f'{v:g} s' for v in interval) or '-'} | "
                           f"{len({r['seed'] for r in flown})} | {ci_text(iqm, ci)} | "
                           f"{np.mean([bool(r.get('success')) for r in flown]):.0%} | "
                           f"{sum(bool(r.get('ground_strike')) for r in flown)}/{len(flown)} | "
-                          f"{worst} ({np.mean(by[worst]):.3f}) | "
+                          f"{worst} ({worst_score:.3f}) | "
                           f"{sum(bool(r.get('yardstick_defect')) for r in flown)} | "
                           f"{ci_text(t_iqm, t_ci) if t_iqm is not None else '-'} |"))
     lines += [line for _, line in sorted(rows, key=lambda r: -r[0])]

@@ -53,6 +53,18 @@ def test_hyperparams_are_zoo_format():
         assert len(wrappers) == 1  # a file's own entry (its scale) replaces the aid's default
 
 
+def test_the_extreme_file_is_ppos_defaults_on_the_extreme_generator():
+    # baselines/hyperparams/ppo-extreme.yml copies ppo.yml's default entry: it must not drift
+    default = load_hyperparams("ppo", "TerrainFollowRandom-v0")
+    extreme = load_hyperparams("ppo", "TerrainFollowRandom-v0",
+                               path=hyperparams.HYPERPARAMS_DIR / "ppo-extreme.yml")
+    assert hyperparams.env_kwargs(extreme).pop("terrain_generator") == "extreme"
+    assert {k: v for k, v in extreme.items() if k != "env_kwargs"} == \
+        {k: v for k, v in default.items() if k != "env_kwargs"}
+    assert {k: v for k, v in hyperparams.env_kwargs(extreme).items() if k != "terrain_generator"} \
+        == hyperparams.env_kwargs(default)
+
+
 def test_a_files_residual_entry_sets_the_authority(tmp_path):
     path = tmp_path / "r.yml"
     path.write_text("TerrainFollowRandom-v0:\n  policy: MlpPolicy\n  n_timesteps: 100\n"
