@@ -58,7 +58,7 @@ _TFENV_SOURCES = ("aircraft.py", "dynamics.py", "cost.py", "terrain.py", "genera
 #: optimal modules that do not define J* (every other optimal/*.py counts as the solver).
 #: flights.py: a certified flight is re-flown in the environment where it is used
 #: (:func:`optimal.flights.certified_cost`), so no fingerprint is needed to keep it true.
-_NOT_PROBLEM = ("__init__.py", "cli.py", "plots.py", "optima.py", "collocation.py", "result.py",
+_NOT_PROBLEM = ("__init__.py", "cli.py", "plots.py", "optima.py", "result.py",
                 "cases.py", "bundle.py", "store.py", "batch.py", "resolve.py", "flights.py")
 
 

@@ -1,6 +1,10 @@
-"""Independent check of the optimum: trapezoidal direct collocation of tfenv's model.
+"""Trapezoidal direct collocation of tfenv's model: the optimum's independent check, and a start.
 
-Not used by :func:`optimal.solve`. Downrange x is the independent variable (Eqs. (33)-(35)); the
+Not used by :func:`optimal.solve` itself. On terrain beyond the flyability bounds the yardstick's
+multi-start (:data:`optimal.multistart.COLLOCATION_START`) starts one SQP run from its solution
+(``initial="reference"``, 60 intervals), so this module is part of the problem fingerprint
+(:func:`optimal.cases.problem_fingerprint`); on the default tiers it stays an independent check.
+Downrange x is the independent variable (Eqs. (33)-(35)); the
 nodes carry the state (y, v, gamma) and the controls (alpha, eta); the defects are trapezoidal,
 the rates come from :func:`tfenv.dynamics.derivatives` and the load factor from
 :func:`tfenv.aircraft.aero_forces`, with alpha within (44) and n in [n_min, n_max] at every node.

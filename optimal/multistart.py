@@ -12,6 +12,7 @@ the key of every stored optimum.
 from __future__ import annotations
 
 import dataclasses
+import time
 
 from optimal.result import OptimalResult
 from optimal.solver import solve
@@ -21,7 +22,7 @@ from tfenv.scenarios import Scenario
 
 __all__ = ["cost_model_of", "solve_optimum", "solve_smooth_optimum", "priced_cost", "terminal_penalty",
            "solve_options", "BEYOND_BOUNDS_RATIO", "BEYOND_BOUNDS_NODE_SUBDIVISIONS", "SOLVE_OPTIONS",
-           "PRIMARY_STARTS", "ESCALATION_STARTS", "RETRY_THROTTLE_NODES"]
+           "PRIMARY_STARTS", "ESCALATION_STARTS", "RETRY_THROTTLE_NODES", "COLLOCATION_START"]
 
 #: The options of every solve of the yardstick: the environment's terminal set.
 SOLVE_OPTIONS = {"terminal": "env"}
@@ -36,6 +37,18 @@ SOLVE_OPTIONS = {"terminal": "env"}
 #: the default grid, so their J* do not move.
 BEYOND_BOUNDS_RATIO = 1.5
 BEYOND_BOUNDS_NODE_SUBDIVISIONS = 6
+#: Beyond the bounds the primary starts also include :data:`COLLOCATION_START`: the trapezoidal
+#: collocation of :func:`optimal.collocation.solve_collocation` on COLLOCATION_INTERVALS
+#: intervals from its own start (z = F, a speed ramp: nothing of the SQP), then ``optimal.solve``
+#: started from its altitude profile and throttle. The collocation's basin is another one than
+#: the SQP's starts find on g-limit-riding terrain: the cross-check of the extreme tier's first
+#: shipped optima (``benchmarks/crosscheck.py --tier extreme``, all 100) found this polish accepted
+#: and below the multi-start's J* by more than 0.05 % on 14 terrains (6.8 % on
+#: extreme-test-0057, 4.5 % on -0035), and accepted on two whose multi-start the judge refused
+#: (0008, 0060). About 16 s of one core per terrain (collocation median 8.7 s, polish 7.5 s).
+COLLOCATION_INTERVALS = 60
+COLLOCATION_MAXITER = 1000
+COLLOCATION_START = {"collocation": COLLOCATION_INTERVALS}
 #: Finer throttle-node counts among :data:`ESCALATION_STARTS` (test-0024 needs 24).
 RETRY_THROTTLE_NODES = (24, 32)
 #: The starts of :func:`solve_optimum`'s multi-start, as :func:`optimal.solve` keywords. The
@@ -92,6 +105,19 @@ def _solve_start(scenario: Scenario, start: dict, pricing: CostModel, initial=No
     kwargs = dict(phi=pricing.phi, length_scale_ft=pricing.length_scale_ft, cost_model=pricing,
                   **solve_options(scenario))
     options = dict(start)
+    intervals = options.pop("collocation", None)
+    if intervals is not None:
+        from optimal.collocation import solve_collocation
+
+        t = time.perf_counter()
+        plan = solve_collocation(scenario, int(intervals), COLLOCATION_MAXITER, initial="reference",
+                                 objective="tf", phi=pricing.phi,
+                                 length_scale_ft=pricing.length_scale_ft, terminal="env",
+                                 cost_model=pricing)
+        elapsed = time.perf_counter() - t
+        result = solve(scenario, "tf", initial=plan, **kwargs, **options)
+        result.solve_time_s += elapsed
+        return result
     if options.pop("homotopy", None) == "smooth":
         smooth = solve(scenario, "tf", chattering=False, verify=False, **kwargs)
         result = solve(scenario, "tf", initial=smooth, **kwargs, **options)
@@ -113,7 +139,8 @@ def solve_optimum(scenario: Scenario, phi: float | None = None, length_scale_ft:
 
     Runs :data:`PRIMARY_STARTS`; where one fails, they disagree by more than
     :data:`BASIN_RTOL` or the best arrives inside the Mach edge (:data:`MACH_EDGE_SHARE`),
-    :data:`ESCALATION_STARTS` as well; then polishes the best successful
+    :data:`ESCALATION_STARTS` as well; beyond the flyability bounds also
+    :data:`COLLOCATION_START`; then polishes the best successful
     start (:data:`POLISH_RTOL`). Returns the successful run with the lowest priced J*
     (``solve_time_s`` summed over every run; ``starts`` lists each run's options, success and
     priced J*), else the first failure. ``cost_model`` (default ``CostModel()``) prices the
@@ -137,6 +164,8 @@ def solve_optimum(scenario: Scenario, phi: float | None = None, length_scale_ft:
             or _below_mach_edge(best(), pricing)):
         for start in ESCALATION_STARTS:
             run(start)
+    if "node_subdivisions" in solve_options(scenario):  # beyond the bounds: the collocation's basin
+        run(COLLOCATION_START)
 
     for _ in range(POLISH_ROUNDS):
         current = best()

@@ -81,3 +81,70 @@ def test_single_blas_thread_restores_the_counts():
     with single_blas_thread():
         assert all(n == 1 for n in blas_threads())
     assert blas_threads() == before
+
+
+class _Run:
+    """A stand-in for one start's OptimalResult (what solve_optimum reads of it)."""
+
+    terminal = "env"
+    terminal_mach_error = 0.0101
+
+    def __init__(self, cost, success=True):
+        self.priced_cost, self.success, self.solve_time_s = cost, success, 1.0
+
+
+def _fake_starts(monkeypatch, costs):
+    """solve_optimum with each start's priced J* taken from ``costs`` (by its options)."""
+    calls = []
+
+    def fake(scenario, start, pricing, initial=None):
+        calls.append(dict(start))
+        if initial is not None:  # a polish round: no better than its start
+            return _Run(initial.priced_cost)
+        key = next(iter(start), "auto")
+        return _Run(*costs.get(key, (50.0, False)))
+
+    monkeypatch.setattr(multistart, "_solve_start", fake)
+    return calls
+
+
+def test_beyond_the_bounds_the_collocation_start_runs_and_its_basin_can_win(monkeypatch):
+    # extreme-test-0057: every SQP start was refused (the shipped J* before this start); the
+    # collocation's basin is accepted (measured: 34.98 s, then polished to 34.97 s)
+    calls = _fake_starts(monkeypatch, {"auto": (50.07, False), "throttle": (51.76, False),
+                                       "collocation": (34.98, True)})
+    best = optima.solve_optimum(optima.scenario_for("extreme-test-0057"))
+    assert {"collocation": multistart.COLLOCATION_INTERVALS} in calls
+    assert best.success and best.priced_cost == 34.98
+    assert best.starts[-1]["options"].get("polish")
+
+
+def test_within_the_bounds_no_collocation_start_runs(monkeypatch):
+    calls = _fake_starts(monkeypatch, {"auto": (34.29, True), "throttle": (34.29, True)})
+    best = optima.solve_optimum(optima.scenario_for("test-0002"))
+    assert best.success and not any("collocation" in c for c in calls)
+
+
+def test_the_collocation_start_solves_from_the_collocations_own_start(monkeypatch):
+    from optimal import collocation
+    from tfenv.cost import CostModel
+
+    seen = {}
+
+    def fake_collocation(scenario, intervals, maxiter, initial=None, **kw):
+        seen.update(intervals=intervals, initial=initial, **kw)
+        return {"plan": "collocation"}
+
+    def fake_solve(scenario, objective, initial=None, **kw):
+        seen.update(solve_initial=initial, node_subdivisions=kw.get("node_subdivisions"))
+        return _Run(35.0)
+
+    monkeypatch.setattr(collocation, "solve_collocation", fake_collocation)
+    monkeypatch.setattr(multistart, "solve", fake_solve)
+    sc = optima.scenario_for("extreme-test-0057")
+    result = multistart._solve_start(sc, multistart.COLLOCATION_START, CostModel())
+    assert seen["initial"] == "reference" and seen["intervals"] == multistart.COLLOCATION_INTERVALS
+    assert seen["terminal"] == "env" and seen["objective"] == "tf"
+    assert seen["solve_initial"] == {"plan": "collocation"}  # nothing of the SQP's starts
+    assert seen["node_subdivisions"] == multistart.BEYOND_BOUNDS_NODE_SUBDIVISIONS
+    assert result.solve_time_s >= 1.0

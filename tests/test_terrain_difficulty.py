@@ -112,5 +112,5 @@ def test_a_difficulty_name_stands_for_its_generator_in_both_envs():
                        terrain_generator="extreme", split="test")
     vec.reset(seed=1)
     assert vec.terrains[0] == named and named.name.startswith("extreme-test-")
-    with pytest.raises(ValueError, match=r"difficulty must be one of .*got 'extrem'"):
+    with pytest.raises(ValueError, match=r"unknown terrain generator 'extrem'.*'extreme'"):
         gym.make("TerrainFollowRandom-v0", terrain_generator="extrem")

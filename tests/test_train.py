@@ -53,12 +53,14 @@ def test_hyperparams_are_zoo_format():
         assert len(wrappers) == 1  # a file's own entry (its scale) replaces the aid's default
 
 
-def test_the_extreme_file_is_ppos_defaults_on_the_extreme_generator():
-    # baselines/hyperparams/ppo-extreme.yml copies ppo.yml's default entry: it must not drift
+@pytest.mark.parametrize("name, generator", [("ppo-extreme.yml", "extreme"),
+                                             ("ppo-mixed.yml", "default+extreme")])
+def test_the_tier_files_are_ppos_defaults_on_their_generator(name, generator):
+    # baselines/hyperparams/ppo-extreme.yml and ppo-mixed.yml copy ppo.yml's default entry:
+    # they must not drift from it
     default = load_hyperparams("ppo", "TerrainFollowRandom-v0")
-    extreme = load_hyperparams("ppo", "TerrainFollowRandom-v0",
-                               path=hyperparams.HYPERPARAMS_DIR / "ppo-extreme.yml")
-    assert hyperparams.env_kwargs(extreme).pop("terrain_generator") == "extreme"
+    extreme = load_hyperparams("ppo", "TerrainFollowRandom-v0", path=hyperparams.HYPERPARAMS_DIR / name)
+    assert hyperparams.env_kwargs(extreme).pop("terrain_generator") == generator
     assert {k: v for k, v in extreme.items() if k != "env_kwargs"} == \
         {k: v for k, v in default.items() if k != "env_kwargs"}
     assert {k: v for k, v in hyperparams.env_kwargs(extreme).items() if k != "terrain_generator"} \

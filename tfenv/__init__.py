@@ -10,6 +10,7 @@ from tfenv.aircraft import Aircraft
 from tfenv.cost import CostModel
 from tfenv.dem import from_dem  # rasterio and pyproj are imported only when it is called
 from tfenv.generator import TerrainGenerator
+from tfenv.mixture import TerrainMixture
 from tfenv.scenarios import PAPER_CASES, Scenario, get_scenario, paper_aircraft, paper_terrain
 from tfenv.terrain import Terrain
 
@@ -22,6 +23,7 @@ __all__ = [
     "Scenario",
     "Terrain",
     "TerrainGenerator",
+    "TerrainMixture",
     "from_dem",
     "get_scenario",
     "paper_aircraft",

@@ -31,6 +31,7 @@ from tfenv.episode import (  # noqa: F401  (re-exported: the configuration lives
     reset_options,
 )
 from tfenv.generator import TerrainGenerator
+from tfenv.mixture import TerrainMixture
 from tfenv.observation import observation_names
 from tfenv.scenarios import Scenario
 from tfenv.terrain import Terrain, terrain_eval
@@ -203,7 +204,9 @@ class TerrainFollowEnv(gym.Env):
     | crash_penalty_per_distance  | float               | 0.0        | extra crash penalty x fraction of Xf to go    |
     | aircraft                    | Aircraft, None      | None       | None: the paper aircraft (k = 0.815)          |
     | terrain_generator           | TerrainGenerator,str| None       | generator of random_terrain, or a difficulty  |
-    |                             |                     |            | name ("extreme"); None: the default generator |
+    |                             |                     |            | name ("extreme"), or names joined by "+" (a   |
+    |                             |                     |            | TerrainMixture: "default+extreme"); None: the |
+    |                             |                     |            | default generator                             |
     | gusts                       | str, None           | None       | vertical gusts: light, moderate, severe       |
     | model_mismatch              | float, dict, None   | None       | hidden weight/thrust/drag factors             |
     | observation_noise           | dict, None          | None       | noise std of x, altitude, speed, gamma        |
@@ -248,7 +251,7 @@ class TerrainFollowEnv(gym.Env):
                  stall_mach: float = _D.stall_mach, max_flight_path_deg: float = _D.max_flight_path_deg,
                  terminal_weight: float = _D.terminal_weight, crash_penalty: float = _D.crash_penalty,
                  crash_penalty_per_distance: float = _D.crash_penalty_per_distance,
-                 aircraft: Aircraft | None = _D.aircraft, terrain_generator: TerrainGenerator | str | None = _D.terrain_generator,
+                 aircraft: Aircraft | None = _D.aircraft, terrain_generator: TerrainGenerator | TerrainMixture | str | None = _D.terrain_generator,
                  gusts: str | None = _D.gusts, model_mismatch: float | dict | None = _D.model_mismatch,
                  observation_noise: dict | None = _D.observation_noise,
                  action_delay_steps: int = _D.action_delay_steps,

@@ -23,6 +23,7 @@ from tfenv.aircraft import Aircraft, AircraftArrays
 from tfenv.cost import CostModel
 from tfenv.disturbances import Disturbances, Realization
 from tfenv.generator import TerrainGenerator
+from tfenv.mixture import TerrainMixture, generator_of
 from tfenv.observation import observation_bounds
 from tfenv.scenarios import PAPER_CASES, Scenario, get_scenario, paper_aircraft
 from tfenv.terrain import Terrain, TerrainArrays
@@ -96,7 +97,7 @@ SETTING_KINDS: dict[str, tuple[str, bool]] = {
     "crash_penalty": ("a number [s]", False),
     "crash_penalty_per_distance": ("a number [s]", False),
     "aircraft": ("an Aircraft", True),
-    "terrain_generator": ("a TerrainGenerator or a difficulty name", True),
+    "terrain_generator": ("a TerrainGenerator, a TerrainMixture or a difficulty name", True),
     "gusts": ("a string", True),
     "model_mismatch": ("a number or a dict", True),
     "observation_noise": ("a dict", True),
@@ -112,7 +113,8 @@ _KIND_TESTS = {
     "a whole number": is_number,  # whole and in range: check_count, with the range
     "an integer or 'auto'": _is_step_limit,
     "an Aircraft": lambda v: isinstance(v, Aircraft),
-    "a TerrainGenerator or a difficulty name": lambda v: isinstance(v, (TerrainGenerator, str)),
+    "a TerrainGenerator, a TerrainMixture or a difficulty name":
+        lambda v: isinstance(v, (TerrainGenerator, TerrainMixture, str)),
     "a number or a dict": lambda v: is_number(v) or isinstance(v, Mapping),
     "a dict": lambda v: isinstance(v, Mapping),
     "an integer": lambda v: isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)),
@@ -446,7 +448,7 @@ class EnvConfig:
     crash_penalty: float = 100.0
     crash_penalty_per_distance: float = 0.0
     aircraft: Aircraft | None = None
-    terrain_generator: TerrainGenerator | str | None = None
+    terrain_generator: TerrainGenerator | TerrainMixture | str | None = None
     gusts: str | None = None
     model_mismatch: float | Mapping | None = None
     observation_noise: Mapping | None = None
@@ -476,9 +478,9 @@ class EnvConfig:
             crash_penalty=self.crash_penalty, crash_penalty_per_distance=self.crash_penalty_per_distance,
             crash_reference_speed_fps=settings.stall_mach * speed_of_sound,  # the slowest flight
         )
-        generator = self.terrain_generator or TerrainGenerator()
-        if isinstance(generator, str):  # a difficulty name, e.g. from a YAML file's env_kwargs
-            generator = TerrainGenerator(difficulty=generator)  # an unknown name: its ValueError
+        # a difficulty name (or names joined by "+": a mixture), e.g. from a YAML file's
+        # env_kwargs; an unknown name: its ValueError
+        generator = generator_of(self.terrain_generator or TerrainGenerator())
         split = "train" if self.split is None else self.split
         if self.random_terrain:
             generator.split_size(split)  # validates the split name
