@@ -57,7 +57,8 @@ def test_bad_mixtures_and_indices_are_refused():
     with pytest.raises(ValueError, match="share one clearance_ft"):
         TerrainMixture((DEFAULT, TerrainGenerator(difficulty="extreme", clearance_ft=300.0)))
     mix = generator_of("default+extreme")
-    with pytest.raises(ValueError, match=r"in \[0, 200\) for split 'test' of the mixture default\+extreme, got 200"):
+    with pytest.raises(ValueError,
+                       match=r"in \[0, 200\) for split 'test' of the mixture default\+extreme, got 200"):
         mix.sample("test", 200)
     with pytest.raises(ValueError, match="unknown terrain split 'val'"):
         mix.sample("val", 0)
