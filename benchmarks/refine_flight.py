@@ -59,6 +59,23 @@ def table(path) -> str:
     return "\n".join(lines)
 
 
+def prune(path) -> list[str]:
+    """Drop from a flights file each flight that no longer lies below its terrain's shipped J*
+    (a re-ship found a lower optimum; the flight stays a true bound, but the yardstick is the
+    lower of the two, so it no longer counts). Keeps the flights of refused or unshipped J*.
+    Returns the dropped ids; the file is rewritten atomically."""
+    from optimal.bundle import check_shipped
+    from optimal.flights import load_flights, write_flights
+
+    summaries = check_shipped()["summaries"]
+    flights = load_flights(path)
+    dropped = [t for t, f in sorted(flights.items()) if t in summaries and summaries[t]["success"]
+               and f.priced_cost_s >= summaries[t]["priced_cost"]]
+    if dropped:
+        write_flights({t: f for t, f in flights.items() if t not in dropped}, path)
+    return dropped
+
+
 def main(argv=None) -> int:
     from baselines.policies.mpc import MPCPolicy
     from baselines.policies.optimal import OptimalPolicy
@@ -81,7 +98,15 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="flights file to add the refined flights to")
     parser.add_argument("--table", default=None, metavar="FLIGHTS",
                         help="print the table of a flights file against the shipped J* and stop")
+    parser.add_argument("--prune", default=None, metavar="FLIGHTS",
+                        help="drop the flights of a flights file that no longer lie below their "
+                             "shipped J* (after a re-ship) and stop")
     args = parser.parse_args(argv)
+    if args.prune:
+        dropped = prune(args.prune)
+        print(f"dropped {len(dropped)} flight(s) at or above their shipped J*: "
+              f"{', '.join(dropped) or 'none'}")
+        return 0
     if args.table:
         print(table(args.table))
         return 0
