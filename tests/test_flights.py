@@ -132,3 +132,26 @@ def test_flights_files_round_trip_and_bad_files_are_named(tmp_path):
     (tmp_path / "bad.json").write_text('{"format": 99, "flights": {}}')
     with pytest.raises(ValueError, match="bad.json.*format 99"):
         flights.load_flights(tmp_path / "bad.json")
+
+
+def test_prune_drops_the_flights_at_or_above_a_shipped_j_star(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "refine_flight", Path(__file__).resolve().parents[1] / "benchmarks" / "refine_flight.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    summaries = check_shipped()["summaries"]
+    accepted = sorted(t for t in SHIPPED if summaries[t]["success"])
+    refused = sorted(t for t in SHIPPED if not summaries[t]["success"])
+    assert accepted and refused
+    above, below = accepted[0], accepted[1:]
+    kept = {t: SHIPPED[t] for t in below + refused}
+    # a flight that no longer lies below its J* (as after a re-ship that lowered J*)
+    kept[above] = flights.CertifiedFlight(above, SHIPPED[above].actions,
+                                          summaries[above]["priced_cost"] + 0.5, "a test")
+    path = flights.write_flights(kept, tmp_path / "flights.json")
+    assert module.prune(path) == [above]
+    assert set(flights.load_flights(path)) == set(below + refused)  # a refused J* keeps its flight
+    assert module.prune(path) == []

@@ -441,3 +441,28 @@ def test_results_table_track_table_ranks_one_track_with_its_yardstick_sources(tm
     bad = subprocess.run([sys.executable, "benchmarks/results_table.py", str(tmp_path / "plain"),
                           "--track", "extreme", "--track-table"], capture_output=True, text=True)
     assert bad.returncode == 2 and "no scored record of the extreme track" in bad.stderr
+
+
+def test_yardstick_change_lists_the_moved_optima_per_tier(tmp_path):
+    import subprocess
+    import sys
+
+    old = {"summaries": {"test-0000": {"priced_cost": 30.0, "success": True},
+                         "extreme-test-0008": {"priced_cost": 39.53, "success": False},
+                         "extreme-test-0010": {"priced_cost": 28.0, "success": True}}}
+    new = json.loads(json.dumps(old))
+    new["summaries"]["test-0000"]["priced_cost"] = 30.0 * (1 + 1e-9)  # rounding: not a move
+    new["summaries"]["extreme-test-0008"] = {"priced_cost": 35.37, "success": True}
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    (tmp_path / "new.json").write_text(json.dumps(new))
+    out = subprocess.run([sys.executable, "benchmarks/yardstick_change.py", str(tmp_path / "old.json"),
+                          str(tmp_path / "new.json")], capture_output=True, text=True, check=True).stdout
+    assert "| extreme-test-0008 | 39.5300 (refused) | 35.3700 | -10.52% |" in out
+    assert "test-0000 |" not in out and "extreme-test-0010 |" not in out
+    assert "- extreme: 1 of 2 moved" in out and "refused 1 before, 0 after" in out
+    assert "- default: 0 of 1 moved" in out
+    del new["summaries"]["extreme-test-0010"]
+    (tmp_path / "new.json").write_text(json.dumps(new))
+    bad = subprocess.run([sys.executable, "benchmarks/yardstick_change.py", str(tmp_path / "old.json"),
+                          str(tmp_path / "new.json")], capture_output=True, text=True)
+    assert bad.returncode == 2 and "different ids: extreme-test-0010" in bad.stderr
