@@ -141,6 +141,30 @@ def test_evaluate_mpc_writes_its_statistics_and_survives_a_failing_solver(tmp_pa
     assert not any(key.startswith("mpc_") for key in records["optimal"])  # others unchanged
 
 
+def test_mpc_flies_a_terrain_whose_optimum_was_refused_from_that_plan(tmp_path, monkeypatch):
+    # extreme-test-0009: the judge refused its J* (shipped with success False); mpc starts from
+    # the refused plan, optimal does not fly it; the yardstick there is the certified flight
+    import argparse
+    import json
+
+    from baselines.evaluation import evaluate as ev
+    from optimal.bundle import check_shipped
+
+    assert not check_shipped()["summaries"]["extreme-test-0009"]["success"]
+    monkeypatch.setattr(resolve, "solve_from", lambda *a, **k: 1 / 0)  # quick: no re-solve succeeds
+    args = argparse.Namespace(policies="optimal,mpc", runs=None, tracks="extreme", scenarios=None,
+                              n_test=10, n_train=1, out=str(tmp_path), cache=None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ev.run(args)  # 1: optimal's episode on 0009 is broken (no optimum)
+    records = {(r["policy"], r["scenario"]): r for r in json.loads((tmp_path / "metrics.json").read_text())}
+    mpc, optimal = records[("mpc", "extreme-test-0009")], records[("optimal", "extreme-test-0009")]
+    assert mpc["status"] == "ok" and mpc["mpc_first_plan"] == "refused optimum"
+    assert mpc["optimum_source"] == "certified flight" and 0.0 <= mpc["normalized_score"] <= 1.0 + 1e-4
+    assert optimal["status"] == "broken" and "no optimum" in optimal["error"]
+    assert records[("mpc", "extreme-test-0000")]["mpc_first_plan"] == "optimum"
+
+
 # ---------------------------------------------------------------- regret
 @pytest.fixture(scope="module")
 def regrets(case):

@@ -238,6 +238,28 @@ def _optima(cases, envs, cache_dir) -> dict:
     return out
 
 
+def _refused_plans(cases, envs, optima, cache_dir) -> dict:
+    """mpc's first plan on the cases whose optimum the judge refused: that refused plan, as stored
+    (shipped or cached; nothing is solved here); scenario -> result.
+
+    A plan is only mpc's warm start: it re-solves from its own state every ``every`` decisions
+    and falls back to the classical controller when a re-solve fails, so a plan whose open-loop
+    re-simulation strays a few feet is still a start. ``optimal``, which flies the plan itself,
+    does not fly those cases.
+    """
+    from optimal import store
+
+    out = {}
+    for case, env in zip(cases, envs):
+        if optima[case.scenario][0] is not None:
+            continue
+        base = env.unwrapped
+        found = store.find(base.scenario, base.cost_model, "optimal", cache_dir)
+        if found is not None and not getattr(found[0], "success", True):
+            out[case.scenario] = found[0]
+    return out
+
+
 def evaluate(policies=BUILTIN_POLICIES, runs=(), scenarios: str | None = None, n_test: int = 20,
              cache_dir=None, trajectories_dir=None, phi: float = DEFAULT_PHI,
              length_scale_ft: float = DEFAULT_LENGTH_SCALE_FT, tracks=None,
@@ -273,11 +295,13 @@ def _evaluate_nominal(entries, names, n_test, n_train, flight, cache_dir, trajec
     difficulty = {c.scenario: _difficulty(e) for c, e in zip(cases, envs)}
     optima = _optima(cases, envs, cache_dir)
     smooth = _smooth_optima(cases, envs, cache_dir) if smooth else {}
+    refused = _refused_plans(cases, envs, optima, cache_dir) if any(e.source == MPC for e in entries) \
+        else {}
     records: list[dict] = []
     with _one_torch_thread():
         for entry in progress_bar(entries, "policies"):
             records += _fly_entry(entry, cases, scen, optima, difficulty, flight, trajectories_dir,
-                                  smooth)
+                                  smooth, refused)
     return records
 
 
@@ -326,12 +350,15 @@ def _optimum_fields(optimum) -> dict:
 
 
 def _fly_entry(entry: _Entry, cases, scenarios, optima, difficulty, flight, trajectories_dir,
-               smooth=None):
-    """The records of one policy on every case (one batched flight)."""
+               smooth=None, refused=None):
+    """The records of one policy on every case (one batched flight); mpc starts from the refused
+    plan where the judge refused the optimum (``refused``, :func:`_refused_plans`)."""
     base = _fly_base(entry)
     records = [dict(base, track=c.track, scenario=c.scenario, difficulty=difficulty[c.scenario],
                     **_optimum_fields(optima[c.scenario])) for c in cases]
-    needs = {"optimal": optima, SMOOTH: smooth or {}, MPC: optima, OPEN_LOOP: optima}.get(entry.source)
+    refused = refused or {}
+    first_plans = {s: (o[0] if o[0] is not None else refused.get(s), *o[1:]) for s, o in optima.items()}
+    needs = {"optimal": optima, SMOOTH: smooth or {}, MPC: first_plans, OPEN_LOOP: optima}.get(entry.source)
     fly = [i for i, c in enumerate(cases)
            if needs is None or needs.get(c.scenario, (None, "not solved"))[0] is not None]
     for i in set(range(len(cases))) - set(fly):
@@ -340,7 +367,8 @@ def _fly_entry(entry: _Entry, cases, scenarios, optima, difficulty, flight, traj
         records[i].update(status="broken", error=f"no {what}: {error}")
     try:
         policies = _row_policies(entry, [scenarios[i] for i in fly],
-                                 smooth if entry.source == SMOOTH else optima,
+                                 smooth if entry.source == SMOOTH else
+                                 first_plans if entry.source == MPC else optima,
                                  [cases[i] for i in fly], flight)
         trajectories, actions = fly_batch([scenarios[i] for i in fly], policies,
                                           flight | entry.env_kwargs, seed=entry.seed)
@@ -354,6 +382,8 @@ def _fly_entry(entry: _Entry, cases, scenarios, optima, difficulty, flight, traj
         record["status"] = "ok"
         if entry.source == MPC:
             record.update(mpc_fields(policy))
+            record["mpc_first_plan"] = "optimum" if optima[case.scenario][0] is not None \
+                else "refused optimum"
         record.update(episode_metrics(trajectory, scenarios[i], acts, optima[case.scenario][2]))
         if optima[case.scenario][0] is None:
             record["optimum_error"] = optima[case.scenario][1]
