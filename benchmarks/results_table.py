@@ -5,6 +5,7 @@
     python benchmarks/results_table.py docs/results/full docs/results/sac docs/results/dagger \
         docs/results/mpc --targets                                   # the README's, and the targets
     python benchmarks/results_table.py eval-ref eval-runs --robust   # the robustness tracks
+    python benchmarks/results_table.py ref ppo-a ppo-b="ppo (mixed)" # ppo-b's runs as a row of their own
 
 Reads ``DIR/metrics.json`` (and ``DIR/run.json`` where there is one) and prints the report's
 leaderboard as markdown, best first: per policy its decision interval, the IQM of J*/(J + terminal
@@ -47,9 +48,14 @@ ROBUST_COLUMNS = ("test",) + tuple(ROBUST_TRACKS)
 def _records(outs) -> list[dict]:
     """The records of ``metrics.json`` of every directory of ``outs`` (one Path or several); a
     policy that a later directory also holds is taken from the last one that holds it (a
-    re-measured row replaces the full run's)."""
-    outs = [outs] if isinstance(outs, Path) else list(outs)
-    by_dir = [load_records(out / "metrics.json") for out in outs]
+    re-measured row replaces the full run's). An entry ``(Path, name)`` renames every policy of
+    that directory to ``name`` (a row of its own: ``DIR=NAME`` on the command line)."""
+    outs = [outs] if isinstance(outs, (Path, tuple)) else list(outs)
+    by_dir = []
+    for out in outs:
+        directory, name = out if isinstance(out, tuple) else (out, None)
+        records = load_records(directory / "metrics.json")
+        by_dir.append(records if name is None else [dict(r, policy=name) for r in records])
     kept = []
     for i, records in enumerate(by_dir):
         later = {r["policy"] for newer in by_dir[i + 1:] for r in newer}
@@ -229,11 +235,22 @@ def track_table(out, track: str = "extreme") -> str:
     return "\n".join(lines)
 
 
+def _out_spec(text: str):
+    """``DIR`` -> Path, ``DIR=NAME`` -> (Path, NAME)."""
+    directory, sep, name = text.partition("=")
+    if not sep:
+        return Path(text)
+    if not name.strip() or not directory:
+        raise argparse.ArgumentTypeError(f"expected DIR or DIR=NAME, got {text!r}")
+    return Path(directory), name.strip()
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("out", type=Path, nargs="+",
+    parser.add_argument("out", type=_out_spec, nargs="+",
                         help="the --out directory of tfbench run or evaluate (several: their "
-                             "records together)")
+                             "records together); DIR=NAME names every policy of DIR NAME (a row "
+                             "of its own, e.g. PPO trained on other terrains)")
     parser.add_argument("--flights", action="store_true", help="also the table of the test flights")
     parser.add_argument("--robust", action="store_true",
                         help="the robustness tracks instead of the leaderboard")
@@ -254,7 +271,8 @@ def main() -> int:
         if args.robust:
             print(robust(args.out))
             return 0
-        manifest_path = args.out[0] / "run.json"
+        first = args.out[0][0] if isinstance(args.out[0], tuple) else args.out[0]
+        manifest_path = first / "run.json"
         if manifest_path.exists():
             manifest = json.loads(manifest_path.read_text())
             steps = manifest.get("steps", {})

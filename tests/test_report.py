@@ -243,6 +243,28 @@ def test_results_table_prints_the_two_track_leaderboard(tmp_path):
     assert "budget quick" in text
 
 
+def test_results_table_names_a_directorys_policies_as_a_row_of_their_own(tmp_path):
+    import subprocess
+    import sys
+
+    for name, base in (("a", 0.9), ("b", 0.6)):
+        (tmp_path / name).mkdir()
+        write_records(_synthetic({"ppo": base}), tmp_path / name / "metrics.json")
+    command = [sys.executable, "benchmarks/results_table.py", str(tmp_path / "a")]
+    # without a name the later directory's ppo replaces the earlier one's
+    text = subprocess.run(command + [str(tmp_path / "b")], capture_output=True, text=True,
+                          check=True).stdout
+    assert [line.split("|")[1].strip() for line in text.splitlines()
+            if line.startswith("| ") and "policy" not in line] == ["ppo"]
+    text = subprocess.run(command + [f"{tmp_path / 'b'}=ppo (mixed)"], capture_output=True,
+                          text=True, check=True).stdout
+    rows = [line.split("|")[1].strip() for line in text.splitlines()
+            if line.startswith("| ") and "policy" not in line]
+    assert sorted(rows) == ["ppo", "ppo (mixed)"]
+    bad = subprocess.run(command + [f"{tmp_path / 'b'}="], capture_output=True, text=True)
+    assert bad.returncode == 2 and "DIR=NAME" in bad.stderr
+
+
 def test_results_table_flights_summarize_the_test_flights(tmp_path):
     import subprocess
     import sys
