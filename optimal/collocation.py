@@ -223,9 +223,9 @@ def _initial_nodes(sc, x, initial):
                          ("altitude_ft", "speed_fps", "flight_path_rad", "alpha_rad", "throttle")],
                         axis=1)
     if initial is None:
-        import optimal
+        from optimal.solver import solve  # not the package: it imports optimal.resolve
 
-        initial = optimal.solve(sc, "tf", length_scale_ft=1.0, verify=False, terminal="exact")
+        initial = solve(sc, "tf", length_scale_ft=1.0, verify=False, terminal="exact")
     a = initial.arrays
     return np.stack([np.interp(x, a["x_ft"], a["altitude_ft"]),
                      np.interp(x, a["x_ft"], a["speed_fps"]),
@@ -296,9 +296,9 @@ def main(argv=None) -> int:
                           initial="reference" if args.start == "reference" else None,
                           objective=args.objective, terminal=args.terminal)
     if args.objective == "tf":
-        import optimal
+        from optimal.solver import solve
 
-        ref = optimal.solve(sc, "tf", terminal=args.terminal)
+        ref = solve(sc, "tf", terminal=args.terminal)
         print(f"collocation J = {r['cost']:.5f} s; optimal.solve priced_cost = "
               f"{ref.priced_cost:.5f} s; solve / collocation - 1 = "
               f"{ref.priced_cost / r['cost'] - 1:+.2e}")
