@@ -26,16 +26,13 @@ import numpy as np
 
 
 def collocation_plan(scenario):
-    """``optimal.solve`` on the yardstick's options from the trapezoidal collocation's solution
-    (60 intervals, started from F): the cross-check's polish (benchmarks/crosscheck.py)."""
-    import optimal
-    from optimal.collocation import solve_collocation
-    from optimal.multistart import solve_options
+    """The plan that the yardstick's collocation start reaches
+    (:data:`optimal.multistart.COLLOCATION_START`: ``optimal.solve`` on the yardstick's options
+    from the trapezoidal collocation's solution, 60 intervals started from F; the cross-check's
+    polish, benchmarks/crosscheck.py)."""
+    from optimal.multistart import COLLOCATION_START, _solve_start, cost_model_of
 
-    start = solve_collocation(scenario, 60, 1000, initial="reference", objective="tf", phi=0.5,
-                              length_scale_ft=30.0, terminal="env")
-    return optimal.solve(scenario, "tf", phi=0.5, length_scale_ft=30.0, initial=start,
-                         **{**solve_options(scenario), "terminal": "env"})
+    return _solve_start(scenario, COLLOCATION_START, cost_model_of())
 
 
 def table(path) -> str:
@@ -102,13 +99,17 @@ def main(argv=None) -> int:
                         help="drop the flights of a flights file that no longer lie below their "
                              "shipped J* (after a re-ship) and stop")
     args = parser.parse_args(argv)
-    if args.prune:
-        dropped = prune(args.prune)
-        print(f"dropped {len(dropped)} flight(s) at or above their shipped J*: "
-              f"{', '.join(dropped) or 'none'}")
-        return 0
-    if args.table:
-        print(table(args.table))
+    if args.prune or args.table:
+        try:  # a bad flights file or stale shipped optima: ValueError (StaleOptimaError) naming it
+            if args.prune:
+                dropped = prune(args.prune)
+                print(f"dropped {len(dropped)} flight(s) at or above their shipped J*: "
+                      f"{', '.join(dropped) or 'none'}")
+            else:
+                print(table(args.table))
+        except ValueError as exc:
+            print(f"refine_flight: error: {exc}", file=sys.stderr)
+            return 2
         return 0
     if args.iterations < 1:
         parser.error(f"--iterations must be >= 1, got {args.iterations}")

@@ -238,9 +238,9 @@ def _optima(cases, envs, cache_dir) -> dict:
     return out
 
 
-def _refused_plans(cases, envs, optima, cache_dir) -> dict:
-    """mpc's first plan on the cases whose optimum the judge refused: that refused plan, as stored
-    (shipped or cached; nothing is solved here); scenario -> result.
+def _mpc_plans(cases, envs, optima, cache_dir) -> dict:
+    """mpc's first plans: ``optima``, with the refused plan, as stored (shipped or cached; nothing
+    is solved here), in place of the missing result where the judge refused the optimum.
 
     A plan is only mpc's warm start: it re-solves from its own state every ``every`` decisions
     and falls back to the classical controller when a re-solve fails, so a plan whose open-loop
@@ -249,14 +249,15 @@ def _refused_plans(cases, envs, optima, cache_dir) -> dict:
     """
     from optimal import store
 
-    out = {}
+    out = dict(optima)
     for case, env in zip(cases, envs):
-        if optima[case.scenario][0] is not None:
+        result, *rest = optima[case.scenario]
+        if result is not None:
             continue
         base = env.unwrapped
         found = store.find(base.scenario, base.cost_model, "optimal", cache_dir)
         if found is not None and not getattr(found[0], "success", True):
-            out[case.scenario] = found[0]
+            out[case.scenario] = (found[0], *rest)
     return out
 
 
@@ -295,13 +296,13 @@ def _evaluate_nominal(entries, names, n_test, n_train, flight, cache_dir, trajec
     difficulty = {c.scenario: _difficulty(e) for c, e in zip(cases, envs)}
     optima = _optima(cases, envs, cache_dir)
     smooth = _smooth_optima(cases, envs, cache_dir) if smooth else {}
-    refused = _refused_plans(cases, envs, optima, cache_dir) if any(e.source == MPC for e in entries) \
-        else {}
+    mpc_plans = _mpc_plans(cases, envs, optima, cache_dir) if any(e.source == MPC for e in entries) \
+        else optima
     records: list[dict] = []
     with _one_torch_thread():
         for entry in progress_bar(entries, "policies"):
             records += _fly_entry(entry, cases, scen, optima, difficulty, flight, trajectories_dir,
-                                  smooth, refused)
+                                  smooth, mpc_plans)
     return records
 
 
@@ -350,15 +351,14 @@ def _optimum_fields(optimum) -> dict:
 
 
 def _fly_entry(entry: _Entry, cases, scenarios, optima, difficulty, flight, trajectories_dir,
-               smooth=None, refused=None):
-    """The records of one policy on every case (one batched flight); mpc starts from the refused
-    plan where the judge refused the optimum (``refused``, :func:`_refused_plans`)."""
+               smooth=None, mpc_plans=None):
+    """The records of one policy on every case (one batched flight); mpc flies from
+    ``mpc_plans`` (:func:`_mpc_plans`: the refused plan where the judge refused the optimum)."""
     base = _fly_base(entry)
     records = [dict(base, track=c.track, scenario=c.scenario, difficulty=difficulty[c.scenario],
                     **_optimum_fields(optima[c.scenario])) for c in cases]
-    refused = refused or {}
-    first_plans = {s: (o[0] if o[0] is not None else refused.get(s), *o[1:]) for s, o in optima.items()}
-    needs = {"optimal": optima, SMOOTH: smooth or {}, MPC: first_plans, OPEN_LOOP: optima}.get(entry.source)
+    mpc_plans = optima if mpc_plans is None else mpc_plans
+    needs = {"optimal": optima, SMOOTH: smooth or {}, MPC: mpc_plans, OPEN_LOOP: optima}.get(entry.source)
     fly = [i for i, c in enumerate(cases)
            if needs is None or needs.get(c.scenario, (None, "not solved"))[0] is not None]
     for i in set(range(len(cases))) - set(fly):
@@ -368,7 +368,7 @@ def _fly_entry(entry: _Entry, cases, scenarios, optima, difficulty, flight, traj
     try:
         policies = _row_policies(entry, [scenarios[i] for i in fly],
                                  smooth if entry.source == SMOOTH else
-                                 first_plans if entry.source == MPC else optima,
+                                 mpc_plans if entry.source == MPC else optima,
                                  [cases[i] for i in fly], flight)
         trajectories, actions = fly_batch([scenarios[i] for i in fly], policies,
                                           flight | entry.env_kwargs, seed=entry.seed)
