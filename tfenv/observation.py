@@ -39,6 +39,7 @@ import numpy as np
 from tfenv._jit import njit
 from tfenv.aircraft import P_A0, P_GRAVITY
 from tfenv.dynamics import S_GAMMA, S_V, S_X, S_Y
+from tfenv.lanes import LANES, asinh_lanes, lane_buffer
 from tfenv.terrain import terrain_eval_from, terrain_piece
 
 __all__ = ["FEATURES", "Observation", "decode", "observation_names", "observation_bounds", "observe",
@@ -152,24 +153,44 @@ def observe_at(ac, ta, s, previous_action, x_final, final_speed_fps, final_altit
     gamma = s[S_GAMMA]
     a0 = p[P_A0]
     clearance = ta[2]
-    obs[0] = math.asinh((y - ground - clearance) / DEVIATION_SCALE_FT)
-    obs[1] = math.asinh((y - ground) / HEIGHT_SCALE_FT)
+    # The asinh features go through asinh_lanes, eight at a time (tfenv.lanes: vector
+    # instructions instead of a libm call per value).
+    lanes = lane_buffer()
+    lanes[0] = (y - ground - clearance) / DEVIATION_SCALE_FT
+    lanes[1] = (y - ground) / HEIGHT_SCALE_FT
+    lanes[2] = v * v * curvature / p[P_GRAVITY]
+    lanes[3] = max(x_final - x, 0.0) / DISTANCE_SCALE_FT
+    lanes[4] = (y - final_altitude_ft) / DEVIATION_SCALE_FT
+    lanes[5] = y / ALTITUDE_SCALE_FT
+    lanes[6] = 0.0
+    lanes[7] = 0.0
+    asinh_lanes(lanes)
+    obs[0] = lanes[0]
+    obs[1] = lanes[1]
     obs[2] = v / a0
     obs[3] = gamma / ANGLE_SCALE_RAD
     obs[4] = (gamma - math.atan(slope)) / ANGLE_SCALE_RAD
-    obs[5] = math.asinh(v * v * curvature / p[P_GRAVITY])
+    obs[5] = lanes[2]
     obs[6] = x / x_final
-    obs[7] = math.asinh(max(x_final - x, 0.0) / DISTANCE_SCALE_FT)
+    obs[7] = lanes[3]
     obs[8] = (v - final_speed_fps) / a0
-    obs[9] = math.asinh((y - final_altitude_ft) / DEVIATION_SCALE_FT)
+    obs[9] = lanes[4]
     obs[10] = previous_action[0]
     obs[11] = previous_action[1]
-    obs[12] = math.asinh(y / ALTITUDE_SCALE_FT)
+    obs[12] = lanes[5]
     n = obs.shape[0]
-    for k in range(n - N_FIXED):  # the preview points are in increasing x: search from the last
-        ahead, _, _, piece = terrain_eval_from(ta, min(x + (k + 1) * preview_spacing_ft, x_final),
-                                               piece)
-        obs[N_FIXED + k] = math.asinh((ahead + clearance - y) / DEVIATION_SCALE_FT)
+    for first in range(N_FIXED, n, LANES):  # the preview points, eight at a time
+        count = min(LANES, n - first)
+        for j in range(LANES):
+            lanes[j] = 0.0
+        for j in range(count):  # in increasing x: each search starts from the last piece
+            k = first - N_FIXED + j
+            ahead, _, _, piece = terrain_eval_from(
+                ta, min(x + (k + 1) * preview_spacing_ft, x_final), piece)
+            lanes[j] = (ahead + clearance - y) / DEVIATION_SCALE_FT
+        asinh_lanes(lanes)
+        for j in range(count):
+            obs[first + j] = lanes[j]
     for i in range(n):
         value = obs[i]
         if value < low[i]:
