@@ -98,17 +98,18 @@ def test_the_plain_python_asinh_gives_the_compiled_numbers():
     assert np.array_equal(got, _asinh_all(values))
 
 
-def test_the_observation_uses_the_lanes_on_every_asinh_feature():
+@pytest.mark.parametrize("preview_points", [0, 9, 10, 11, 30])
+def test_the_observation_uses_the_lanes_on_every_asinh_feature(preview_points):
     """observe's 6 asinh features and its preview points equal math.asinh's to float32 (the
-    reference formula of the observation table), for 9 preview points (one lane pass and a
-    partial one)."""
+    reference formula of the observation table): one lane pass (0, 9, 10 preview points), a
+    pass and one value (11), three passes (30)."""
     import gymnasium as gym
 
     import tfenv  # noqa: F401
     from tfenv import stepper
     from tfenv.observation import decode
 
-    env = gym.make("TerrainFollow-v0", preview_points=9)
+    env = gym.make("TerrainFollow-v0", preview_points=preview_points)
     obs, info = env.reset(seed=3)
     rng = np.random.default_rng(3)
     checked = 0
@@ -124,7 +125,7 @@ def test_the_observation_uses_the_lanes_on_every_asinh_feature():
         for i, value in expected.items():
             assert abs(float(obs[i]) - value) <= 2 * np.spacing(np.float32(abs(value)))
         preview = decode(obs).preview_ft
-        assert len(preview) == 9
+        assert len(preview) == preview_points
         x_final = float(u._ep[stepper.E_XF])
         for k, ahead in enumerate(preview):
             f = u.reference_altitude_ft(min(x + (k + 1) * u.preview_spacing_ft, x_final))

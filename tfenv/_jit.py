@@ -45,7 +45,8 @@ __all__ = ["njit", "entry_point"]
 _TFENV = Path(__file__).resolve().parent
 
 #: Numba's threading layers in order of preference when the user sets none: OpenMP last (see the
-#: module docstring); "workqueue" ships with Numba, "tbb" needs the tbb package.
+#: module docstring); "workqueue" ships with Numba, "tbb" needs the tbb package (a dependency
+#: on Linux x86-64: its workers answer a launch without the ~60 us wake-up of workqueue's).
 THREADING_LAYER_PRIORITY = ["tbb", "workqueue", "omp"]
 
 
@@ -56,7 +57,49 @@ def _threading_layer_off_openmp() -> None:
         numba.config.THREADING_LAYER_PRIORITY = list(THREADING_LAYER_PRIORITY)
 
 
+#: The TBB runtime as the ``tbb`` wheel installs it: into the environment's ``lib/`` (pip's data
+#: directory), which is not on the dynamic loader's path of a virtual environment.
+_TBB_LIBRARY = "libtbb.so.12"
+
+
+def _tbb_library_candidates() -> list[Path]:
+    import site
+    import sys
+
+    prefixes = [sys.prefix, sys.base_prefix, getattr(site, "USER_BASE", None) or ""]
+    return [Path(prefix) / "lib" / _TBB_LIBRARY for prefix in dict.fromkeys(prefixes) if prefix]
+
+
+def _load_pip_tbb() -> str | None:
+    """Make a pip-installed TBB loadable by Numba's TBB threading layer; the path, or None.
+
+    Numba's ``tbbpool`` extension links ``libtbb.so.12`` by name, and a virtual environment's
+    ``lib/`` (where ``pip install tbb`` puts it) is not searched, so Numba silently falls back to
+    its ``workqueue`` layer (numba/numba#7148, #9740). Loading the library first, globally, lets
+    ``tbbpool`` find it. Only on Linux, only when the user chose no other threading layer, and a
+    missing or unloadable library changes nothing (docs/performance.md: why TBB).
+    """
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return None
+    if os.environ.get("NUMBA_THREADING_LAYER", "default") in ("workqueue", "omp"):
+        return None
+    import ctypes
+
+    for path in _tbb_library_candidates():
+        if path.is_file():
+            try:
+                ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
+            except OSError:
+                return None
+            return str(path)
+    return None
+
+
 _threading_layer_off_openmp()
+#: The TBB runtime loaded for Numba's threading layer (None: not installed, or not needed).
+TBB_LIBRARY = _load_pip_tbb()
 _STAMP = "numba_sources.sha256"
 _checked: set[Path] = set()
 

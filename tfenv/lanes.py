@@ -1,11 +1,12 @@
-"""``asinh`` of eight values at once, for the observation's signed logarithmic scale.
+"""``asinh`` of sixteen values at once, for the observation's signed logarithmic scale.
 
 The observation (:mod:`tfenv.observation`) takes ``asinh`` of 14 values a step (6 fixed
 features and 8 preview points by default). The C library's ``asinh`` is a call per value that
 the compiler cannot vectorize: 16-17 ns each on the development machine, about a third of the
 compiled step. :func:`asinh` here is written in plain arithmetic (no calls, no branches: the
 special cases are selects), so that LLVM turns the loop of :func:`asinh_lanes` over a stack
-buffer of :data:`LANES` values into vector instructions: 2.7-3 ns a value on the same machine.
+buffer of :data:`LANES` values into vector instructions: 2.7-3 ns a value on the same machine
+(one pass of 16 took the observation from ~450 to ~220-280 ns, docs/performance.md).
 
 Accuracy: within 1 ulp of the C library's ``asinh`` in double precision (it is fdlibm's
 ``log1p`` on glibc's argument reduction, see :func:`asinh`); 96 % of the values are equal bit for
@@ -28,8 +29,9 @@ from tfenv._jit import njit
 
 __all__ = ["LANES", "asinh", "asinh_lanes", "lane_buffer"]
 
-#: Values per :func:`asinh_lanes` call: one AVX-512 register of doubles, two of AVX2.
-LANES = 8
+#: Values per :func:`asinh_lanes` call: the observation's 14 of the default settings in one
+#: pass (two AVX-512 registers of doubles, four of AVX2).
+LANES = 16
 
 # fdlibm's log (e_log.c, Sun Microsystems 1993, the code glibc and musl derive from): ln 2 split
 # in a high part with 32 trailing zero bits and the rest, and the minimax coefficients of

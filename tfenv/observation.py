@@ -68,6 +68,9 @@ FEATURES = (
     ("altitude", -12.0, 12.0),
 )
 N_FIXED = len(FEATURES)
+#: The fixed features on the asinh scale, in the order :func:`observe_at` passes them to asinh.
+_ASINH_FIXED_INDEX = (0, 1, 5, 7, 9, 12)
+_N_ASINH_FIXED = len(_ASINH_FIXED_INDEX)
 PREVIEW_BOUND = 12.0
 
 
@@ -153,8 +156,15 @@ def observe_at(ac, ta, s, previous_action, x_final, final_speed_fps, final_altit
     gamma = s[S_GAMMA]
     a0 = p[P_A0]
     clearance = ta[2]
-    # The asinh features go through asinh_lanes, eight at a time (tfenv.lanes: vector
-    # instructions instead of a libm call per value).
+    obs[2] = v / a0
+    obs[3] = gamma / ANGLE_SCALE_RAD
+    obs[4] = (gamma - math.atan(slope)) / ANGLE_SCALE_RAD
+    obs[6] = x / x_final
+    obs[8] = (v - final_speed_fps) / a0
+    obs[10] = previous_action[0]
+    obs[11] = previous_action[1]
+    # The asinh features, the six fixed ones first and then the preview points, go through
+    # tfenv.lanes LANES at a time: vector instructions instead of a libm call per value.
     lanes = lane_buffer()
     lanes[0] = (y - ground - clearance) / DEVIATION_SCALE_FT
     lanes[1] = (y - ground) / HEIGHT_SCALE_FT
@@ -162,35 +172,23 @@ def observe_at(ac, ta, s, previous_action, x_final, final_speed_fps, final_altit
     lanes[3] = max(x_final - x, 0.0) / DISTANCE_SCALE_FT
     lanes[4] = (y - final_altitude_ft) / DEVIATION_SCALE_FT
     lanes[5] = y / ALTITUDE_SCALE_FT
-    lanes[6] = 0.0
-    lanes[7] = 0.0
-    asinh_lanes(lanes)
-    obs[0] = lanes[0]
-    obs[1] = lanes[1]
-    obs[2] = v / a0
-    obs[3] = gamma / ANGLE_SCALE_RAD
-    obs[4] = (gamma - math.atan(slope)) / ANGLE_SCALE_RAD
-    obs[5] = lanes[2]
-    obs[6] = x / x_final
-    obs[7] = lanes[3]
-    obs[8] = (v - final_speed_fps) / a0
-    obs[9] = lanes[4]
-    obs[10] = previous_action[0]
-    obs[11] = previous_action[1]
-    obs[12] = lanes[5]
     n = obs.shape[0]
-    for first in range(N_FIXED, n, LANES):  # the preview points, eight at a time
-        count = min(LANES, n - first)
-        for j in range(LANES):
+    total = _N_ASINH_FIXED + n - N_FIXED  # asinh values of this observation
+    first = 0  # value of lanes[0] in 0 .. total - 1
+    while first < total:
+        count = min(LANES, total - first)
+        for j in range(count, LANES):
             lanes[j] = 0.0
-        for j in range(count):  # in increasing x: each search starts from the last piece
-            k = first - N_FIXED + j
+        for j in range(max(_N_ASINH_FIXED - first, 0), count):  # the preview points, in
+            k = first + j - _N_ASINH_FIXED  # increasing x: each search starts from the last piece
             ahead, _, _, piece = terrain_eval_from(
                 ta, min(x + (k + 1) * preview_spacing_ft, x_final), piece)
             lanes[j] = (ahead + clearance - y) / DEVIATION_SCALE_FT
         asinh_lanes(lanes)
         for j in range(count):
-            obs[first + j] = lanes[j]
+            q = first + j
+            obs[_ASINH_FIXED_INDEX[q] if q < _N_ASINH_FIXED else N_FIXED + q - _N_ASINH_FIXED] = lanes[j]
+        first += LANES
     for i in range(n):
         value = obs[i]
         if value < low[i]:
