@@ -139,3 +139,55 @@ def test_the_parallel_and_serial_kernels_of_one_source_are_cached_apart():
     assert out.returncode == 0, out.stderr[-2000:]
     # a parallel launch initializes the threading layer; the serial loop never does
     assert out.stdout.split()[-1] in {"tbb", "workqueue", "omp"}
+
+
+_LAYER_PROBE = """
+import numpy as np, numba, tfenv, tfenv._jit as jit
+
+@numba.njit(parallel=True)
+def bump(x):
+    for i in numba.prange(x.shape[0]):
+        x[i] += 1.0
+
+bump(np.zeros(1000))
+print(jit.TBB_LIBRARY, numba.threading_layer())
+"""
+
+
+def _probe_layer(**env) -> tuple[str, str]:
+    import os
+
+    environ = {**os.environ, "NUMBA_NUM_THREADS": "2", **env}
+    environ.pop("NUMBA_DISABLE_JIT", None)
+    out = subprocess.run([sys.executable, "-c", _LAYER_PROBE], capture_output=True, text=True,
+                         env=environ, timeout=240, cwd=Path(__file__).parent)
+    assert out.returncode == 0, out.stderr[-2000:]
+    library, layer = out.stdout.split()
+    return library, layer
+
+
+def _pip_tbb() -> bool:
+    from importlib import metadata
+
+    try:
+        metadata.distribution("tbb")
+    except metadata.PackageNotFoundError:
+        return False
+    return True
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the tbb wheel's loader is Linux's")
+def test_a_pip_installed_tbb_becomes_numbas_threading_layer():
+    """pip puts libtbb.so.12 in the environment's lib/, off the loader's path: tfenv loads it so
+    that Numba's TBB layer (its workers answer a launch without workqueue's wake-up) is used."""
+    if not _pip_tbb():
+        pytest.skip("the tbb package is not installed (a dependency on Linux x86-64 only)")
+    library, layer = _probe_layer()
+    assert library.endswith("libtbb.so.12")
+    assert layer == "tbb"
+
+
+def test_a_threading_layer_the_user_names_is_left_alone():
+    library, layer = _probe_layer(NUMBA_THREADING_LAYER="workqueue")
+    assert library == "None"
+    assert layer == "workqueue"
