@@ -5,7 +5,8 @@
 
 Sets ``torch.set_num_threads(1)``, times 300 Adam steps of a 20-256-256-2 MLP on a batch of 256
 (a PPO actor's refit, as in DAgger), solves test-0002's optimum (the multi-start of
-``optimal.optima.solve_optimum``; its process CPU time is printed), then times the steps again
+``optimal.optima.solve_optimum``; its process CPU time and wall time are printed: the CPU time
+counts the threading layer's workers, waiting ones included), then times the steps again
 and prints torch's thread count and Numba's threading layer. Not a test.
 """
 
@@ -38,13 +39,13 @@ def main() -> None:
 
     torch.set_num_threads(1)
     before = step_ms(torch)
-    cpu = time.process_time()
+    cpu, wall = time.process_time(), time.perf_counter()
     result = solve_optimum(scenario_for("test-0002"))
-    cpu = time.process_time() - cpu
+    cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
     after = step_ms(torch)
     print(f"layer {numba.threading_layer()}: torch step {before:.2f} ms before the solve, "
           f"{after:.2f} ms after ({torch.get_num_threads()} torch threads); solve "
-          f"{cpu:.2f} CPU-s, J + P_f {result.priced_cost:.10f}")
+          f"{cpu:.2f} CPU-s in {wall:.2f} s, J + P_f {result.priced_cost:.10f}")
 
 
 if __name__ == "__main__":

@@ -185,3 +185,45 @@ def test_fine_tuning_needs_a_clone():
 
     with pytest.raises(ValueError, match="fine-tuning needs a clone"):
         Aid("ft", "fine-tuning of nothing", finetunes=True)
+
+
+def test_peeking_the_next_draw_leaves_the_rng_as_it_was():
+    from baselines.training.aids import _peek_integers
+
+    rng = np.random.default_rng(7)
+    rng.integers(10)  # mid-stream
+    twin = np.random.default_rng(7)
+    twin.integers(10)
+    peeked = [_peek_integers(rng, 9990) for _ in range(3)]
+    assert peeked == [peeked[0]] * 3  # the same draw each time: the state was put back
+    assert rng.bit_generator.state == twin.bit_generator.state
+    assert int(rng.integers(9990)) == peeked[0] == int(twin.integers(9990))
+
+
+@pytest.mark.parametrize("seeded", [True, False])
+def test_batched_starts_at_x0_use_the_bank_and_equal_the_terrain_path(seeded):
+    """The fast path of BatchRandomStarts (F(0) from the bank) gives the starts of the path over
+    terrain objects, bit for bit, and leaves every row's RNG as it was."""
+    from baselines.training.aids import BatchRandomStarts, draw_starts, next_terrains
+
+    venv = gym.make_vec("TerrainFollowRandom-v0", num_envs=6,
+                        vectorization_mode="vector_entry_point").unwrapped
+    venv.reset(seed=3)
+    mask = np.array([True, False, True, True, False, True])
+    seeds = [100 + i for i in range(6)] if seeded else None
+    states = [rng.bit_generator.state for rng in venv.np_random]
+    fast = BatchRandomStarts(height_above_reference_ft=(50.0, 250.0), seed=4)(venv, mask, seeds)
+    assert [rng.bit_generator.state for rng in venv.np_random] == states
+    rows = np.flatnonzero(mask)
+    terrains = [None] * 6
+    for i, terrain in zip(rows, next_terrains(venv, rows, seeds)):
+        terrains[i] = terrain
+    terrains = [t if t is not None else terrains[rows[0]] for t in terrains]
+    slow = draw_starts(np.random.default_rng(4), terrains, (50.0, 250.0), (0.5, 1.45), 6)
+    assert fast.keys() == slow.keys()
+    for key in slow:
+        np.testing.assert_array_equal(fast[key][mask], slow[key][mask])
+    obs, info = venv.reset(seed=seeds, options={**fast, "reset_mask": mask})
+    flown = np.array([float(t.reference(0.0)) for t in venv.terrains])
+    height = info["altitude_ft"][mask] - flown[mask]
+    assert np.all((50.0 <= height) & (height <= 250.0))

@@ -128,3 +128,91 @@ def test_an_invalid_default_start_raises_at_reset_as_in_the_single_env():
     with pytest.raises(ValueError, match="initial_mach") as got:
         vec.reset(seed=0)
     assert str(got.value) == str(want.value)
+
+
+@pytest.mark.parametrize("options", [
+    {"initial_mach": 1.2, "initial_flight_path_deg": 3.0},
+    {"initial_altitude_ft": 2600.0, "initial_mach": 0.9},
+])
+def test_starts_at_x0_are_set_for_all_rows_at_once_and_equal_single_envs(options, monkeypatch):
+    """Reset options of a start at x = 0 take the batched path (no per-row terrain objects),
+    with the single environments' numbers bit for bit."""
+    from tfenv.vector import TerrainFollowVectorEnv
+
+    per_row = []
+    original = TerrainFollowVectorEnv._prepare_initial
+
+    def recorded(self, i, episode, row_options):
+        per_row.append(dict(row_options or {}))
+        return original(self, i, episode, row_options)
+
+    monkeypatch.setattr(TerrainFollowVectorEnv, "_prepare_initial", recorded)
+    _same_as_sync(11, options=options)
+    assert not any(per_row), per_row  # only the default start's one-off check ran per row
+
+
+def test_per_row_start_options_at_x0_equal_single_envs():
+    import gymnasium as gym
+
+    n = 4
+    mach = np.array([0.6, 0.8, 1.0, 1.4])
+    gamma = np.array([-2.0, 0.0, 1.5, 4.0])
+    vec = gym.make_vec("TerrainFollowRandom-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    obs, info = vec.reset(seed=21, options={"initial_mach": mach, "initial_flight_path_deg": gamma})
+    action = np.tile([0.2, 0.6], (n, 1)).astype(np.float32)
+    after = vec.step(action)[0]
+    for i in range(n):
+        single = gym.make("TerrainFollowRandom-v0")
+        first, first_info = single.reset(seed=21 + i, options={"initial_mach": float(mach[i]),
+                                                               "initial_flight_path_deg": float(gamma[i])})
+        np.testing.assert_array_equal(obs[i], first)
+        assert info["altitude_ft"][i] == first_info["altitude_ft"]
+        np.testing.assert_array_equal(after[i], single.step(action[i])[0])
+
+
+def test_a_bad_start_option_of_one_row_raises_the_single_envs_error():
+    import gymnasium as gym
+
+    single = gym.make("TerrainFollowRandom-v0")
+    with pytest.raises(ValueError, match="initial_mach") as want:
+        single.reset(seed=0, options={"initial_mach": 0.1})
+    vec = gym.make_vec("TerrainFollowRandom-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    with pytest.raises(ValueError, match="initial_mach") as got:
+        vec.reset(seed=0, options={"initial_mach": np.array([0.9, 0.1, 0.9])})
+    assert str(got.value) == str(want.value)
+    with pytest.raises(ValueError, match="initial_altitude_ft must be between the ground"):
+        vec.reset(seed=0, options={"initial_altitude_ft": np.array([2500.0, -50.0, 2500.0])})
+
+
+@pytest.mark.parametrize("clearance_ft", [None, 350.0])
+def test_start_references_are_the_terrains_f0_bit_for_bit(clearance_ft):
+    import gymnasium as gym
+
+    kwargs = {} if clearance_ft is None else {"clearance_ft": clearance_ft}
+    vec = gym.make_vec("TerrainFollowRandom-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                       **kwargs).unwrapped
+    indices = [0, 5, 42, 9000]
+    got = vec.start_reference_ft(indices)
+    for index, value in zip(indices, got):
+        terrain = TerrainGenerator().sample("train", index)
+        if clearance_ft is not None:
+            terrain = terrain.with_clearance(clearance_ft)
+        assert value == float(terrain.reference(0.0))
+    with pytest.raises(ValueError, match=r"terrain indices must be in \[0, 10000\)"):
+        vec.start_reference_ft([10_000])
+    fixed = gym.make_vec("TerrainFollow-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    with pytest.raises(ValueError, match="start_reference_ft is for random terrain"):
+        fixed.unwrapped.start_reference_ft([0])
+
+
+def test_fill_terrain_bank_packs_the_whole_split(fresh_banks):
+    import gymnasium as gym
+
+    vec = gym.make_vec("TerrainFollowRandom-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                       split="test").unwrapped
+    bank = TerrainBank.of(TerrainGenerator(), "test")
+    assert not bank.filled.all()
+    vec.fill_terrain_bank(progress=False)
+    assert bank.filled.all() and bank.cache_path().is_file()
+    gym.make_vec("TerrainFollow-v0", num_envs=2,
+                 vectorization_mode="vector_entry_point").unwrapped.fill_terrain_bank()  # no-op

@@ -206,6 +206,8 @@ class TerrainFollowVectorEnv(VectorEnv):
         sc = setup.scenario
         self._start_v0 = sc.initial_mach * self._a0  # as TerrainFollowEnv.reset
         self._start_gamma0 = math.radians(float(sc.initial_flight_path_deg))
+        self._start_mach0 = float(sc.initial_mach)  # the start of every terrain, in its units
+        self._start_gamma0_deg = float(sc.initial_flight_path_deg)
         self._fixed_start: tuple[float, float, float, float, float] | None = None
         self._start_checked = False
         if self.random_terrain:
@@ -317,10 +319,86 @@ class TerrainFollowVectorEnv(VectorEnv):
             self._load_bank_rows(rows, indices)
             self._check_bank_ceiling(rows)
         if options:
-            for i in rows.tolist():
-                self._prepare_initial(i, self._episode_of_row(i), options)
+            if not self._batch_start(rows, options):  # the per-row checks name the problem
+                for i in rows.tolist():
+                    self._prepare_initial(i, self._episode_of_row(i), options)
         else:
             self._default_start(rows)
+
+    #: The reset options that :meth:`_batch_start` applies to all rows at once (a start at x = 0).
+    _BATCH_START_OPTIONS = frozenset({"initial_altitude_ft", "initial_mach",
+                                      "initial_flight_path_deg"})
+
+    def _batch_start(self, rows: np.ndarray, options: dict) -> bool:
+        """The initial state of ``rows`` for reset options of a start at x = 0, all rows at once.
+
+        The values and the checks of :meth:`_prepare_initial` (the single environment's
+        :meth:`~tfenv.episode.EpisodeSettings.check_start`), in the same float64 operations, with
+        the terrains' G(0) and F(0) from the terrain bank (random terrain) instead of a terrain
+        object per row: a training run's random starts (``RandomStarts``) reset a few rows a
+        step, and building each row's terrain to check its start cost more than the step.
+        Returns False, having changed nothing, for any option or value it does not take (an
+        ``initial_x_ft``, a value of another kind or shape, a start that fails a check), so that
+        the per-row path handles it (and raises the single environment's error).
+        """
+        if not set(options) <= self._BATCH_START_OPTIONS:
+            return False
+        values = {}
+        for key, option in options.items():
+            value = np.asarray(option)
+            if value.dtype.kind not in "fiu" or value.ndim > 1 \
+                    or (value.ndim == 1 and value.shape != (self.num_envs,)):
+                return False
+            value = value.astype(np.float64)
+            values[key] = value[rows] if value.ndim else np.full(rows.size, float(value))
+        if self.random_terrain:
+            ground0 = self._bank.ground_start_ft[self._terrain_index[rows]]
+            y0 = (ground0 + self._bank_clearance) + self._start_offset  # as _default_start
+        else:
+            episode = self._episodes[0]
+            ground0 = np.full(rows.size, float(episode.terrain.ground(0.0)))
+            y0 = np.full(rows.size, float(episode.scenario.initial_altitude_ft))
+        y0 = values.get("initial_altitude_ft", y0)
+        mach0 = values.get("initial_mach", np.full(rows.size, self._start_mach0))
+        gamma0_deg = values.get("initial_flight_path_deg",
+                                np.full(rows.size, self._start_gamma0_deg))
+        settings = self._settings
+        with np.errstate(invalid="ignore"):  # nan fails the checks
+            valid = (np.isfinite(y0) & (ground0 <= y0) & (y0 < self._ep[rows, stepper.E_CEILING])
+                     & np.isfinite(mach0) & (settings.stall_mach < mach0) & (mach0 < self._mach_max)
+                     & np.isfinite(gamma0_deg)
+                     & (np.abs(gamma0_deg) < settings.max_flight_path_deg))
+        if not valid.all():
+            return False
+        self._x0[rows] = 0.0
+        self._y0[rows] = y0
+        self._v0[rows] = mach0 * self._a0  # as TerrainFollowEnv.reset
+        self._gamma0[rows] = [math.radians(g) for g in gamma0_deg.tolist()]
+        self._ground0[rows] = ground0
+        return True
+
+    def fill_terrain_bank(self, progress: bool = True) -> None:
+        """Pack every terrain of the split into the terrain bank now (random terrain; nothing to
+        do on a fixed terrain): a few seconds once (``TerrainBank.fill``; a progress bar on a
+        terminal), then read from the disk cache by later processes, and no reset generates a
+        terrain. Without it each terrain is generated at its first draw (about 0.6 ms), and a
+        training run draws new ones for most of its length (a split of ~10,000)."""
+        if self.random_terrain:
+            self._bank.fill(progress=progress)
+
+    def start_reference_ft(self, indices) -> np.ndarray:
+        """F(0) [ft] of the split's terrains ``indices`` as this environment flies them (with its
+        clearance), from the terrain bank: bit for bit ``terrain.reference(0.0)``. Random terrain
+        only (a fixed-terrain env: ``reference_altitude_ft(0.0)``)."""
+        if not self.random_terrain:
+            raise ValueError("start_reference_ft is for random terrain; a fixed-terrain env's "
+                             "F(0) is reference_altitude_ft(0.0)")
+        indices = np.asarray(indices, np.int64)
+        if indices.size and not (0 <= indices.min() and indices.max() < self._bank.size):
+            raise ValueError(f"terrain indices must be in [0, {self._bank.size}), got "
+                             f"{indices.min()} .. {indices.max()}")
+        self._bank.ensure(indices)
+        return self._bank.ground_start_ft[indices] + self._bank_clearance
 
     def _load_bank_rows(self, rows: np.ndarray, indices: np.ndarray) -> None:
         """Put the bank's terrains ``indices`` and their episode vectors into ``rows``."""

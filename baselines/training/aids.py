@@ -30,7 +30,6 @@ The wrappers can be named in the zoo's ``env_wrapper`` key of a hyperparameter f
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from collections.abc import Callable
 
@@ -90,8 +89,11 @@ def next_terrain(base, seed: int | None = None):
     """
     if not getattr(base, "random_terrain", False):
         return base.terrain
-    rng = seeding.np_random(seed)[0] if seed is not None else copy.deepcopy(base.np_random)
-    return _drawn_terrain(base.terrain_generator, base.split, rng)
+    generator = base.terrain_generator
+    size = generator.split_size(base.split)
+    index = seeding.np_random(seed)[0].integers(size) if seed is not None \
+        else _peek_integers(base.np_random, size)
+    return generator.sample(base.split, int(index))
 
 
 def next_terrains(venv, rows, seeds=None) -> list:
@@ -103,23 +105,38 @@ def next_terrains(venv, rows, seeds=None) -> list:
     if not venv.random_terrain:
         terrain = venv.terrains[0]
         return [terrain] * len(rows)
+    generator, split = venv.terrain_generator, venv.split
+    return [generator.sample(split, int(index))
+            for index in next_terrain_indices(venv, rows, seeds)]
+
+
+def next_terrain_indices(venv, rows, seeds=None) -> np.ndarray:
+    """The split index of the terrain each of ``rows`` of a random-terrain batched env draws at
+    its next reset (``np_random.integers(split_size)``), without drawing it: the draw on a fresh
+    RNG of the row's seed, or on the row's RNG whose state is put back after it."""
     rngs = venv.np_random
-    out = []
-    for i in rows:
+    size = venv.terrain_generator.split_size(venv.split)
+    indices = np.empty(len(rows), np.int64)
+    for j, i in enumerate(rows):
         seed = None if seeds is None else seeds[i]
         if seed is not None:
-            rng = seeding.np_random(seed)[0]
+            indices[j] = seeding.np_random(seed)[0].integers(size)
         elif rngs[i] is not None:
-            rng = copy.deepcopy(rngs[i])
+            indices[j] = _peek_integers(rngs[i], size)
         else:
             raise ValueError(f"row {i} of the batched env has no RNG yet: seed it to draw starts "
                              "relative to its terrain")
-        out.append(_drawn_terrain(venv.terrain_generator, venv.split, rng))
-    return out
+    return indices
 
 
-def _drawn_terrain(generator, split: str, rng):
-    return generator.sample(split, int(rng.integers(generator.split_size(split))))
+def _peek_integers(rng: np.random.Generator, size: int) -> int:
+    """``rng.integers(size)`` with ``rng`` left as it was (its bit generator's state restored:
+    a Generator keeps no other state), for a fraction of a deep copy's cost."""
+    state = rng.bit_generator.state
+    try:
+        return int(rng.integers(size))
+    finally:
+        rng.bit_generator.state = state
 
 
 class RandomStarts(_StartBox, gym.Wrapper):
@@ -172,24 +189,37 @@ class RandomStarts(_StartBox, gym.Wrapper):
 
 
 def draw_starts(rng: np.random.Generator, terrains, height_above_reference_ft, mach, size,
-                along_reference: float = 0.0, along_max_fraction: float = 0.9):
+                along_reference: float = 0.0, along_max_fraction: float = 0.9,
+                start_references_ft=None):
     """Reset options of random starts (see :class:`RandomStarts`).
 
     ``terrains`` holds the terrain of each start (one for ``size`` None, else ``size`` of them,
     or one for all); ``size`` None draws one start, an int an array of that many. Gives
     ``initial_mach``, ``initial_altitude_ft`` (the drawn height above F(x0) of each start's
     terrain) and, when ``along_reference`` > 0, ``initial_x_ft`` and ``initial_flight_path_deg``.
+    ``start_references_ft`` (starts at x = 0 only): F(0) of each start's terrain [ft] in place
+    of ``terrains`` (None), the same draws.
     """
-    terrains = list(terrains)
     count = 1 if size is None else int(size)
-    if len(terrains) == 1:
-        terrains = terrains * count
-    if len(terrains) != count:
-        raise ValueError(f"draw_starts needs 1 or {count} terrains, got {len(terrains)}")
+    if start_references_ft is not None:
+        if along_reference > 0.0:
+            raise ValueError("start_references_ft is for starts at x = 0 (along_reference 0)")
+        f0 = np.asarray(start_references_ft, np.float64).reshape(-1)
+        if f0.size not in (1, count):
+            raise ValueError(f"draw_starts needs 1 or {count} start references, got {f0.size}")
+        f0 = np.broadcast_to(f0, (count,))
+        terrains = None
+    else:
+        terrains = list(terrains)
+        if len(terrains) == 1:
+            terrains = terrains * count
+        if len(terrains) != count:
+            raise ValueError(f"draw_starts needs 1 or {count} terrains, got {len(terrains)}")
     height = rng.uniform(*height_above_reference_ft, size=size)
     options = {"initial_mach": rng.uniform(*mach, size=size)}
     if along_reference <= 0.0:
-        f0 = np.array([float(t.reference(0.0)) for t in terrains])
+        if terrains is not None:
+            f0 = np.array([float(t.reference(0.0)) for t in terrains])
         options["initial_altitude_ft"] = (f0[0] if size is None else f0) + height
         return options
     along = rng.uniform(size=size) < along_reference
@@ -227,6 +257,14 @@ class BatchRandomStarts(_StartBox):
 
     def __call__(self, venv, mask: np.ndarray, seeds=None) -> dict:
         rows = np.flatnonzero(mask)
+        if venv.random_terrain and self.along_reference <= 0.0:
+            # starts at x = 0 need F(0) of each row's next terrain only: the batch's terrain bank
+            # has it, bit for bit, without building the terrains
+            references = np.empty(venv.num_envs)
+            references[rows] = venv.start_reference_ft(next_terrain_indices(venv, rows, seeds))
+            references[~mask] = references[rows[0]]  # rows not reset: ignored
+            return draw_starts(self._rng, None, self.height_above_reference_ft, self.mach,
+                               venv.num_envs, start_references_ft=references)
         terrains = [None] * venv.num_envs
         fixed = not venv.random_terrain
         for i, terrain in zip(rows, next_terrains(venv, rows, seeds)):

@@ -78,7 +78,7 @@ def make_train_env(env_id: str, params: dict, seed: int, monitor_dir=None, vec_e
 
 
 def _native_env(env_id: str, params: dict, seed: int, monitor_dir):
-    """tfenv's batched env of ``n_envs`` aircraft under a VecMonitor."""
+    """tfenv's batched env of ``n_envs`` aircraft under a VecMonitor, its terrain bank filled."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     from baselines.training.vec_env import make_sb3_vec_env
@@ -87,6 +87,9 @@ def _native_env(env_id: str, params: dict, seed: int, monitor_dir):
     start_options = _native_starts(params.get("env_wrapper"), seed)
     venv = make_sb3_vec_env(env_id, n_envs=int(params.get("n_envs", 1)), seed=seed, monitor=False,
                             start_options=start_options, **env_kwargs)
+    # every terrain of the split packed up front (or read from the disk cache): a reset then
+    # copies array rows instead of generating a terrain (the same terrains, bit for bit)
+    venv.venv.fill_terrain_bank()
     if monitor_dir is not None:
         Path(monitor_dir).mkdir(parents=True, exist_ok=True)
     return VecMonitor(venv, filename=None if monitor_dir is None
