@@ -25,6 +25,7 @@ gives the min and median over the rounds and the load average seen by the runs. 
     python benchmarks/train_throughput.py                         # 100k steps, 1 and 2 cores
     python benchmarks/train_throughput.py --steps 30000 --repeats 3 --json out.json
     python benchmarks/train_throughput.py --algos sac --threads 1  # one learner, one core
+    python benchmarks/train_throughput.py --env TerrainFollowRandom-v0 --vec-env native  # as tfbench run
 
 SBX is the ``jax`` extra (``pip install -e '.[jax]'``); without it only SB3 is measured.
 """
@@ -89,8 +90,11 @@ class _Clock:
         return timed
 
 
-def measure(framework: str, algo: str, steps: int, threads: int, seed: int = 0) -> dict:
-    """Train ``algo`` of ``framework`` for ``steps`` steps; its timings (see the module docstring)."""
+def measure(framework: str, algo: str, steps: int, threads: int, seed: int = 0,
+            env_id: str = ENV_ID, vec_env: str = "dummy") -> dict:
+    """Train ``algo`` of ``framework`` for ``steps`` steps on ``env_id`` (its VecEnv ``vec_env``:
+    ``dummy`` or ``native``, as ``tfbench train --vec-env``); its timings (see the module
+    docstring)."""
     _pin(threads)
     import torch
 
@@ -98,8 +102,8 @@ def measure(framework: str, algo: str, steps: int, threads: int, seed: int = 0) 
     from baselines.training.hyperparams import algo_kwargs, load_hyperparams
 
     torch.set_num_threads(threads)
-    params = load_hyperparams(algo, ENV_ID)
-    venv = make_train_env(ENV_ID, params, seed=seed)
+    params = load_hyperparams(algo, env_id)
+    venv = make_train_env(env_id, params, seed=seed, vec_env=vec_env)
     env_clock, update_clock = _Clock(), _Clock()
     venv.step = env_clock.wrap(venv.step)  # what the algorithms call: VecEnv.step
     started = time.perf_counter()
@@ -115,7 +119,8 @@ def measure(framework: str, algo: str, steps: int, threads: int, seed: int = 0) 
     first_steps, first_s, first_end = update_clock.calls[0]
     to_first = first_end - started
     steady_fps = (model.num_timesteps - first_steps) / max(wall - to_first, 1e-9)
-    return {"framework": framework, "algo": algo, "threads": threads, "steps": int(model.num_timesteps),
+    return {"framework": framework, "algo": algo, "threads": threads, "env_id": env_id,
+            "vec_env": vec_env, "steps": int(model.num_timesteps),
             "setup_s": setup_s, "wall_s": wall, "fps": model.num_timesteps / wall,
             "steady_fps": steady_fps, "s_per_100k": to_first + (1e5 - first_steps) / steady_fps,
             "env_s": env_clock.total, "update_s": update_clock.total, "first_update_s": first_s,
@@ -124,10 +129,12 @@ def measure(framework: str, algo: str, steps: int, threads: int, seed: int = 0) 
             "load_average": [load0, os.getloadavg()[0]]}
 
 
-def _child(framework: str, algo: str, steps: int, threads: int) -> dict:
+def _child(framework: str, algo: str, steps: int, threads: int, env_id: str = ENV_ID,
+           vec_env: str = "dummy") -> dict:
     """:func:`measure` in a fresh interpreter (its own imports, JIT caches and core affinity)."""
     code = ("import json, sys; sys.path.insert(0, 'benchmarks'); import train_throughput as t; "
-            f"print('RESULT', json.dumps(t.measure({framework!r}, {algo!r}, {steps}, {threads})))")
+            f"print('RESULT', json.dumps(t.measure({framework!r}, {algo!r}, {steps}, {threads}, "
+            f"env_id={env_id!r}, vec_env={vec_env!r})))")
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True,
@@ -139,17 +146,25 @@ def _child(framework: str, algo: str, steps: int, threads: int) -> dict:
 
 
 # ---------------------------------------------------------------- the table
+def _setup(run: dict) -> str:
+    """The env and VecEnv of a run (runs saved before these were recorded: the defaults)."""
+    return f"{run.get('env_id', ENV_ID)} {run.get('vec_env', 'dummy')}"
+
+
 def summarize(runs: list[dict]) -> list[dict]:
-    """One row per (algo, threads, framework): min and median over the repetitions."""
-    keys = sorted({(r["algo"], r["threads"], r["framework"]) for r in runs},
-                  key=lambda k: (ALGOS.index(k[0]), k[1], FRAMEWORKS.index(k[2])))
+    """One row per (algo, threads, framework, env and VecEnv): min and median over the
+    repetitions."""
+    keys = sorted({(r["algo"], r["threads"], r["framework"], _setup(r)) for r in runs},
+                  key=lambda k: (ALGOS.index(k[0]), k[1], k[3], FRAMEWORKS.index(k[2])))
     rows = []
-    for algo, threads, framework in keys:
-        group = [r for r in runs if (r["algo"], r["threads"], r["framework"]) == (algo, threads, framework)]
+    for algo, threads, framework, setup in keys:
+        group = [r for r in runs
+                 if (r["algo"], r["threads"], r["framework"], _setup(r)) == (algo, threads, framework, setup)]
         med = {k: statistics.median(r[k] for r in group)
                for k in ("fps", "steady_fps", "s_per_100k", "wall_s", "env_s", "update_s", "rest_s",
                          "first_update_s")}
-        rows.append({"algo": algo, "threads": threads, "framework": framework, "repeats": len(group),
+        rows.append({"algo": algo, "threads": threads, "framework": framework, "setup": setup,
+                     "repeats": len(group),
                      "steps": group[0]["steps"], "fps_min": min(r["fps"] for r in group),
                      "fps_median": med["fps"], "steady_fps_median": med["steady_fps"],
                      "s_per_100k_min": min(r["s_per_100k"] for r in group),
@@ -159,8 +174,8 @@ def summarize(runs: list[dict]) -> list[dict]:
                      "load_average": [min(min(r["load_average"]) for r in group),
                                       max(max(r["load_average"]) for r in group)]})
     for row in rows:
-        base = next((r for r in rows if (r["algo"], r["threads"], r["framework"]) ==
-                     (row["algo"], row["threads"], "sb3")), None)
+        base = next((r for r in rows if (r["algo"], r["threads"], r["framework"], r["setup"]) ==
+                     (row["algo"], row["threads"], "sb3", row["setup"])), None)
         row["speedup_vs_sb3"] = None if base is None else \
             base["s_per_100k_median"] / row["s_per_100k_median"]
     return rows
@@ -171,12 +186,14 @@ def format_table(rows: list[dict]) -> str:
             "| s per 100k min / median | env / update / rest (median s) | first update s "
             "| x SB3 (s per 100k) | load |")
     lines = [head, "|" + "---|" * 11]
+    several = len({r["setup"] for r in rows}) > 1
     for r in rows:
         wall = r["wall_s_median"]
         split = " / ".join(f"{r[k + '_median']:.1f} ({100 * r[k + '_median'] / wall:.0f} %)"
                            for k in ("env_s", "update_s", "rest_s"))
         speed = "" if r["speedup_vs_sb3"] is None else f"{r['speedup_vs_sb3']:.2f}"
-        lines.append(f"| {r['algo']} | {r['threads']} | {r['framework']} | {r['steps']:,} "
+        framework = f"{r['framework']} ({r['setup']})" if several else r["framework"]
+        lines.append(f"| {r['algo']} | {r['threads']} | {framework} | {r['steps']:,} "
                      f"| {r['fps_min']:,.0f} / {r['fps_median']:,.0f} | {r['steady_fps_median']:,.0f} "
                      f"| {r['s_per_100k_min']:.0f} / {r['s_per_100k_median']:.0f} | {split} "
                      f"| {r['first_update_s_median']:.2f} | {speed} "
@@ -205,6 +222,12 @@ def main(argv=None) -> int:
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="cores per run")
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
     parser.add_argument("--frameworks", nargs="+", default=list(FRAMEWORKS), choices=FRAMEWORKS)
+    parser.add_argument("--env", default=ENV_ID, choices=("TerrainFollow-v0", "TerrainFollowRandom-v0"),
+                        help="the training env (TerrainFollowRandom-v0: the train split, as "
+                             "tfbench train and run)")
+    parser.add_argument("--vec-env", default="dummy", choices=("dummy", "native"),
+                        help="SB3's DummyVecEnv of single envs, or tfenv's batched env (the "
+                             "VecEnv of tfbench run)")
     parser.add_argument("--json", metavar="PATH", help="write the runs and the table there (atomically)")
     parser.add_argument("--table", metavar="PATH", nargs="+",
                         help="print the table of the runs of --json files (pooled); run none")
@@ -232,7 +255,7 @@ def main(argv=None) -> int:
         for threads in args.threads:
             for algo in args.algos:
                 for framework in args.frameworks:  # interleaved: SB3, SBX, SB3, SBX, ...
-                    run = _child(framework, algo, args.steps, threads)
+                    run = _child(framework, algo, args.steps, threads, args.env, args.vec_env)
                     run["repeat"] = repeat
                     runs.append(run)
                     print(f"round {repeat}: {algo} {framework} {threads} core(s): {run['fps']:,.0f} "
@@ -240,7 +263,8 @@ def main(argv=None) -> int:
                           f"{run['load_average'][0]:.1f})", file=sys.stderr, flush=True)
                     if args.json:  # after every run: a stopped benchmark keeps what it measured
                         _write(args, runs, complete=False)
-    print(f"{ENV_ID}, shipped hyperparameters, {args.steps:,} steps per run, {args.repeats} rounds; "
+    print(f"{args.env} ({args.vec_env} VecEnv), shipped hyperparameters, {args.steps:,} steps per "
+          f"run, {args.repeats} rounds; "
           f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores")
     print(format_table(summarize(runs)))
     if args.json:
