@@ -147,3 +147,37 @@ def test_a_jax_run_resumes_after_a_kill(tmp_path, monkeypatch):
     monkeypatch.setattr(callbacks, "write_checkpoint", original)
     train(TrainSettings(**{**settings.__dict__, "resume": True}))
     assert json.loads((settings.run_dir / "done.json").read_text())["steps"] >= 256
+
+
+def _train_throughput():
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "train_throughput.py"
+    spec = importlib.util.spec_from_file_location("train_throughput", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_train_throughput_keeps_each_env_setup_in_a_row_of_its_own():
+    """Runs of two training setups (the default DummyVecEnv on TerrainFollow-v0, and the batched
+    env on the train split) are never pooled, and each row's speed-up is to SB3 of its setup."""
+    tt = _train_throughput()
+
+    def run(framework, fps, **setup):
+        return {"framework": framework, "algo": "ppo", "threads": 1, "steps": 100, "fps": fps,
+                "steady_fps": fps, "s_per_100k": 1e5 / fps, "wall_s": 1.0, "env_s": 0.5,
+                "update_s": 0.3, "rest_s": 0.2, "first_update_s": 0.1,
+                "load_average": [0.5, 0.6], **setup}
+
+    native = {"env_id": "TerrainFollowRandom-v0", "vec_env": "native"}
+    runs = [run("sb3", 100.0), run("sbx", 200.0), run("sb3", 400.0, **native),
+            run("sbx", 200.0, **native)]
+    rows = tt.summarize(runs)
+    assert len(rows) == 4
+    speed = {(r["framework"], r["setup"]): r["speedup_vs_sb3"] for r in rows}
+    assert speed[("sbx", "TerrainFollow-v0 dummy")] == pytest.approx(2.0)
+    assert speed[("sbx", "TerrainFollowRandom-v0 native")] == pytest.approx(0.5)
+    table = tt.format_table(rows)
+    assert "sb3 (TerrainFollowRandom-v0 native)" in table
+    assert "(TerrainFollow" not in tt.format_table(tt.summarize(runs[:2]))  # one setup: plain

@@ -177,17 +177,46 @@ def _pip_tbb() -> bool:
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the tbb wheel's loader is Linux's")
-def test_a_pip_installed_tbb_becomes_numbas_threading_layer():
-    """pip puts libtbb.so.12 in the environment's lib/, off the loader's path: tfenv loads it so
-    that Numba's TBB layer (its workers answer a launch without workqueue's wake-up) is used."""
+def test_a_pip_installed_tbb_becomes_numbas_layer_when_asked_for():
+    """pip puts libtbb.so.12 in the environment's lib/, off the loader's path: with
+    NUMBA_THREADING_LAYER=tbb tfenv loads it so that Numba's TBB layer can be used."""
     if not _pip_tbb():
-        pytest.skip("the tbb package is not installed (a dependency on Linux x86-64 only)")
-    library, layer = _probe_layer()
+        pytest.skip("the tbb package is not installed (the tbb extra, Linux x86-64)")
+    library, layer = _probe_layer(NUMBA_THREADING_LAYER="tbb")
     assert library.endswith("libtbb.so.12")
     assert layer == "tbb"
 
 
-def test_a_threading_layer_the_user_names_is_left_alone():
-    library, layer = _probe_layer(NUMBA_THREADING_LAYER="workqueue")
-    assert library == "None"
-    assert layer == "workqueue"
+def test_tbb_is_opt_in_and_a_layer_the_user_names_is_left_alone():
+    """Without NUMBA_THREADING_LAYER the kernels run on workqueue even with TBB installed (its
+    spinning workers slow two processes that both launch parallel kernels)."""
+    import os
+
+    environ = {key: value for key, value in os.environ.items() if key != "NUMBA_THREADING_LAYER"}
+    library, layer = _probe_layer(**{"NUMBA_THREADING_LAYER": "workqueue"})
+    assert (library, layer) == ("None", "workqueue")
+    out = subprocess.run([sys.executable, "-c", _LAYER_PROBE], capture_output=True, text=True,
+                         env={**environ, "NUMBA_NUM_THREADS": "2"}, timeout=240,
+                         cwd=Path(__file__).parent)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["None", "workqueue"]
+
+
+def test_the_batched_env_threads_by_default_only_on_tbb():
+    code = ("import tfenv, gymnasium as gym; from tfenv._jit import tbb_threads; "
+            "env = gym.make_vec('TerrainFollow-v0', num_envs=256, "
+            "vectorization_mode='vector_entry_point'); print(env.unwrapped.parallel, tbb_threads())")
+    import os
+
+    for layer in ("workqueue", "tbb"):
+        environ = {**os.environ, "NUMBA_NUM_THREADS": "2", "NUMBA_THREADING_LAYER": layer}
+        environ.pop("NUMBA_DISABLE_JIT", None)
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             env=environ, timeout=240, cwd=Path(__file__).parent)
+        assert out.returncode == 0, out.stderr[-2000:]
+        parallel, tbb = out.stdout.split()
+        assert parallel == tbb
+        if layer == "workqueue":
+            assert parallel == "False"
+        elif _pip_tbb() and sys.platform.startswith("linux"):
+            assert parallel == "True"

@@ -121,9 +121,10 @@ def _same_infos(a: dict, b: dict) -> bool:
 
 
 def test_parallel_auto_threads_large_batches_and_a_busy_launch_falls_back_to_the_loop():
+    from tfenv._jit import tbb_threads
     from tfenv.batch import _PARALLEL_LAUNCH, PARALLEL_MIN_ENVS
 
-    many = numba.config.NUMBA_NUM_THREADS > 1
+    many = numba.config.NUMBA_NUM_THREADS > 1 and tbb_threads()  # threads on TBB only
     make = lambda n, **kw: gym.make_vec("TerrainFollow-v0", num_envs=n,  # noqa: E731
                                         vectorization_mode="vector_entry_point", **kw).unwrapped
     assert make(PARALLEL_MIN_ENVS).parallel is many

@@ -45,9 +45,15 @@ __all__ = ["njit", "entry_point"]
 _TFENV = Path(__file__).resolve().parent
 
 #: Numba's threading layers in order of preference when the user sets none: OpenMP last (see the
-#: module docstring); "workqueue" ships with Numba, "tbb" needs the tbb package (a dependency
-#: on Linux x86-64: its workers answer a launch without the ~60 us wake-up of workqueue's).
-THREADING_LAYER_PRIORITY = ["tbb", "workqueue", "omp"]
+#: module docstring), and Numba's own "workqueue" before "tbb": TBB's workers answer a launch
+#: without workqueue's ~60 us wake-up, which gives the batched env on two threads 1.8x its
+#: serial loop, but they spin between launches, so that two processes each launching parallel
+#: kernels on two cores (``tfbench run --jobs 2``, two trainings side by side) slowed an
+#: optimizer solve from ~3 s to ~13 s (docs/performance.md, "Threads"). TBB is therefore opt-in:
+#: ``NUMBA_THREADING_LAYER=tbb`` (the ``tbb`` extra brings the library; :func:`_load_pip_tbb`).
+THREADING_LAYER_PRIORITY = ["workqueue", "tbb", "omp"]
+#: The values of ``NUMBA_THREADING_LAYER`` that select TBB.
+_TBB_CHOICES = ("tbb", "safe")
 
 
 def _threading_layer_off_openmp() -> None:
@@ -76,14 +82,15 @@ def _load_pip_tbb() -> str | None:
     Numba's ``tbbpool`` extension links ``libtbb.so.12`` by name, and a virtual environment's
     ``lib/`` (where ``pip install tbb`` puts it) is not searched, so Numba silently falls back to
     its ``workqueue`` layer (numba/numba#7148, #9740). Loading the library first, globally, lets
-    ``tbbpool`` find it. Only on Linux, only when the user chose no other threading layer, and a
-    missing or unloadable library changes nothing (docs/performance.md: why TBB).
+    ``tbbpool`` find it. Only on Linux and only when the user asks for TBB
+    (``NUMBA_THREADING_LAYER=tbb`` or ``safe``); a missing or unloadable library changes nothing
+    (Numba then says that no TBB layer can be loaded).
     """
     import sys
 
     if not sys.platform.startswith("linux"):
         return None
-    if os.environ.get("NUMBA_THREADING_LAYER", "default") in ("workqueue", "omp"):
+    if os.environ.get("NUMBA_THREADING_LAYER", "default") not in _TBB_CHOICES:
         return None
     import ctypes
 
@@ -98,8 +105,24 @@ def _load_pip_tbb() -> str | None:
 
 
 _threading_layer_off_openmp()
-#: The TBB runtime loaded for Numba's threading layer (None: not installed, or not needed).
+#: The TBB runtime loaded for Numba's threading layer (None: not asked for, or not installed).
 TBB_LIBRARY = _load_pip_tbb()
+
+
+def tbb_threads() -> bool:
+    """Whether Numba's parallel kernels run on TBB here: the user asked for it
+    (``NUMBA_THREADING_LAYER=tbb``) and the library loads. The batched env threads its step by
+    default only then (``parallel="auto"``): on workqueue a threaded step measured no faster
+    than the serial loop on the 2-core machine (docs/performance.md)."""
+    if os.environ.get("NUMBA_THREADING_LAYER", "default") not in _TBB_CHOICES:
+        return False
+    if TBB_LIBRARY is not None:
+        return True
+    try:  # a TBB on the loader's path (a system or conda install)
+        import numba.np.ufunc.tbbpool  # noqa: F401
+    except ImportError:
+        return False
+    return True
 _STAMP = "numba_sources.sha256"
 _checked: set[Path] = set()
 

@@ -59,14 +59,16 @@ def _batch_step(ac, cp, knots, coeffs, n_knots, clearance, ep, s, previous_actio
 #: The batch kernel, a plain loop over the rows.
 batch_step = njit(nrt=False)(_batch_step)
 #: The same source compiled with ``parallel=True``: ``prange`` spreads the rows over Numba's
-#: threads (the default from :data:`PARALLEL_MIN_ENVS` rows on; docs/performance.md).
+#: threads (the default from :data:`PARALLEL_MIN_ENVS` rows on when Numba runs on TBB;
+#: docs/performance.md).
 batch_step_parallel = njit(parallel=True, nrt=False)(_batch_step)
 #: The fewest rows for which ``parallel="auto"`` steps on Numba's threads: below, waking the
 #: threads costs more than they save.
 PARALLEL_MIN_ENVS = 256
 #: Held by the vector env that runs :data:`batch_step_parallel`: Numba's workqueue threading
 #: layer aborts the process on two parallel launches at once, so a vector env stepped from a
-#: second Python thread meanwhile runs the serial kernel (the same numbers).
+#: second Python thread meanwhile runs the serial kernel (the same numbers). (TBB, the layer
+#: tfenv prefers, would take both; the lock keeps one rule for every layer.)
 _PARALLEL_LAUNCH = threading.Lock()
 
 

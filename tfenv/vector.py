@@ -3,7 +3,7 @@
 ``gym.make_vec("TerrainFollow-v0", num_envs=N, vectorization_mode="vector_entry_point")`` (or
 ``"TerrainFollowRandom-v0"``) builds this class. One :meth:`~TerrainFollowVectorEnv.step` is one
 call of the Numba kernel :func:`batch_step`, a loop over the aircraft (``prange``; on Numba's
-threads by default from :data:`PARALLEL_MIN_ENVS` aircraft on) that calls the single
+threads by default from :data:`PARALLEL_MIN_ENVS` aircraft on when they run on TBB) that calls the single
 environment's own step kernel,
 :func:`tfenv.stepper.env_step`, on row ``i`` of 2-D state, observation and output arrays.
 There is no second copy of the physics: the batch flies the very equations, integrator, cost and
@@ -49,8 +49,11 @@ sub-environment's own RNG exactly as the single environment does
 generated on first use and bit for bit ``TerrainGenerator.sample``), so a reset is an array copy:
 the batch keeps them padded in ``(N, K)`` / ``(N, K - 1, 4)`` arrays with a per-row knot count.
 ``TerrainBank.of(generator, split).fill()`` packs the whole split up front (train: ~10-20 s).
-Resets without options take the scenario's start, computed for all rows at once; reset options go
-through the single environment's checks row by row.
+Resets without options take the scenario's start, computed for all rows at once; so do reset
+options of a start at x = 0 (``initial_altitude_ft``, ``initial_mach``,
+``initial_flight_path_deg``: the random starts of training), with the single environment's
+checks in the same float64 operations; any other option, or a start that fails a check, goes
+through the single environment's checks row by row (and its error).
 """
 
 from __future__ import annotations
@@ -133,7 +136,8 @@ class TerrainFollowVectorEnv(VectorEnv):
         Step the rows on Numba's threads (:data:`batch_step_parallel`, as many as
         ``numba.get_num_threads()`` of the calling thread) instead of one loop
         (:data:`batch_step`). "auto" (default): threads from :data:`PARALLEL_MIN_ENVS` rows on,
-        when Numba has more than one. Results are identical either way, on any number of
+        when Numba has more than one and runs on TBB (``NUMBA_THREADING_LAYER=tbb``,
+        :func:`tfenv._jit.tbb_threads`); else the loop. Results are identical either way, on any number of
         threads (each row is computed on its own).
     **kwargs
         The keyword arguments of :class:`tfenv.env.TerrainFollowEnv` (``scenario``,
@@ -180,7 +184,10 @@ class TerrainFollowVectorEnv(VectorEnv):
         if parallel == "auto":
             import numba
 
-            parallel = n >= PARALLEL_MIN_ENVS and numba.config.NUMBA_NUM_THREADS > 1
+            from tfenv._jit import tbb_threads
+
+            parallel = (n >= PARALLEL_MIN_ENVS and numba.config.NUMBA_NUM_THREADS > 1
+                        and tbb_threads())
         #: Whether the rows are stepped on Numba's threads.
         self.parallel = bool(parallel)
         self.metadata = {"render_modes": [], "autoreset_mode": mode}
