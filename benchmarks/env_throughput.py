@@ -11,7 +11,9 @@ round-robin, so that a change of load on the machine hits them alike. Modes:
 - ``vector``: ``gym.make_vec(..., vectorization_mode="vector_entry_point")``, tfenv's batched
   :class:`tfenv.vector.TerrainFollowVectorEnv` with its defaults (threaded from 256 rows on);
   at the largest N also ``vector-1-thread`` and ``vector-2-thread`` (``parallel=True`` on that
-  many of Numba's threads) and ``vector-serial`` (``parallel=False``);
+  many of Numba's threads) and ``vector-serial`` (``parallel=False``); the threads are those of
+  Numba's threading layer (workqueue by default; ``NUMBA_THREADING_LAYER=tbb python
+  benchmarks/env_throughput.py`` for TBB, under which ``vector`` threads from 256 rows on);
 - ``ppo``: SB3 PPO frames/s for ``--ppo-steps`` steps with the same settings for every env
   (``ppo-dummy``: SB3 ``DummyVecEnv`` of single envs; ``ppo-vector``: tfenv's adapter
   :func:`baselines.training.vec_env.make_sb3_vec_env`). Its ratio column is to PPO on Pendulum-v1.
@@ -48,6 +50,16 @@ __all__ = ["run", "format_table", "main"]
 PENDULUM = "Pendulum-v1"
 TF = "TerrainFollow-v0"
 TF_RANDOM = "TerrainFollowRandom-v0"
+
+
+def _threading_layer() -> str:
+    """Numba's threading layer, once a parallel kernel started it ("none": none ran)."""
+    import numba
+
+    try:
+        return numba.threading_layer()
+    except ValueError:
+        return "none"
 
 
 def single_window(env_id: str, steps: int, seed: int):
@@ -192,6 +204,7 @@ def run(quick: bool = False, repeats: int = 3, seed: int = 0, ppo_steps: int | N
     machine = {"python": platform.python_version(), "numpy": np.__version__,
                "gymnasium": gym.__version__, "numba": numba.__version__,
                "cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
+               "threading_layer": _threading_layer(),
                "processor": platform.processor() or platform.machine(),
                "load_average": os.getloadavg(), "load_average_at_start": load_at_start}
     return {"rows": rows, "summary": summary, "machine": machine, "quick": quick, "seed": seed,
@@ -215,7 +228,8 @@ def format_table(result: dict) -> str:
                  "same run")
     lines.append(f"TerrainFollowRandom-v0 vector rows: terrain bank {result['terrain_bank']}")
     lines.append(f"python {m['python']}, numpy {m['numpy']}, gymnasium {m['gymnasium']}, "
-                 f"numba {m['numba']} ({m['numba_threads']} threads), {m['cpus']} CPUs, "
+                 f"numba {m['numba']} ({m['numba_threads']} threads, "
+                 f"{m.get('threading_layer', '?')}), {m['cpus']} CPUs, "
                  f"load average {m['load_average_at_start'][0]:.1f} at the start, "
                  f"{m['load_average'][0]:.1f} at the end")
     return "\n".join(lines)
