@@ -6,7 +6,8 @@ the compiler cannot vectorize: 16-17 ns each on the development machine, about a
 compiled step. :func:`asinh` here is written in plain arithmetic (no calls, no branches: the
 special cases are selects), so that LLVM turns the loop of :func:`asinh_lanes` over a stack
 buffer of :data:`LANES` values into vector instructions: 2.7-3 ns a value on the same machine
-(one pass of 16 took the observation from ~450 to ~220-280 ns, docs/performance.md).
+(the observation went from ~360 to ~180 ns per aircraft-step: docs/performance.md, "The
+compiled step, per aircraft").
 
 Accuracy: within 1 ulp of the C library's ``asinh`` in double precision (it is fdlibm's
 ``log1p`` on glibc's argument reduction, see :func:`asinh`); 96 % of the values are equal bit for
