@@ -89,7 +89,7 @@ def _native_env(env_id: str, params: dict, seed: int, monitor_dir):
                             start_options=start_options, **env_kwargs)
     # every terrain of the split packed up front (or read from the disk cache): a reset then
     # copies array rows instead of generating a terrain (the same terrains, bit for bit)
-    venv.venv.fill_terrain_bank()
+    venv.venv.fill_terrain_bank(progress=False)  # ~4 s once; no bar amid the pipeline's display
     if monitor_dir is not None:
         Path(monitor_dir).mkdir(parents=True, exist_ok=True)
     return VecMonitor(venv, filename=None if monitor_dir is None
