@@ -56,6 +56,11 @@ THREADING_LAYER_PRIORITY = ["workqueue", "tbb", "omp"]
 _TBB_CHOICES = ("tbb", "safe")
 
 
+def _tbb_requested() -> bool:
+    """Whether the user asked Numba for TBB (``NUMBA_THREADING_LAYER``)."""
+    return os.environ.get("NUMBA_THREADING_LAYER", "default") in _TBB_CHOICES
+
+
 def _threading_layer_off_openmp() -> None:
     import numba
 
@@ -88,9 +93,7 @@ def _load_pip_tbb() -> str | None:
     """
     import sys
 
-    if not sys.platform.startswith("linux"):
-        return None
-    if os.environ.get("NUMBA_THREADING_LAYER", "default") not in _TBB_CHOICES:
+    if not (sys.platform.startswith("linux") and _tbb_requested()):
         return None
     import ctypes
 
@@ -114,7 +117,7 @@ def tbb_threads() -> bool:
     (``NUMBA_THREADING_LAYER=tbb``) and the library loads. The batched env threads its step by
     default only then (``parallel="auto"``): on workqueue a threaded step measured no faster
     than the serial loop on the 2-core machine (docs/performance.md)."""
-    if os.environ.get("NUMBA_THREADING_LAYER", "default") not in _TBB_CHOICES:
+    if not _tbb_requested():
         return False
     if TBB_LIBRARY is not None:
         return True

@@ -83,17 +83,15 @@ def next_terrain(base, seed: int | None = None):
 
     A fixed-terrain env flies its own; a random-terrain env (``TerrainFollowRandom-v0``) draws
     the index from its RNG at reset (``np_random.integers(split_size)``, after re-seeding with
-    ``seed``): the same draw on a copy of that RNG names the terrain before the reset, so that
-    the start can be drawn relative to that terrain's F (``tests/test_baselines_aids.py``
-    checks that the prediction is the terrain flown).
+    ``seed``): the same draw on that RNG, its state put back, names the terrain before the
+    reset, so that the start can be drawn relative to that terrain's F
+    (``tests/test_baselines_aids.py`` checks that the prediction is the terrain flown).
     """
     if not getattr(base, "random_terrain", False):
         return base.terrain
     generator = base.terrain_generator
-    size = generator.split_size(base.split)
-    index = seeding.np_random(seed)[0].integers(size) if seed is not None \
-        else _peek_integers(base.np_random, size)
-    return generator.sample(base.split, int(index))
+    rng = None if seed is not None else base.np_random
+    return generator.sample(base.split, _next_index(seed, rng, generator.split_size(base.split)))
 
 
 def next_terrains(venv, rows, seeds=None) -> list:
@@ -119,14 +117,19 @@ def next_terrain_indices(venv, rows, seeds=None) -> np.ndarray:
     indices = np.empty(len(rows), np.int64)
     for j, i in enumerate(rows):
         seed = None if seeds is None else seeds[i]
-        if seed is not None:
-            indices[j] = seeding.np_random(seed)[0].integers(size)
-        elif rngs[i] is not None:
-            indices[j] = _peek_integers(rngs[i], size)
-        else:
+        if seed is None and rngs[i] is None:
             raise ValueError(f"row {i} of the batched env has no RNG yet: seed it to draw starts "
                              "relative to its terrain")
+        indices[j] = _next_index(seed, rngs[i], size)
     return indices
+
+
+def _next_index(seed: int | None, rng: np.random.Generator | None, size: int) -> int:
+    """The terrain index a reset draws (``integers(size)``): on a fresh RNG of ``seed`` (a
+    reset with a seed re-seeds), else on ``rng``, left as it was (:func:`_peek_integers`)."""
+    if seed is not None:
+        return int(seeding.np_random(seed)[0].integers(size))
+    return _peek_integers(rng, size)
 
 
 def _peek_integers(rng: np.random.Generator, size: int) -> int:
