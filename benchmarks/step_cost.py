@@ -116,7 +116,8 @@ def _parts(n: int, seed: int, warm_steps: int):
         restore()
         batch_step(env._ac, env._cp, env._knots, env._coeffs, env._n_knots, env._clearance,
                    env._ep, env._s, env._prev, action, env._low, env._high, env._obs, env._out,
-                   mode, env._x0, env._y0, env._v0, env._gamma0, env._ground0, env._events, table)
+                   mode, env._x0, env._y0, env._v0, env._gamma0, env._ground0, env._events, table,
+                   env._elapsed, env._limits, env._terminations, env._truncations)
         return n
 
     s = s0.copy()

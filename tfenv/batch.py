@@ -14,6 +14,7 @@ from numba import prange
 
 from tfenv import stepper
 from tfenv._jit import njit
+from tfenv.dynamics import EVENT_NONE
 
 __all__ = ["batch_step", "batch_step_parallel", "run_batch", "RESET", "MODE_STEP", "MODE_RESET",
            "MODE_SKIP", "PARALLEL_MIN_ENVS"]
@@ -27,8 +28,9 @@ MODE_SKIP = 2
 
 
 def _batch_step(ac, cp, knots, coeffs, n_knots, clearance, ep, s, previous_action, actions, low,
-                high, obs, out, mode, x0, y0, v0, gamma0, ground0, events, table):
-    """Step (or reset) every aircraft of the batch and write its info.
+                high, obs, out, mode, x0, y0, v0, gamma0, ground0, events, table, elapsed, limits,
+                terminated, truncated):
+    """Step (or reset) every aircraft of the batch, write its info and its episode's flags.
 
     Row i flies with the terrain ``(knots[i, :n_knots[i]], coeffs[i, :n_knots[i] - 1],
     clearance[i])``, the episode vector ``ep[i]``, the state ``s[i]`` and the previous action
@@ -37,8 +39,11 @@ def _batch_step(ac, cp, knots, coeffs, n_knots, clearance, ep, s, previous_actio
     (x0[i], y0[i], v0[i], gamma0[i]) as :meth:`TerrainFollowEnv.reset` does it and
     ``events[i] = RESET``; ``MODE_SKIP``, the row is left alone (and so is column i of
     ``table``). Column i of ``table`` (N_INFO, N) receives the row's info
-    (:func:`tfenv.stepper.write_info`). Every row is computed on its own, so the results are
-    the same on any number of threads.
+    (:func:`tfenv.stepper.write_info`). The episode's bookkeeping, as the vector env's
+    ``step`` and ``reset`` define it: a reset row gets ``elapsed[i] = 0`` and both flags False;
+    a stepped row ``elapsed[i] += 1``, ``terminated[i] = events[i] > EVENT_NONE`` and
+    ``truncated[i] = elapsed[i] >= limits[i]`` (both may hold). Every row is computed on its
+    own, so the results are the same on any number of threads.
     """
     n = s.shape[0]
     for i in prange(n):
@@ -50,9 +55,17 @@ def _batch_step(ac, cp, knots, coeffs, n_knots, clearance, ep, s, previous_actio
             stepper.reset_episode(ac, ta, ep[i], s[i], previous_action[i], low, high, obs[i],
                                   out[i], x0[i], y0[i], v0[i], gamma0[i], ground0[i])
             events[i] = RESET
+            elapsed[i] = 0
+            terminated[i] = False
+            truncated[i] = False
         else:
-            events[i] = stepper.env_step(ac, ta, cp, ep[i], s[i], previous_action[i], actions[i],
-                                         low, high, obs[i], out[i])
+            event = stepper.env_step(ac, ta, cp, ep[i], s[i], previous_action[i], actions[i],
+                                     low, high, obs[i], out[i])
+            events[i] = event
+            count = elapsed[i] + 1
+            elapsed[i] = count
+            terminated[i] = event > EVENT_NONE
+            truncated[i] = count >= limits[i]
         stepper.write_info(ac, clearance[i], cp, s[i], out[i], table, i)
 
 
@@ -67,8 +80,8 @@ batch_step_parallel = njit(parallel=True, nrt=False)(_batch_step)
 PARALLEL_MIN_ENVS = 256
 #: Held by the vector env that runs :data:`batch_step_parallel`: Numba's workqueue threading
 #: layer aborts the process on two parallel launches at once, so a vector env stepped from a
-#: second Python thread meanwhile runs the serial kernel (the same numbers). (TBB, the layer
-#: tfenv prefers, would take both; the lock keeps one rule for every layer.)
+#: second Python thread meanwhile runs the serial kernel (the same numbers). (TBB would take
+#: both; the lock keeps one rule for every layer.)
 _PARALLEL_LAUNCH = threading.Lock()
 
 

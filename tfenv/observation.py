@@ -144,7 +144,7 @@ def observe(ac, ta, s, previous_action, x_final, final_speed_fps, final_altitude
                preview_spacing_ft, low, high, ground, slope, curvature, piece, obs)
 
 
-@njit(nrt=False)
+@njit(nrt=False, inline="always")
 def observe_at(ac, ta, s, previous_action, x_final, final_speed_fps, final_altitude_ft,
                preview_spacing_ft, low, high, ground, slope, curvature, piece, obs):
     """:func:`observe` with the terrain at x given: (G, G', G'', piece) of

@@ -122,7 +122,7 @@ N_INFO = len(INFO_KEYS)
 _DEG = 180.0 / math.pi
 
 
-@njit(nrt=False)
+@njit(nrt=False, inline="always")
 def write_info(ac, clearance, cp, s, out, table, j):
     """Column j of ``table`` (N_INFO, ...) := the info values of :data:`INFO_KEYS` of a flight
     in state ``s`` after a step (or reset) that wrote ``out``, over a terrain of clearance

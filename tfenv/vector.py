@@ -103,6 +103,10 @@ INFO_KEYS = stepper.INFO_KEYS
 #: terrain) at N = 1024, plus 0.13 kB of infos a step (1.4 GB at the limit); at ~0.6 us a row,
 #: one step of that many rows is already half a second of a core.
 NUM_ENVS_MAX = 2**20
+#: The info's ``event`` entry of each event code, indexed by the code: the event's name for the
+#: codes that terminate (> EVENT_NONE); None for EVENT_NONE and, by the two trailing entries that
+#: negative indices reach, for INVALID_ACTION (-1) and a reset row's RESET (-2).
+_EVENT_NAME_OF = np.array([None] + list(EVENT_NAMES[EVENT_NONE + 1:]) + [None, None], dtype=object)
 
 
 class _Episode(NamedTuple):
@@ -520,12 +524,15 @@ class TerrainFollowVectorEnv(VectorEnv):
 
     def _run(self, actions: np.ndarray, mode: np.ndarray) -> np.ndarray:
         """One call of the batch kernel; returns the fresh (N_INFO, N) info table it wrote
-        (the columns of skipped rows are left as allocated)."""
+        (the columns of skipped rows are left as allocated). The kernel also keeps the rows'
+        step counts and termination and truncation flags (:func:`tfenv.batch.batch_step`); the
+        autoreset flags follow from them."""
         table = np.empty((stepper.N_INFO, self.num_envs))
         args = (self._ac_tuple, self._cp, self._knots, self._coeffs, self._n_knots,
                 self._clearance, self._ep, self._s, self._prev, actions, self._low, self._high,
                 self._obs, self._out, mode, self._x0, self._y0, self._v0, self._gamma0,
-                self._ground0, self._events, table)
+                self._ground0, self._events, table, self._elapsed, self._limits,
+                self._terminations, self._truncations)
         run_batch(self.parallel, *args)
         return table
 
@@ -586,10 +593,7 @@ class TerrainFollowVectorEnv(VectorEnv):
             self._restore_rows(rows, saved)
             raise
         table = self._run(self._no_actions, np.where(mask, MODE_RESET, MODE_SKIP).astype(np.int8))
-        self._elapsed[mask] = 0
-        self._terminations[mask] = False
-        self._truncations[mask] = False
-        self._autoreset[mask] = False
+        self._autoreset[mask] = False  # (the kernel set the rows' counts and flags)
         self._started = True
         return self._obs.copy(), self._infos(table, mask)
 
@@ -623,26 +627,18 @@ class TerrainFollowVectorEnv(VectorEnv):
                              f"for sub-environment {bad}")
         if resetting.any():
             self._begin_episodes(np.flatnonzero(resetting), None)
-        table = self._run(actions, resetting.astype(np.int8))  # MODE_STEP or MODE_RESET
-        events = self._events
-        terminations = events > EVENT_NONE
-        self._elapsed += 1
-        self._elapsed[resetting] = 0
-        truncations = stepping & (self._elapsed >= self._limits)
-        self._terminations = terminations
-        self._truncations = truncations
-        self._autoreset = terminations | truncations
+        # MODE_STEP or MODE_RESET; the kernel counts the steps and sets the two flags
+        table = self._run(actions, resetting.astype(np.int8))
+        terminations = self._terminations
+        np.logical_or(terminations, self._truncations, out=self._autoreset)
         infos = self._infos(table, None)
         if terminations.any():
-            names = np.full(self.num_envs, None, dtype=object)
-            ended = np.flatnonzero(terminations)
-            names[ended] = [EVENT_NAMES[e] for e in events[ended]]
-            penalty = np.zeros(self.num_envs)
-            penalty[ended] = self._out[ended, stepper.O_PENALTY]
-            infos["event"], infos["_event"] = names, terminations.copy()
-            infos["terminal_penalty"], infos["_terminal_penalty"] = penalty, terminations.copy()
+            # the event's name where a row terminated, None elsewhere (resets, steps on)
+            infos["event"], infos["_event"] = _EVENT_NAME_OF[self._events], terminations.copy()
+            infos["terminal_penalty"] = np.where(terminations, self._out[:, stepper.O_PENALTY], 0.0)
+            infos["_terminal_penalty"] = terminations.copy()
         rewards = self._out[:, stepper.O_REWARD].copy()
-        return self._obs.copy(), rewards, terminations.copy(), truncations.copy(), infos
+        return (self._obs.copy(), rewards, terminations.copy(), self._truncations.copy(), infos)
 
     def _infos(self, table: np.ndarray, mask: np.ndarray | None) -> dict[str, np.ndarray]:
         """The per-step info keys of the single environment, batched (rows of ``mask``, or all).
