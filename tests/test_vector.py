@@ -161,6 +161,35 @@ def test_reset_mask_and_options():
         env.reset(options={"reset_mask": [True, False, True]})
 
 
+def test_step_returns_its_own_arrays_and_names_every_event():
+    """The kernel keeps the step counts and flags in place: what step returns is a copy that the
+    caller may change, and ``event`` names each terminated row's event (None elsewhere)."""
+    from tfenv.dynamics import EVENT_NAMES, EVENT_NONE
+    from tfenv.vector import _EVENT_NAME_OF, RESET
+
+    assert [_EVENT_NAME_OF[code] for code in range(EVENT_NONE + 1, len(EVENT_NAMES))] == \
+        list(EVENT_NAMES[EVENT_NONE + 1:])
+    assert _EVENT_NAME_OF[EVENT_NONE] is None and _EVENT_NAME_OF[RESET] is None
+    assert _EVENT_NAME_OF[-1] is None  # INVALID_ACTION
+    env = TerrainFollowVectorEnv(num_envs=N, max_episode_steps=MAX_STEPS)
+    env.reset(seed=3)
+    seen = set()
+    for t, action in enumerate(_actions(3)):
+        _, _, terminated, truncated, info = env.step(action)
+        ended = terminated | truncated
+        if terminated.any():
+            codes = env._events[terminated]
+            assert info["event"][terminated].tolist() == [EVENT_NAMES[c] for c in codes]
+            assert all(name is None for name in info["event"][~terminated])
+            seen.update(info["event"][terminated].tolist())
+        terminated[:] = False  # the caller's copies: the next step still resets these rows
+        truncated[:] = False
+        _, reward, terminated2, truncated2, info2 = env.step(action)
+        assert np.all(reward[ended] == 0.0) and not (terminated2[ended] | truncated2[ended]).any()
+        assert np.all(info2["time_s"][ended] == 0.0), f"step {t}: the ended rows were reset"
+    assert "ground_strike" in seen  # the dives of _actions end on the ground
+
+
 def test_bad_actions_and_modes():
     env = gym.make_vec("TerrainFollow-v0", num_envs=2, vectorization_mode="vector_entry_point")
     with pytest.raises(RuntimeError, match="before reset"):
