@@ -494,7 +494,9 @@ class TerrainFollowVectorEnv(VectorEnv):
         arrays = {name: getattr(self, name)[rows].copy() for name in self._ROW_ARRAYS
                   if hasattr(self, name)}
         shapes = (self._knots.shape, self._coeffs.shape)
-        rngs = [(rng, None if rng is None else rng.bit_generator.state) for rng in self._rngs]
+        # only the rows' RNGs: a reset seeds, creates or draws from no other
+        rngs = {i: (rng, None if rng is None else rng.bit_generator.state)
+                for i in rows.tolist() for rng in (self._rngs[i],)}
         return arrays, shapes, rngs, list(self._seeds), list(self._episodes)
 
     def _restore_rows(self, rows: np.ndarray, saved) -> None:
@@ -504,7 +506,7 @@ class TerrainFollowVectorEnv(VectorEnv):
             self._coeffs = np.ascontiguousarray(self._coeffs[:, :shapes[1][1]])
         for name, values in arrays.items():
             getattr(self, name)[rows] = values
-        for i, (rng, state) in enumerate(rngs):
+        for i, (rng, state) in rngs.items():
             self._rngs[i] = rng
             if rng is not None:
                 rng.bit_generator.state = state
