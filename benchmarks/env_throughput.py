@@ -155,6 +155,9 @@ def run(quick: bool = False, repeats: int = 3, seed: int = 0, ppo_steps: int | N
         TerrainBank.of(TerrainGenerator(), "train").fill()
     bank_s = time.perf_counter() - start
     steps = 10_000 if quick else 30_000
+    # a batched env's window: at least this many calls (N = 1024: ~0.2-0.5 s), so that a window
+    # of the two-thread rows is not a few dozen milliseconds of whatever the scheduler did then
+    calls = 100 if quick else 1_000
     sizes = sizes or ((16, 1024) if quick else (1, 16, 256, 1024))
     sync_sizes = (16, 1024) if quick else (16, 256, 1024)
     windows = {}
@@ -166,14 +169,16 @@ def run(quick: bool = False, repeats: int = 3, seed: int = 0, ppo_steps: int | N
     for n in sizes:
         for env_id in (TF, TF_RANDOM):
             windows[(env_id, "vector", n)] = vector_window(env_id, "vector_entry_point", n,
-                                                           min(n, 8) * steps, seed)
+                                                           max(min(n, 8) * steps, calls * n), seed)
     import numba
 
     for threads in sorted({1, numba.config.NUMBA_NUM_THREADS}):
         windows[(TF, f"vector-{threads}-thread", sizes[-1])] = vector_window(
-            TF, "vector_entry_point", sizes[-1], 8 * steps, seed, threads=threads, parallel=True)
+            TF, "vector_entry_point", sizes[-1], max(8 * steps, calls * sizes[-1]), seed,
+            threads=threads, parallel=True)
     windows[(TF, "vector-serial", sizes[-1])] = vector_window(
-        TF, "vector_entry_point", sizes[-1], 8 * steps, seed, parallel=False)
+        TF, "vector_entry_point", sizes[-1], max(8 * steps, calls * sizes[-1]), seed,
+        parallel=False)
     rows = _measure(windows, repeats)
     base = next(r["steps_per_s"] for r in rows if r["env"] == PENDULUM and r["mode"] == "single")
     for r in rows:
