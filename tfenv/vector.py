@@ -494,9 +494,10 @@ class TerrainFollowVectorEnv(VectorEnv):
         arrays = {name: getattr(self, name)[rows].copy() for name in self._ROW_ARRAYS
                   if hasattr(self, name)}
         shapes = (self._knots.shape, self._coeffs.shape)
-        # only the rows' RNGs: a reset seeds, creates or draws from no other
-        rngs = {i: (rng, None if rng is None else rng.bit_generator.state)
-                for i in rows.tolist() for rng in (self._rngs[i],)}
+        rngs = {}  # only the rows' RNGs: a reset seeds, creates or draws from no other
+        for i in rows.tolist():
+            rng = self._rngs[i]
+            rngs[i] = (rng, None if rng is None else rng.bit_generator.state)
         return arrays, shapes, rngs, list(self._seeds), list(self._episodes)
 
     def _restore_rows(self, rows: np.ndarray, saved) -> None:
