@@ -363,8 +363,7 @@ class TerrainFollowVectorEnv(VectorEnv):
             value = value.astype(np.float64)
             values[key] = value[rows] if value.ndim else np.full(rows.size, float(value))
         if self.random_terrain:
-            ground0 = self._bank.ground_start_ft[self._terrain_index[rows]]
-            y0 = (ground0 + self._bank_clearance) + self._start_offset  # as _default_start
+            ground0, y0 = self._bank_start(rows)
         else:
             episode = self._episodes[0]
             ground0 = np.full(rows.size, float(episode.terrain.ground(0.0)))
@@ -454,12 +453,16 @@ class TerrainFollowVectorEnv(VectorEnv):
             episode = self._cache[index] = self._episode_of(scenario)
         return episode
 
+    def _bank_start(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """G(0) and the scenario's start altitude y0 [ft] of ``rows``' bank terrains: get_scenario's
+        y0 = float(terrain.reference(0.0)) + offset, in the same float64 operations."""
+        ground0 = self._bank.ground_start_ft[self._terrain_index[rows]]
+        return ground0, (ground0 + self._bank_clearance) + self._start_offset
+
     def _default_start(self, rows: np.ndarray) -> None:
         """The scenario's start (no reset options) for ``rows``, all at once."""
         if self.random_terrain:
-            ground0 = self._bank.ground_start_ft[self._terrain_index[rows]]
-            # get_scenario's y0 = float(terrain.reference(0.0)) + offset, in the same float64 ops
-            y0 = (ground0 + self._bank_clearance) + self._start_offset
+            ground0, y0 = self._bank_start(rows)
             if not self._start_checked:  # the speed and angle checks, terrain-independent
                 self._prepare_initial(int(rows[0]), self._episode_of_row(int(rows[0])), {})
                 self._start_checked = True
@@ -528,8 +531,8 @@ class TerrainFollowVectorEnv(VectorEnv):
     def _run(self, actions: np.ndarray, mode: np.ndarray) -> np.ndarray:
         """One call of the batch kernel; returns the fresh (N_INFO, N) info table it wrote
         (the columns of skipped rows are left as allocated). The kernel also keeps the rows'
-        step counts and termination and truncation flags (:func:`tfenv.batch.batch_step`); the
-        autoreset flags follow from them."""
+        step counts and termination and truncation flags (:func:`tfenv.batch.batch_step`); a
+        row's autoreset flag is set here from them, for every row (skipped rows' flags stand)."""
         table = np.empty((stepper.N_INFO, self.num_envs))
         args = (self._ac_tuple, self._cp, self._knots, self._coeffs, self._n_knots,
                 self._clearance, self._ep, self._s, self._prev, actions, self._low, self._high,
@@ -537,6 +540,7 @@ class TerrainFollowVectorEnv(VectorEnv):
                 self._ground0, self._events, table, self._elapsed, self._limits,
                 self._terminations, self._truncations)
         run_batch(self.parallel, *args)
+        np.logical_or(self._terminations, self._truncations, out=self._autoreset)
         return table
 
     # ------------------------------------------------------------------ API
@@ -596,7 +600,6 @@ class TerrainFollowVectorEnv(VectorEnv):
             self._restore_rows(rows, saved)
             raise
         table = self._run(self._no_actions, np.where(mask, MODE_RESET, MODE_SKIP).astype(np.int8))
-        self._autoreset[mask] = False  # (the kernel set the rows' counts and flags)
         self._started = True
         return self._obs.copy(), self._infos(table, mask)
 
@@ -633,7 +636,6 @@ class TerrainFollowVectorEnv(VectorEnv):
         # MODE_STEP or MODE_RESET; the kernel counts the steps and sets the two flags
         table = self._run(actions, resetting.astype(np.int8))
         terminations = self._terminations
-        np.logical_or(terminations, self._truncations, out=self._autoreset)
         infos = self._infos(table, None)
         if terminations.any():
             # the event's name where a row terminated, None elsewhere (resets, steps on)
